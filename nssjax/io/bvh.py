@@ -1,0 +1,348 @@
+"""Biovision BVH motion files: reading, forward kinematics.
+
+Vocabulary: a *joint* has an ``offset`` (3,) from its parent in file units, a tuple of
+``channels`` (e.g. ``("Xposition", ..., "Zrotation", "Yrotation", "Xrotation")``) and
+optionally an *end site* offset. Rotation channels compose intrinsically in the listed order:
+``CHANNELS 3 Zrotation Xrotation Yrotation`` means ``R = Rz @ Rx @ Ry``, angles in degrees.
+Position channels replace the matching component of the offset. Forward kinematics gives
+global joint positions ``(T, J, 3)`` (file units) and global rotations ``(T, J, 3, 3)``.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from jaxtyping import Float
+
+from ..errors import BVHParseError, DataNotFoundError
+
+__all__ = ["BVH", "BVHJoint", "FK", "read_bvh", "parse_bvh", "forward_kinematics", "euler_to_matrix"]
+
+_CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
+
+
+@dataclass(frozen=True)
+class BVHJoint:
+    name: str
+    parent: int  # index into BVH.joints, -1 for the root
+    offset: tuple[float, float, float]
+    channels: tuple[str, ...]
+    end_site: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class BVH:
+    """A parsed BVH file: joints in file order (parents before children), motion per frame."""
+
+    joints: tuple[BVHJoint, ...]
+    frame_time: float
+    motion: Float[np.ndarray, "T C"]
+    path: str | None = None
+
+    @property
+    def names(self) -> list[str]:
+        return [j.name for j in self.joints]
+
+    @property
+    def parents(self) -> np.ndarray:
+        return np.array([j.parent for j in self.joints], dtype=np.int64)
+
+    @property
+    def offsets(self) -> Float[np.ndarray, "J 3"]:
+        return np.array([j.offset for j in self.joints], dtype=np.float64)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.motion.shape[0])
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time
+
+    def index(self, name: str) -> int:
+        for i, j in enumerate(self.joints):
+            if j.name == name:
+                return i
+        raise KeyError(f"no joint named {name!r} in {self.path or 'BVH'}; joints: {self.names}")
+
+    def channel_slices(self) -> list[slice]:
+        out, start = [], 0
+        for j in self.joints:
+            out.append(slice(start, start + len(j.channels)))
+            start += len(j.channels)
+        return out
+
+    def children(self, i: int) -> list[int]:
+        return [k for k, j in enumerate(self.joints) if j.parent == i]
+
+
+@dataclass(frozen=True, eq=False)
+class FK:
+    """Forward kinematics of a BVH: global positions and rotations per frame and joint."""
+
+    positions: Float[np.ndarray, "T J 3"]
+    rotations: Float[np.ndarray, "T J 3 3"]
+    end_sites: dict[int, Float[np.ndarray, "T 3"]]
+
+
+class _Tokens:
+    """Whitespace tokens with their 1-based line numbers."""
+
+    def __init__(self, lines: list[str], path: str | None):
+        self.items: list[tuple[str, int]] = []
+        self.path = path
+        self.lines = lines
+        for n, line in enumerate(lines, start=1):
+            for tok in line.split():
+                self.items.append((tok, n))
+        self.pos = 0
+
+    def error(self, message: str, line: int | None = None) -> BVHParseError:
+        if line is None:
+            line = self.items[self.pos - 1][1] if self.pos else 1
+        return BVHParseError(message, line=line, path=self.path)
+
+    def next(self, what: str) -> tuple[str, int]:
+        if self.pos >= len(self.items):
+            last = self.items[-1][1] if self.items else 1
+            raise self.error(f"file ends early: expected {what} (truncated file?)", line=last)
+        tok = self.items[self.pos]
+        self.pos += 1
+        return tok
+
+    def expect(self, word: str) -> int:
+        tok, line = self.next(f"'{word}'")
+        if tok != word:
+            raise self.error(f"expected '{word}', found '{tok}'", line)
+        return line
+
+    def number(self, what: str) -> float:
+        tok, line = self.next(what)
+        try:
+            value = float(tok)
+        except ValueError:
+            raise self.error(f"{what} must be a number, found '{tok}'", line) from None
+        if not np.isfinite(value):
+            raise self.error(f"{what} must be finite, found '{tok}'", line)
+        return value
+
+    def peek(self) -> str | None:
+        return self.items[self.pos][0] if self.pos < len(self.items) else None
+
+
+def _parse_joint(tk: _Tokens, name: str, parent: int, joints: list[BVHJoint]) -> None:
+    tk.expect("{")
+    tk.expect("OFFSET")
+    offset = tuple(tk.number(f"OFFSET of joint '{name}'") for _ in range(3))
+    tok, line = tk.next(f"CHANNELS of joint '{name}'")
+    if tok != "CHANNELS":
+        raise tk.error(f"joint '{name}': expected 'CHANNELS', found '{tok}'", line)
+    tok, line = tk.next("the channel count")
+    try:
+        count = int(tok)
+    except ValueError:
+        raise tk.error(f"joint '{name}': channel count must be an integer, found '{tok}'", line) from None
+    if not 0 <= count <= 6:
+        raise tk.error(f"joint '{name}': channel count must be 0..6, found {count}", line)
+    channels = []
+    for _ in range(count):
+        ch, cl = tk.next(f"a channel name of joint '{name}'")
+        if ch not in _CHANNELS:
+            raise tk.error(
+                f"joint '{name}': unknown channel '{ch}' (declared {count} channels; expected "
+                f"names from {', '.join(_CHANNELS)})",
+                cl,
+            )
+        channels.append(ch)
+    if len(set(channels)) != len(channels):
+        raise tk.error(f"joint '{name}': repeated channel in {channels}", line)
+    index = len(joints)
+    joints.append(BVHJoint(name, parent, offset, tuple(channels)))  # type: ignore[arg-type]
+    while True:
+        tok, line = tk.next(f"'JOINT', 'End Site' or '}}' closing joint '{name}'")
+        if tok == "}":
+            return
+        if tok == "JOINT":
+            child, _ = tk.next("a joint name")
+            _parse_joint(tk, child, index, joints)
+        elif tok == "End":
+            site, sl = tk.next("'Site'")
+            if site != "Site":
+                raise tk.error(f"expected 'End Site', found 'End {site}'", sl)
+            tk.expect("{")
+            tk.expect("OFFSET")
+            end = tuple(tk.number(f"End Site OFFSET of joint '{name}'") for _ in range(3))
+            tk.expect("}")
+            j = joints[index]
+            joints[index] = BVHJoint(j.name, j.parent, j.offset, j.channels, end)  # type: ignore[arg-type]
+        else:
+            raise tk.error(f"joint '{name}': unexpected '{tok}'", line)
+
+
+def parse_bvh(text: str, path: str | None = None) -> BVH:
+    """Parse the text of a BVH file; errors carry the line number."""
+    lines = text.splitlines()
+    # The MOTION header is read line by line: frame rows must hold exactly the channel count.
+    motion_line = next((n for n, line in enumerate(lines) if line.strip() == "MOTION"), None)
+    head = lines if motion_line is None else lines[:motion_line]
+    tk = _Tokens(head, path)
+    tok, line = tk.next("'HIERARCHY'")
+    if tok != "HIERARCHY":
+        raise tk.error(f"a BVH file starts with 'HIERARCHY', found '{tok}'", line)
+    joints: list[BVHJoint] = []
+    tok, line = tk.next("'ROOT'")
+    if tok != "ROOT":
+        raise tk.error(f"expected 'ROOT', found '{tok}'", line)
+    root, _ = tk.next("the root's name")
+    _parse_joint(tk, root, -1, joints)
+    if tk.peek() is not None:
+        tok, line = tk.next("")
+        raise tk.error(f"unexpected '{tok}' after the hierarchy (one ROOT per file)", line)
+    if motion_line is None:
+        last = len(lines) if lines else 1
+        raise BVHParseError("no MOTION section (truncated file?)", line=last, path=path)
+
+    n_channels = sum(len(j.channels) for j in joints)
+    pos = motion_line + 1
+
+    def header(key: str) -> tuple[str, int]:
+        nonlocal pos
+        while pos < len(lines) and not lines[pos].strip():
+            pos += 1
+        if pos >= len(lines):
+            raise BVHParseError(f"file ends early: expected '{key}' (truncated file?)", line=len(lines), path=path)
+        text_line = lines[pos].strip()
+        pos += 1
+        if not text_line.startswith(key):
+            raise BVHParseError(f"expected '{key}', found '{text_line[:40]}'", line=pos, path=path)
+        return text_line[len(key) :].strip(), pos
+
+    value, ln = header("Frames:")
+    try:
+        n_frames = int(value)
+    except ValueError:
+        raise BVHParseError(f"'Frames:' needs an integer, found '{value}'", line=ln, path=path) from None
+    if n_frames < 0:
+        raise BVHParseError(f"'Frames:' must not be negative, found {n_frames}", line=ln, path=path)
+    value, ln = header("Frame Time:")
+    try:
+        frame_time = float(value)
+    except ValueError:
+        raise BVHParseError(f"'Frame Time:' needs a number, found '{value}'", line=ln, path=path) from None
+    if not (np.isfinite(frame_time) and frame_time > 0):
+        raise BVHParseError(f"'Frame Time:' must be positive, found {value}", line=ln, path=path)
+
+    motion = np.empty((n_frames, n_channels), dtype=np.float64)
+    t = 0
+    while t < n_frames:
+        if pos >= len(lines):
+            raise BVHParseError(
+                f"file ends after {t} of the {n_frames} frames that 'Frames:' declares (truncated file?)",
+                line=len(lines),
+                path=path,
+            )
+        row = lines[pos].split()
+        pos += 1
+        if not row:
+            continue
+        if len(row) != n_channels:
+            raise BVHParseError(
+                f"frame {t} has {len(row)} values, the hierarchy declares {n_channels} channels",
+                line=pos,
+                path=path,
+            )
+        try:
+            motion[t] = [float(v) for v in row]
+        except ValueError:
+            bad = next(v for v in row if not _is_float(v))
+            raise BVHParseError(f"frame {t}: non-numeric value '{bad}'", line=pos, path=path) from None
+        if not np.all(np.isfinite(motion[t])):
+            raise BVHParseError(f"frame {t}: NaN or infinite value", line=pos, path=path)
+        t += 1
+    for rest in range(pos, len(lines)):
+        if lines[rest].strip():
+            raise BVHParseError(
+                f"more frame data than the {n_frames} frames 'Frames:' declares",
+                line=rest + 1,
+                path=path,
+            )
+    return BVH(tuple(joints), frame_time, motion, path)
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def read_bvh(path: str | os.PathLike) -> BVH:
+    """Read a BVH file from disk."""
+    p = Path(path)
+    if not p.is_file():
+        raise DataNotFoundError(f"BVH file {p} does not exist")
+    try:
+        text = p.read_text(encoding="utf-8", errors="strict")
+    except UnicodeDecodeError as exc:
+        raise BVHParseError(f"not a text file ({exc})", path=str(p)) from exc
+    return parse_bvh(text, path=str(p))
+
+
+def _axis_rotation(axis: str, radians: np.ndarray) -> np.ndarray:
+    c, s = np.cos(radians), np.sin(radians)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    if axis == "X":
+        m = [[o, z, z], [z, c, -s], [z, s, c]]
+    elif axis == "Y":
+        m = [[c, z, s], [z, o, z], [-s, z, c]]
+    else:
+        m = [[c, -s, z], [s, c, z], [z, z, o]]
+    return np.moveaxis(np.array(m), (0, 1), (-2, -1))
+
+
+def euler_to_matrix(degrees: Float[np.ndarray, "... 3"], order: str) -> Float[np.ndarray, "... 3 3"]:
+    """Intrinsic rotation ``R = R_{order[0]} R_{order[1]} R_{order[2]}``; angles (degrees) in that order."""
+    deg = np.asarray(degrees, dtype=np.float64)
+    R = np.broadcast_to(np.eye(3), deg.shape[:-1] + (3, 3)).copy()
+    for k, axis in enumerate(order):
+        R = R @ _axis_rotation(axis, np.radians(deg[..., k]))
+    return R
+
+
+def forward_kinematics(bvh: BVH, frames=None) -> FK:
+    """Global joint positions and rotations for the given frames (all by default)."""
+    motion = bvh.motion if frames is None else bvh.motion[np.asarray(frames)]
+    T, J = motion.shape[0], len(bvh.joints)
+    pos = np.zeros((T, J, 3))
+    rot = np.zeros((T, J, 3, 3))
+    slices = bvh.channel_slices()
+    for i, joint in enumerate(bvh.joints):
+        values = motion[:, slices[i]]
+        local_t = np.broadcast_to(np.asarray(joint.offset, dtype=np.float64), (T, 3)).copy()
+        order, angles = "", []
+        for c, name in enumerate(joint.channels):
+            if name.endswith("position"):
+                local_t[:, "XYZ".index(name[0])] = values[:, c]
+            else:
+                order += name[0]
+                angles.append(values[:, c])
+        local_R = (
+            euler_to_matrix(np.stack(angles, axis=-1), order) if order else np.broadcast_to(np.eye(3), (T, 3, 3))
+        )
+        if joint.parent < 0:
+            pos[:, i] = local_t
+            rot[:, i] = local_R
+        else:
+            pR = rot[:, joint.parent]
+            pos[:, i] = pos[:, joint.parent] + np.einsum("tij,tj->ti", pR, local_t)
+            rot[:, i] = pR @ local_R
+    ends = {
+        i: pos[:, i] + np.einsum("tij,j->ti", rot[:, i], np.asarray(j.end_site))
+        for i, j in enumerate(bvh.joints)
+        if j.end_site is not None
+    }
+    return FK(pos, rot, ends)

@@ -1,1 +1,25 @@
-"""synth stage."""
+"""Synthetic bodies with ground truth: procedural humans, motions, BVH-driven bodies,
+voxelization and an artifact model."""
+
+from .artifacts import ArtifactModel
+from .body import body_capsules, pose_joints, rest_joints, rotation_matrix
+from .groundtruth import (
+    SynthFrame,
+    SynthSequence,
+    demo_volume,
+    separability,
+    synthesize,
+    synthesize_frame,
+)
+from .motions import PROCEDURAL_MOTIONS, JointMotion, jumping_jacks, standing, walking, waving
+from .shapes import Capsules, segment_distance
+from .skeleton import JOINTS, LIMBS, PARTS, Proportions
+from .voxelize import Grid, grid_for_bounds, voxelize_capsules
+
+__all__ = [
+    "ArtifactModel", "Capsules", "Grid", "JOINTS", "JointMotion", "LIMBS", "PARTS",
+    "PROCEDURAL_MOTIONS", "Proportions", "SynthFrame", "SynthSequence", "body_capsules",
+    "demo_volume", "grid_for_bounds", "jumping_jacks", "pose_joints", "rest_joints",
+    "rotation_matrix", "segment_distance", "separability", "standing", "synthesize",
+    "synthesize_frame", "voxelize_capsules", "walking", "waving",
+]  # fmt: skip

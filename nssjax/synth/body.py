@@ -107,12 +107,18 @@ def body_capsules(joints: Float[np.ndarray, "21 3"], prop: Proportions | None = 
     caps: list[tuple[np.ndarray, np.ndarray, float, str]] = []
     head_dir = _unit(J["head_top"] - J["head"], up)
     r_head = p.radius("head")
-    caps.append((J["head"], J["head"], r_head, "head"))
+    # a sphere at the head centre, stretched into a capsule when the head top lies beyond it
+    head_len = float(np.dot(J["head_top"] - J["head"], head_dir))
+    caps.append((J["head"], J["head"] + max(head_len - r_head, 0.0) * head_dir, r_head, "head"))
     caps.append((J["neck"], J["head"] - 0.5 * r_head * head_dir, p.radius("neck"), "neck"))
+    lat_mid = _unit(lat_lo + lat_hi, lat_hi)
     for sign in (1.0, -1.0):
+        # two capsules per side, pelvis -> chest -> below the neck, following the spine's bend
         bottom = J["pelvis"] + sign * spacing * lat_lo
+        mid = J["chest"] + sign * spacing * lat_mid
         top = J["neck"] - 0.8 * r_torso * up + sign * spacing * lat_hi
-        caps.append((bottom, top, r_torso, "torso"))
+        caps.append((bottom, mid, r_torso, "torso"))
+        caps.append((mid, top, r_torso, "torso"))
     for side in ("l", "r"):
         caps.append((J["neck"], J[f"{side}_shoulder"], p.radius("shoulder_girdle"), "torso"))
         caps.append((J[f"{side}_shoulder"], J[f"{side}_elbow"], p.radius("upper_arm"), f"{side}_upper_arm"))

@@ -1,1 +1,1 @@
-"""viz stage."""
+"""Pictures: volumes, intrinsic spaces, skeleton curves (matplotlib)."""

@@ -51,8 +51,8 @@ class Volume:
     """
 
     occupancy: Bool[np.ndarray, "X Y Z"]
-    voxel_size: Float[np.ndarray, "3"] = field(default_factory=lambda: np.full(3, 50.0))
-    origin: Float[np.ndarray, "3"] = field(default_factory=lambda: np.zeros(3))
+    voxel_size: Float[np.ndarray, " 3"] = field(default_factory=lambda: np.full(3, 50.0))
+    origin: Float[np.ndarray, " 3"] = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self):
         occ = self.occupancy

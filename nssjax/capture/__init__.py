@@ -1,1 +1,40 @@
-"""capture stage."""
+"""Volume capture: calibrated cameras, silhouettes and look-up-table voxel carving.
+
+``Camera``/``Rig`` (cameras.py), camera files (formats.py), OpenCV calibration
+(calibration.py), background subtraction (silhouettes.py), carving in JAX with a NumPy
+reference (carving.py), video frames (video.py); the ``nssjax capture`` command (cli.py).
+"""
+
+from .calibration import (
+    BoardView,
+    CharucoBoard,
+    Chessboard,
+    ExtrinsicsResult,
+    IntrinsicsResult,
+    PoseResult,
+    calibrate_extrinsics,
+    calibrate_intrinsics,
+    estimate_pose,
+)
+from .cameras import Camera, Rig
+from .carving import Carver, CarveSettings, CarvingLUT, VoxelGrid, carve_reference
+from .formats import (
+    read_board_file,
+    read_camera,
+    read_intrinsics,
+    read_projection_matrices,
+    read_rig,
+    write_camera,
+    write_rig,
+)
+from .silhouettes import BackgroundModel, SilhouetteSettings, clean_mask
+from .video import iter_frames, read_frames, video_info
+
+__all__ = [
+    "BackgroundModel", "BoardView", "Camera", "Carver", "CarveSettings", "CarvingLUT",
+    "CharucoBoard", "Chessboard", "ExtrinsicsResult", "IntrinsicsResult", "PoseResult", "Rig",
+    "SilhouetteSettings", "VoxelGrid", "calibrate_extrinsics", "calibrate_intrinsics",
+    "carve_reference", "clean_mask", "estimate_pose", "iter_frames", "read_board_file",
+    "read_camera", "read_frames", "read_intrinsics", "read_projection_matrices", "read_rig",
+    "video_info", "write_camera", "write_rig",
+]  # fmt: skip

@@ -417,9 +417,9 @@ def pose_makehuman(
 ) -> MakeHumanPose:
     """Pose the body so that its canonical links point along those of ``joints`` (mm).
 
-    The pelvis goes to ``root_scale * joints[pelvis]``; by default ``root_scale`` is the body's
-    leg length over the target's, so that a clip's feet stay near the floor and its strides
-    scale with the legs (pass 1.0 to put the pelvis exactly on the target's). Bone lengths are
+    The pelvis goes to the target's, its height multiplied by ``root_scale``: by default the
+    body's leg length over the target's, so that a clip's feet stay near the floor (pass 1.0
+    to put the pelvis exactly on the target's). Bone lengths are
     the body's; every link's direction is the target's, except the clavicles and the hip
     joints, which move with the chest and pelvis.
     """
@@ -448,7 +448,7 @@ def pose_makehuman(
     for b, name in enumerate(body.bone_names):
         p = body.bone_parents[b]
         if p < 0:
-            H[b] = scale * T[ix("pelvis")]
+            H[b] = T[ix("pelvis")] * [1.0, 1.0, scale]
             Fr = rest_frame(rest_J, "r_hip", "l_hip", "pelvis", "chest")
             Ft = rest_frame(T, "r_hip", "l_hip", "pelvis", "chest")
             R[b] = np.eye(3) if Fr is None or Ft is None else Ft @ Fr.T

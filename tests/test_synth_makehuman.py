@@ -103,9 +103,13 @@ def test_rest_body(body):
         body.vertices[0, 0] = 1.0
 
 
-def test_stature_rescale(shared_data):
-    tall = load_makehuman(shared_data / "bodymodel" / "makehuman", stature_mm=1800.0)
+def test_env_var_and_stature_rescale(shared_data, body, monkeypatch):
+    monkeypatch.setenv(ENV_VAR, str(shared_data / "bodymodel" / "makehuman"))
+    tall = load_makehuman(stature_mm=1800.0)
     assert tall.stature_mm == pytest.approx(1800.0)
+    k = 1800.0 / body.stature_mm
+    np.testing.assert_allclose(tall.joints, body.joints * k, atol=1e-9)
+    assert tall.volume_mm3() == pytest.approx(body.volume_mm3() * k**3)
 
 
 def test_identity_pose_reproduces_rest(body):

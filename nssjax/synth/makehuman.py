@@ -544,24 +544,36 @@ def voxelize_mesh(
     return votes >= 2
 
 
+def _vertex_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """A third of the area of the triangles around each vertex (the skin's area per vertex)."""
+    a, b, c = (vertices[triangles[:, i]] for i in range(3))
+    third = np.linalg.norm(np.cross(b - a, c - a), axis=1) / 6.0
+    return np.bincount(triangles.ravel(), weights=np.repeat(third, 3), minlength=len(vertices))
+
+
 def fit_capsules(
     body: MakeHumanBody, vertices: Float[np.ndarray, "V 3"], joints: Float[np.ndarray, "21 3"]
 ) -> Capsules:
-    """One capsule per part along its bone (three for the torso: spine and shoulder girdle),
-    radius the mean distance of the part's skin vertices to the segment."""
+    """One capsule per part along its link of canonical joints (three for the torso: the spine
+    and the two clavicles), radius the mean distance of the part's skin to the segment.
+
+    The mean is over skin area, not vertices: the face holds a third of the mesh's vertices.
+    Torso skin counts for the nearest of its three segments.
+    """
     ix = JOINTS.index
     a = np.array([joints[ix(s[1])] for s in _CAPSULE_SEGMENTS])
     b = np.array([joints[ix(s[2])] for s in _CAPSULE_SEGMENTS])
     lab = np.array([PARTS.index(s[0]) for s in _CAPSULE_SEGMENTS])
+    area = _vertex_areas(vertices, body.triangles)
     radius = np.zeros(len(lab))
     for part in np.unique(lab):
         ks = np.flatnonzero(lab == part)
-        pts = vertices[body.part_labels == part]
-        d = segment_distance(pts, a[ks], b[ks])
+        mine = body.part_labels == part
+        d = segment_distance(vertices[mine], a[ks], b[ks])
         near = np.argmin(d, axis=1)
         for m, k in enumerate(ks):
-            dk = d[near == m, m]
-            radius[k] = dk.mean() if dk.size else d[:, m].min()
+            sel = near == m
+            radius[k] = np.average(d[sel, m], weights=area[mine][sel]) if sel.any() else d[:, m].min()
     return Capsules(a, b, np.maximum(radius, 1e-6), lab, PARTS)
 
 

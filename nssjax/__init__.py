@@ -14,6 +14,7 @@ from .errors import (
     NssjaxError,
     TopologyNotFoundError,
 )
+from .manifold import Embedding, isomap
 from .types import Volume
 
 __version__ = "0.1.0"
@@ -23,10 +24,12 @@ __all__ = [
     "CalibrationError",
     "DataNotFoundError",
     "DisconnectedVolumeError",
+    "Embedding",
     "EmptyVolumeError",
     "InvalidInputError",
     "NssjaxError",
     "TopologyNotFoundError",
     "Volume",
     "errors",
+    "isomap",
 ]

@@ -1,0 +1,282 @@
+"""Graph geodesic distances by min-plus algebra, jit compiled.
+
+Vocabulary and shapes (``N`` graph points, ``n_pad >= N`` the bucketed size, ``S`` sources in
+a chunk, ``L`` sources in all):
+- distances inside the kernels are *node-major*: ``D[v, s]`` is the distance from source ``s``
+  to node ``v``, so gathering a neighbour ``u`` of ``v`` reads the contiguous row ``D[u]``;
+- *relaxation*: one sweep is the sparse min-plus product ``D <- min(D, A (min,+) D)`` with
+  ``A`` the fixed-width neighbour list; iterated from ``D = 0 at the sources, +inf elsewhere``
+  it reaches the exact distances after as many sweeps as the longest shortest path has edges
+  (Bellman-Ford), and it stops when a batch of sweeps changes nothing;
+- *blocked Floyd-Warshall*: tiles of ``T x T``; per pivot block, the diagonal tile is closed,
+  its row and column panels updated, and every row panel whose column tile holds a finite
+  entry gets the min-plus tile product (rows whose column tile is all +inf cannot change and
+  are skipped). Points are put in reverse Cuthill-McKee order first, so that the adjacency is
+  banded and many tiles stay +inf for long.
+
+Public functions return ``(N, N)`` (all pairs) or ``(L, N)`` (from sources) arrays, symmetric
+up to rounding, in the requested dtype (float32 by default; float64 needs JAX's x64 mode).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+from ..errors import InvalidInputError
+from ._padding import bucket_size, padded_lists, resolve_dtype
+from .neighbours import Graph
+
+__all__ = [
+    "all_pairs",
+    "from_sources",
+    "reference_all_pairs",
+    "relax_all_pairs",
+    "floyd_warshall_all_pairs",
+    "AUTO_FLOYD_WARSHALL_MAX_N",
+]
+
+Method = Literal["auto", "relax", "floyd_warshall", "reference"]
+
+# Below this many points blocked Floyd-Warshall beats relaxation on CPU (measured by
+# experiments/bench_isomap.py --kernels); above it relaxation wins by a growing margin.
+AUTO_FLOYD_WARSHALL_MAX_N = 0
+
+
+# -- relaxation ---------------------------------------------------------------------------------
+def _sweep(D: jax.Array, nbr: jax.Array, w: jax.Array) -> jax.Array:
+    """One sparse min-plus product ``min(D, A (min,+) D)``; D is node-major ``(n, S)``.
+
+    One gather per neighbour slot (a contiguous row each) keeps XLA from materializing the
+    ``(n, K, S)`` array that ``D[nbr]`` would be; measured 10x faster than that form.
+    """
+    acc = D
+    for k in range(nbr.shape[1]):
+        acc = jnp.minimum(acc, D[nbr[:, k]] + w[:, k, None])
+    return acc
+
+
+def _relax(D0: jax.Array, nbr: jax.Array, w: jax.Array, check_every: int):
+    """Sweeps from ``D0`` to the fixed point; returns ``(D, sweeps)``."""
+    n = nbr.shape[0]
+    max_rounds = -(-n // check_every) + 1  # Bellman-Ford: at most n - 1 useful sweeps
+
+    def body(state):
+        D, _, rounds = state
+        Dn = D
+        for _ in range(check_every):
+            Dn = _sweep(Dn, nbr, w)
+        return Dn, jnp.any(Dn < D), rounds + 1
+
+    D, _, rounds = lax.while_loop(
+        lambda s: s[1] & (s[2] < max_rounds), body, (D0, jnp.bool_(True), jnp.int32(0))
+    )
+    return D, rounds * check_every
+
+
+@partial(jax.jit, static_argnames=("chunk", "check_every"))
+def _relax_sources(nbr, w, sources, chunk: int, check_every: int):
+    """Node-major distances ``(n, L)`` from ``sources`` (L a multiple of chunk), sweeps per chunk.
+
+    Sources are relaxed ``chunk`` at a time under ``lax.map`` so that a chunk's ``(n, chunk)``
+    block stays in cache; a source index < 0 is padding (its column stays +inf).
+    """
+    n = nbr.shape[0]
+    dtype = w.dtype
+    cols = jnp.arange(chunk)
+
+    def one(src):
+        D0 = jnp.full((n, chunk), jnp.inf, dtype)
+        D0 = D0.at[jnp.where(src >= 0, src, n), cols].set(0, mode="drop")
+        return _relax(D0, nbr, w, check_every)
+
+    out, sweeps = lax.map(one, sources.reshape(-1, chunk))
+    return out.transpose(1, 0, 2).reshape(n, -1), sweeps
+
+
+def _chunk_for(n_sources: int) -> int:
+    """Sources per chunk: 128-256 measured fastest on 2 cores (the ``(n, chunk)`` block stays
+    in cache, 3-4x faster than all at once); 32-64 lose to per-sweep overhead."""
+    if n_sources <= 256:
+        return -(-n_sources // 8) * 8
+    for c in (256, 192, 128, 64):
+        if n_sources % c == 0:
+            return c
+    return 256
+
+
+def relax_all_pairs(
+    graph: Graph, *, dtype=jnp.float32, check_every: int = 4, chunk: int | None = None
+) -> tuple[jax.Array, np.ndarray]:
+    """All-pairs distances ``(n_pad, n_pad)`` (padded; rows/cols >= N are +inf) and sweeps."""
+    dt = resolve_dtype(dtype)
+    n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
+    chunk = chunk or _chunk_for(n_pad)
+    n_src = -(-n_pad // chunk) * chunk
+    nbr, w = padded_lists(graph, n_pad, dt)
+    sources = jnp.where(jnp.arange(n_src) < graph.n, jnp.arange(n_src), -1).astype(jnp.int32)
+    D, sweeps = _relax_sources(nbr, w, sources, chunk, check_every)
+    return D[:, :n_pad], np.asarray(sweeps)
+
+
+# -- blocked Floyd-Warshall ---------------------------------------------------------------------
+def _minplus(A: jax.Array, B: jax.Array) -> jax.Array:
+    """``(A (min,+) B)[i, j] = min_k A[i, k] + B[k, j]``; XLA fuses it without the 3-D array."""
+    return jnp.min(A[:, :, None] + B[None, :, :], axis=1)
+
+
+def _fw_dense(D: jax.Array) -> jax.Array:
+    """Plain Floyd-Warshall on a small square block."""
+
+    def step(k, D):
+        return jnp.minimum(D, D[:, k, None] + D[None, k, :])
+
+    return lax.fori_loop(0, D.shape[0], step, D)
+
+
+@partial(jax.jit, static_argnames=("tile",))
+def _fw_blocked(D: jax.Array, tile: int):
+    """Blocked Floyd-Warshall on ``(n, n)`` (n a multiple of tile); returns (D, tiles done)."""
+    n = D.shape[0]
+    nb = n // tile
+
+    def pivot(kb, state):
+        D, done = state
+        k0 = kb * tile
+        Dkk = _fw_dense(lax.dynamic_slice(D, (k0, k0), (tile, tile)))
+        row = lax.dynamic_slice(D, (k0, 0), (tile, n))
+        row = jnp.minimum(row, _minplus(Dkk, row))
+        col = lax.dynamic_slice(D, (0, k0), (n, tile))
+        col = jnp.minimum(col, _minplus(col, Dkk))
+        live = jnp.isfinite(col.reshape(nb, tile, tile)).any(axis=(1, 2))
+
+        # Row panel ib can only change through its column tile col[ib]; all +inf: skip.
+        # (For ib == kb this reproduces `row`, and for the column block it reproduces `col`,
+        # because Dkk is closed, so phase 2's results need no separate write.)
+        def update(ib, D):
+            def go(D):
+                blk = lax.dynamic_slice(D, (ib * tile, 0), (tile, n))
+                c = lax.dynamic_slice(col, (ib * tile, 0), (tile, tile))
+                return lax.dynamic_update_slice(D, jnp.minimum(blk, _minplus(c, row)), (ib * tile, 0))
+
+            return lax.cond(live[ib], go, lambda D: D, D)
+
+        D = lax.fori_loop(0, nb, update, D)
+        return D, done + jnp.sum(live, dtype=jnp.int32)
+
+    return lax.fori_loop(0, nb, pivot, (D, jnp.int32(0)))
+
+
+def _dense_init(graph: Graph, n_pad: int, dt, order: np.ndarray | None = None) -> jax.Array:
+    """``(n_pad, n_pad)`` edge lengths, 0 on the diagonal, +inf elsewhere (in ``order``)."""
+    n = graph.n
+    pos = np.arange(n) if order is None else np.argsort(order)
+    D = np.full((n_pad, n_pad), np.inf, dtype=dt)
+    rows = np.repeat(np.arange(n), graph.width)[graph.mask.ravel()]
+    cols = graph.neighbours.ravel()[graph.mask.ravel()]
+    D[pos[rows], pos[cols]] = graph.weights.ravel()[graph.mask.ravel()]
+    D[np.arange(n_pad), np.arange(n_pad)] = 0
+    return jnp.asarray(D, dtype=dt)
+
+
+def floyd_warshall_all_pairs(
+    graph: Graph, *, dtype=jnp.float32, tile: int = 64
+) -> tuple[jax.Array, int]:
+    """All pairs ``(n_pad, n_pad)`` by blocked Floyd-Warshall on RCM-ordered points.
+
+    Returns the padded distances in the graph's own point order and the number of row-panel
+    tile products computed (out of ``(n_pad / tile)**2`` without skipping).
+    """
+    dt = resolve_dtype(dtype)
+    n_pad = bucket_size(graph.n, tile)
+    order = np.asarray(reverse_cuthill_mckee(graph.to_scipy(), symmetric_mode=True))
+    D, done = _fw_blocked(_dense_init(graph, n_pad, dt, order), tile)
+    full = np.concatenate([order, np.arange(graph.n, n_pad)])
+    pos = jnp.asarray(np.argsort(full))
+    return D[pos][:, pos], int(done)
+
+
+# -- reference ----------------------------------------------------------------------------------
+@jax.jit
+def _fw_reference(D):
+    return _fw_dense(D)
+
+
+def reference_all_pairs(graph: Graph, *, dtype=jnp.float64) -> jax.Array:
+    """Straightforward Floyd-Warshall, ``O(N^3)``: the ground truth for the fast kernels."""
+    dt = resolve_dtype(dtype)
+    return _fw_reference(_dense_init(graph, graph.n, dt))
+
+
+# -- public -------------------------------------------------------------------------------------
+def _padded_all_pairs(graph: Graph, method: Method, dtype) -> tuple[jax.Array, dict]:
+    if method == "auto":
+        method = "floyd_warshall" if graph.n <= AUTO_FLOYD_WARSHALL_MAX_N else "relax"
+    if method == "relax":
+        D, sweeps = relax_all_pairs(graph, dtype=dtype)
+        return D, {"method": "relax", "sweeps": int(sweeps.max())}
+    if method == "floyd_warshall":
+        D, done = floyd_warshall_all_pairs(graph, dtype=dtype)
+        return D, {"method": "floyd_warshall", "tile_products": done}
+    if method == "reference":
+        D = reference_all_pairs(graph, dtype=dtype)
+        return D, {"method": "reference"}
+    raise InvalidInputError(
+        f"method must be 'auto', 'relax', 'floyd_warshall' or 'reference', got {method!r}"
+    )
+
+
+def all_pairs(graph: Graph, *, method: Method = "auto", dtype=jnp.float32) -> jax.Array:
+    """Exact graph distances ``(N, N)`` in mm between all points of ``graph``.
+
+    Args:
+        graph: a connected :class:`~nssjax.manifold.Graph`.
+        method: ``"relax"`` (iterated sparse min-plus, the CPU default), ``"floyd_warshall"``
+            (blocked, tile skipping), ``"reference"`` (plain O(N^3) Floyd-Warshall) or
+            ``"auto"``.
+        dtype: float32 (default) or float64.
+    """
+    D, _ = _padded_all_pairs(graph, method, dtype)
+    return D[: graph.n, : graph.n]
+
+
+def _check_sources(graph: Graph, sources) -> np.ndarray:
+    src = np.asarray(sources)
+    if src.ndim != 1 or src.size == 0 or not np.issubdtype(src.dtype, np.integer):
+        raise InvalidInputError(f"sources must be a non-empty 1-D integer array, got {src!r}")
+    if src.min() < 0 or src.max() >= graph.n:
+        raise InvalidInputError(f"sources must lie in [0, {graph.n}), got {src.min()}..{src.max()}")
+    return src
+
+
+def padded_from_sources(
+    graph: Graph, sources, *, dtype=jnp.float32, check_every: int = 4
+) -> tuple[jax.Array, int]:
+    """Node-major distances ``(n_pad, L_pad)`` from ``sources`` (padding: +inf) and sweeps."""
+    dt = resolve_dtype(dtype)
+    src = _check_sources(graph, sources)
+    n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
+    chunk = _chunk_for(len(src))
+    l_pad = -(-len(src) // chunk) * chunk
+    padded = np.full(l_pad, -1, dtype=np.int32)
+    padded[: len(src)] = src
+    nbr, w = padded_lists(graph, n_pad, dt)
+    D, sweeps = _relax_sources(nbr, w, jnp.asarray(padded), chunk, check_every)
+    return D, int(np.asarray(sweeps).max())
+
+
+def from_sources(graph: Graph, sources, *, dtype=jnp.float32) -> jax.Array:
+    """Exact graph distances ``(L, N)`` in mm from each of ``sources`` to every point.
+
+    All sources are relaxed together (vectorized multi-source Bellman-Ford), so L landmarks
+    cost about as much as one sweep count times ``L * N * K`` min-plus operations.
+    """
+    D, _ = padded_from_sources(graph, sources, dtype=dtype)
+    L = len(np.asarray(sources))
+    return D[: graph.n, :L].T

@@ -1,0 +1,229 @@
+"""Isomap [Tenenbaum2000] of a voxel volume or point cloud: graph -> geodesics -> MDS.
+
+``isomap(volume_or_points, ...)`` -> :class:`Embedding`. Exact mode computes all-pairs graph
+geodesics and classical MDS; landmark mode [deSilva2004] computes geodesics from ``L`` MaxMin
+landmarks only and places every point by Landmark MDS, ``O(L N)`` memory instead of
+``O(N^2)``. ``landmarks="auto"`` is exact up to :data:`AUTO_EXACT_MAX_N` points and 256
+landmarks above (the threshold comes from experiments/results/isomap_cpu.md).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Bool, Float, Int
+
+from ..errors import EmptyVolumeError, InvalidInputError
+from ..types import Volume
+from ._padding import resolve_dtype
+from .geodesic import Method, _padded_all_pairs, padded_from_sources
+from .landmarks import maxmin_landmarks
+from .mds import classical_mds, landmark_mds, residual_variance
+from .neighbours import Graph, Neighbours, neighbour_graph
+
+__all__ = ["isomap", "Embedding", "AUTO_EXACT_MAX_N", "AUTO_LANDMARKS"]
+
+# Exact all-pairs Isomap up to this many points, landmarks above: exact time grows like
+# N^2.3 and memory like N^2 (measured, experiments/results/isomap_cpu.md), while the landmark
+# embedding stays within 1% of the exact one on bodies.
+AUTO_EXACT_MAX_N = 4096
+AUTO_LANDMARKS = 256
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Embedding:
+    """An Isomap embedding: intrinsic coordinates of the points of the kept component.
+
+    Attributes:
+        coords: ``(M, k)`` intrinsic coordinates (mm scale), centred, axes by variance.
+        points: ``(M, 3)`` positions (mm) of the embedded points.
+        point_indices: ``(M,)`` index of each embedded point among the input points (a
+            volume's :meth:`~nssjax.Volume.indices` order, or the rows of a point array).
+        mask: ``(n_input,)`` True for the input points that were embedded.
+        eigenvalues: ``(k,)`` squared norms of the axes (exact: top eigenvalues of B).
+        residual_variance: ``1 - r^2`` of geodesic vs embedding distances.
+        method: ``"exact"`` or ``"landmark"``.
+        landmark_indices: ``(L,)`` indices into the embedded points, or None (exact).
+        dropped: sizes of the connected components that were not embedded.
+        timings: seconds per stage (``graph``, ``landmarks``, ``geodesics``, ``mds``,
+            ``residual``, ``total``); the first call of a new size includes compilation.
+        info: what the kernels did (geodesic method, sweeps, LOBPCG iterations, dtype).
+    """
+
+    coords: Float[np.ndarray, "M k"]
+    points: Float[np.ndarray, "M 3"]
+    point_indices: Int[np.ndarray, " M"]
+    mask: Bool[np.ndarray, " n_input"]
+    eigenvalues: Float[np.ndarray, " k"]
+    residual_variance: float
+    method: str
+    landmark_indices: Int[np.ndarray, " L"] | None
+    dropped: tuple[int, ...]
+    timings: MappingProxyType
+    info: MappingProxyType
+
+    @property
+    def n_points(self) -> int:
+        return self.coords.shape[0]
+
+    @property
+    def n_components(self) -> int:
+        return self.coords.shape[1]
+
+    def __repr__(self) -> str:
+        return (
+            f"Embedding(method={self.method}, n_points={self.n_points}, "
+            f"n_components={self.n_components}, residual_variance={self.residual_variance:.4g}, "
+            f"dropped={list(self.dropped)}, total={self.timings.get('total', 0):.3f}s)"
+        )
+
+
+def _check_input(data) -> Volume | np.ndarray:
+    if isinstance(data, Volume):
+        return data
+    if isinstance(data, Graph):
+        return data
+    try:
+        pts = np.asarray(data, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(
+            f"isomap needs an nssjax.Volume or an (N, 3) point array, got {type(data).__name__}"
+        ) from exc
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InvalidInputError(f"points must have shape (N, 3), got {pts.shape}")
+    return pts
+
+
+def _n_landmarks(landmarks, n: int) -> int | None:
+    if landmarks is None:
+        return None
+    if isinstance(landmarks, str):
+        if landmarks != "auto":
+            raise InvalidInputError(f"landmarks must be None, an int or 'auto', got {landmarks!r}")
+        return None if n <= AUTO_EXACT_MAX_N else AUTO_LANDMARKS
+    if isinstance(landmarks, bool) or not isinstance(landmarks, int | np.integer):
+        raise InvalidInputError(f"landmarks must be None, an int or 'auto', got {landmarks!r}")
+    return int(landmarks)
+
+
+def isomap(
+    data,
+    *,
+    n_components: int = 3,
+    neighbours: int | float | Neighbours | None = None,
+    landmarks: int | Literal["auto"] | None = None,
+    method: Method = "auto",
+    dtype=jnp.float32,
+) -> Embedding:
+    """Isomap embedding of a Volume's occupied voxels or of an ``(N, 3)`` point cloud (mm).
+
+    Args:
+        data: an :class:`nssjax.Volume`, an ``(N, 3)`` array, or a prebuilt
+            :class:`~nssjax.manifold.Graph`.
+        n_components: dimension of the intrinsic space (the paper: 3).
+        neighbours: the neighbourhood rule (:class:`~nssjax.manifold.Neighbours`; an int is
+            the grid connectivity for a volume, default 26, and k for points, default 10; a
+            float is an epsilon radius in mm). Disconnected graphs keep the largest component
+            unless ``Neighbours(components="raise")``.
+        landmarks: None (exact all-pairs), a number of MaxMin landmarks, or ``"auto"``.
+        method: all-pairs geodesic kernel for exact mode (see ``geodesic.all_pairs``).
+        dtype: float32 (default) or float64 (needs JAX's x64 mode).
+
+    Example:
+        >>> emb = nssjax.isomap(volume, landmarks="auto")  # doctest: +SKIP
+        >>> emb.coords.shape  # doctest: +SKIP
+        (678, 3)
+    """
+    t0 = time.perf_counter()
+    dt = resolve_dtype(dtype)
+    if isinstance(n_components, bool) or not isinstance(n_components, int | np.integer):
+        raise InvalidInputError(f"n_components must be a positive integer, got {n_components!r}")
+    k = int(n_components)
+    if k < 1:
+        raise InvalidInputError(f"n_components must be a positive integer, got {n_components}")
+    data = _check_input(data)
+    graph = data if isinstance(data, Graph) else neighbour_graph(data, neighbours)
+    n = graph.n
+    if n <= k:
+        raise EmptyVolumeError(
+            f"the embedded component has {n} point(s); a {k}-D embedding needs at least {k + 1}"
+        )
+    n_lm = _n_landmarks(landmarks, n)
+    timings: dict[str, float] = {"graph": time.perf_counter() - t0}
+    info: dict[str, object] = {"dtype": str(dt), "n_graph_edges": graph.n_edges}
+
+    if n_lm is None:
+        t = time.perf_counter()
+        D, ginfo = _padded_all_pairs(graph, method, dt)
+        D = jax.block_until_ready(D)
+        timings["geodesics"] = time.perf_counter() - t
+        info.update(ginfo)
+        valid = jnp.arange(D.shape[0]) < n
+        t = time.perf_counter()
+        Y, lam, iters = classical_mds(D, k, valid=valid)
+        Y = jax.block_until_ready(Y)
+        timings["mds"] = time.perf_counter() - t
+        info["mds_iterations"] = int(iters)
+        t = time.perf_counter()
+        pair = valid[:, None] & valid[None, :]
+        rv = float(residual_variance(D, Y, Y, pair))
+        timings["residual"] = time.perf_counter() - t
+        eig = np.asarray(lam)
+        method_name, lm_idx = "exact", None
+    else:
+        if n_lm <= k:
+            raise InvalidInputError(
+                f"landmarks must exceed n_components ({k}) for a {k}-D embedding, got {n_lm}"
+            )
+        t = time.perf_counter()
+        lm_idx = maxmin_landmarks(graph.points, n_lm)
+        timings["landmarks"] = time.perf_counter() - t
+        t = time.perf_counter()
+        DLn, sweeps = padded_from_sources(graph, lm_idx, dtype=dt)
+        DLn = jax.block_until_ready(DLn[:, :n_lm])
+        timings["geodesics"] = time.perf_counter() - t
+        info.update({"method": "relax_landmarks", "sweeps": sweeps, "n_landmarks": n_lm})
+        valid = jnp.arange(DLn.shape[0]) < n
+        t = time.perf_counter()
+        Y, lam = landmark_mds(DLn, lm_idx, k, valid=valid)
+        Y = jax.block_until_ready(Y)
+        timings["mds"] = time.perf_counter() - t
+        t = time.perf_counter()
+        rv = float(residual_variance(DLn, Y, Y[jnp.asarray(lm_idx)], valid[:, None]))
+        timings["residual"] = time.perf_counter() - t
+        eig = np.asarray(lam)
+        method_name = "landmark"
+    coords = np.asarray(Y)[:n]
+    if not np.all(np.isfinite(coords)):
+        raise InvalidInputError(
+            "the embedding is not finite (degenerate input: coincident points or a graph "
+            "with zero-length edges?)"
+        )
+    mask = np.zeros(graph.n_input, dtype=bool)
+    mask[graph.point_indices] = True
+    timings["total"] = time.perf_counter() - t0
+    return Embedding(
+        coords=_readonly(coords),
+        points=_readonly(graph.points),
+        point_indices=_readonly(graph.point_indices),
+        mask=_readonly(mask),
+        eigenvalues=_readonly(eig),
+        residual_variance=rv,
+        method=method_name,
+        landmark_indices=None if lm_idx is None else _readonly(lm_idx),
+        dropped=graph.dropped,
+        timings=MappingProxyType(timings),
+        info=MappingProxyType(info),
+    )

@@ -1,0 +1,133 @@
+"""Classical MDS (top-k eigenpairs only) and Landmark MDS, in JAX.
+
+Vocabulary and shapes:
+- ``D`` ``(n, n)`` distances, ``valid`` ``(n,)`` bool (False for padding: those rows and columns
+  are ignored and their coordinates are 0);
+- classical MDS [Torgerson 1952]: ``B = -1/2 J (D * D) J`` with ``J`` the centring over valid
+  points; coordinates ``Y = U sqrt(lambda)`` from the top-k eigenpairs of ``B``. ``B`` is never
+  formed: LOBPCG (``jax.experimental.sparse.linalg.lobpcg_standard``) only needs ``B @ X``,
+  ``O(n^2 k)``, where a full eigendecomposition is ``O(n^3)``;
+- Landmark MDS [deSilva2004] ("Sparse multidimensional scaling using landmark points", de Silva
+  and Tenenbaum): classical MDS on the ``L x L`` landmark distances, then every point placed by
+  distance-based triangulation ``y = -1/2 L# (delta - delta_mu)`` from its ``L`` squared
+  distances, followed by centring and a PCA rotation so axes come in order of variance;
+- *eigenvalues* are reported as the squared norms of the embedding's axes (for classical MDS
+  exactly the top eigenvalues of ``B``), so both paths are on the same scale;
+- *residual variance* ``1 - r^2``, ``r`` the correlation between geodesic and embedding
+  distances over every available pair (all pairs; landmark-to-point pairs for landmarks).
+
+Axis signs are fixed (each axis has non-negative third moment), so results are deterministic.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+from jax.experimental.sparse.linalg import lobpcg_standard
+
+__all__ = ["classical_mds", "landmark_mds", "residual_variance"]
+
+
+def _fix_signs(Y: jax.Array) -> jax.Array:
+    s = jnp.sign(jnp.sum(Y**3, axis=0))
+    return Y * jnp.where(s == 0, 1, s)
+
+
+def _centre(X: jax.Array, valid: jax.Array) -> jax.Array:
+    v = valid.astype(X.dtype)[:, None]
+    mean = jnp.sum(X * v, axis=0) / jnp.sum(v)
+    return (X - mean) * v
+
+
+@partial(jax.jit, static_argnames=("n_components", "solver", "max_iters"))
+def _classical(D, valid, n_components: int, solver: str, max_iters: int):
+    dt = D.dtype
+    pair = valid[:, None] & valid[None, :]
+    S = jnp.where(pair, D * D, 0).astype(dt)
+    n = D.shape[0]
+    if solver == "eigh":
+        J = jnp.where(valid[:, None], jnp.eye(n, dtype=dt) - valid.astype(dt)[None] / valid.sum(), 0)
+        B = -0.5 * J @ S @ J.T
+        lam, U = jnp.linalg.eigh(B)
+        lam, U = lam[::-1][:n_components], U[:, ::-1][:, :n_components]
+        iters = jnp.int32(0)
+    else:
+
+        def matvec(X):
+            return -0.5 * _centre(S @ _centre(X, valid), valid)
+
+        # deterministic start: centred pseudo-random directions (key 0)
+        X0 = jax.random.normal(jax.random.PRNGKey(0), (n, n_components), dtype=dt)
+        X0 = _centre(X0, valid)
+        lam, U, iters = lobpcg_standard(matvec, X0, m=max_iters)
+    lam = jnp.maximum(lam, 0)
+    Y = _fix_signs(U * jnp.sqrt(lam)[None, :] * valid.astype(dt)[:, None])
+    return Y, lam, iters
+
+
+def classical_mds(D, n_components: int = 3, *, valid=None, solver: str = "auto", max_iters=200):
+    """Top-k classical MDS of distances ``D`` ``(n, n)``.
+
+    Returns ``(Y, eigenvalues, iterations)``: ``Y`` ``(n, k)`` centred coordinates (0 for
+    invalid rows), the top-k eigenvalues of ``B`` and the LOBPCG iterations (0 for ``eigh``).
+    ``solver``: ``"lobpcg"``, ``"eigh"`` (full decomposition, for small n) or ``"auto"``.
+    """
+    D = jnp.asarray(D)
+    n = D.shape[0]
+    valid = jnp.ones(n, bool) if valid is None else jnp.asarray(valid, bool)
+    if solver == "auto":
+        solver = "eigh" if n <= max(256, 5 * n_components + 1) else "lobpcg"
+    return _classical(D, valid, int(n_components), solver, int(max_iters))
+
+
+@partial(jax.jit, static_argnames=("n_components",))
+def _landmark(DLn, landmark_nodes, valid, n_components: int):
+    """``DLn`` node-major ``(n, L)``: distance from landmark ``l`` to node ``v`` at ``[v, l]``."""
+    dt = DLn.dtype
+    L = DLn.shape[1]
+    delta_nodes = jnp.where(valid[:, None], DLn * DLn, 0).astype(dt)  # (n, L)
+    Delta = delta_nodes[landmark_nodes]  # (L, L)
+    Delta = 0.5 * (Delta + Delta.T)
+    H = jnp.eye(L, dtype=dt) - 1.0 / L
+    B = -0.5 * H @ Delta @ H
+    lam, V = jnp.linalg.eigh(B)
+    lam, V = lam[::-1][:n_components], V[:, ::-1][:, :n_components]
+    pos = lam > lam[0] * jnp.finfo(dt).eps * L
+    pinv = jnp.where(pos[None, :], V / jnp.sqrt(jnp.where(pos, lam, 1))[None, :], 0)  # L#.T
+    mu = jnp.mean(Delta, axis=0)
+    Y = -0.5 * (delta_nodes - mu[None, :]) @ pinv  # (n, k)
+    Y = _centre(Y, valid)
+    # PCA rotation: axes in order of decreasing variance
+    c, R = jnp.linalg.eigh(Y.T @ Y)
+    Y = _fix_signs(Y @ R[:, ::-1])
+    return Y, jnp.sum(Y * Y, axis=0)
+
+
+def landmark_mds(DLn, landmark_nodes, n_components: int = 3, *, valid=None):
+    """Landmark MDS from node-major landmark distances ``(n, L)`` -> ``(Y, eigenvalues)``."""
+    DLn = jnp.asarray(DLn)
+    valid = jnp.ones(DLn.shape[0], bool) if valid is None else jnp.asarray(valid, bool)
+    return _landmark(DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, int(n_components))
+
+
+@jax.jit
+def _resvar(D, A, B, pair):
+    """1 - corr(D, |A_i - B_j|)^2 over ``pair``; D ``(n, m)``, A ``(n, k)``, B ``(m, k)``."""
+    dt = D.dtype
+    sq = jnp.sum(A * A, 1)[:, None] + jnp.sum(B * B, 1)[None, :] - 2 * A @ B.T
+    E = jnp.sqrt(jnp.maximum(sq, 0))
+    pair = jnp.broadcast_to(pair, D.shape)
+    w = pair.astype(dt)
+    Dm = jnp.where(pair, D, 0)
+    cnt = jnp.sum(w)
+    md, me = jnp.sum(Dm) / cnt, jnp.sum(E * w) / cnt
+    d, e = (Dm - md) * w, (E - me) * w
+    r = jnp.sum(d * e) / jnp.sqrt(jnp.sum(d * d) * jnp.sum(e * e))
+    return 1 - r * r
+
+
+def residual_variance(D, Y_rows, Y_cols, pair):
+    """Isomap's residual variance ``1 - r^2`` between ``D`` ``(n, m)`` and embedding distances."""
+    return _resvar(jnp.asarray(D), jnp.asarray(Y_rows), jnp.asarray(Y_cols), jnp.asarray(pair))

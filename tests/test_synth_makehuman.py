@@ -202,3 +202,26 @@ def test_motion_frames_share_one_grid(body):
     expected = np.stack([p.joints for p in poses]) - [0.0, 0.0, lowest]
     np.testing.assert_allclose(seq.joints, expected, rtol=0, atol=1e-6)
     assert seq.frames[0].volume.origin[2] <= 0.0
+
+
+@pytest.mark.parametrize("name", ["bvh_131_01", "waving"])
+def test_bent_elbows_and_knees_turn_about_the_body_hinge(body, targets, name):
+    T = targets[name]
+    posed = pose_makehuman(body, T)
+    ix = JOINTS.index
+    checked = 0
+    for upper, lower, (a, b, c) in (
+        ("LeftArm", "LeftForeArm", ("l_shoulder", "l_elbow", "l_wrist")),
+        ("RightArm", "RightForeArm", ("r_shoulder", "r_elbow", "r_wrist")),
+        ("LeftUpLeg", "LeftLeg", ("l_hip", "l_knee", "l_ankle")),
+        ("RightUpLeg", "RightLeg", ("r_hip", "r_knee", "r_ankle")),
+    ):
+        if _angle_deg(T[ix(b)] - T[ix(a)], T[ix(c)] - T[ix(b)]) < 30.0:
+            continue  # below the bend where the twist follows the bend plane fully
+        J = body.joints
+        hinge = np.cross(J[ix(b)] - J[ix(a)], J[ix(c)] - J[ix(b)])
+        local = posed.rotations[body.bone(upper)].T @ posed.rotations[body.bone(lower)]
+        axis = np.array([local[2, 1] - local[1, 2], local[0, 2] - local[2, 0], local[1, 0] - local[0, 1]])
+        assert abs(np.dot(axis, hinge)) / (np.linalg.norm(axis) * np.linalg.norm(hinge)) > 0.9999, upper
+        checked += 1
+    assert checked >= 1

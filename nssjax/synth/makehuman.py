@@ -102,6 +102,15 @@ for _s, _S in (("l", "Left"), ("r", "Right")):
         f"{_S}Leg": (f"{_s}_knee", f"{_s}_ankle"), f"{_S}Foot": (f"{_s}_ankle", f"{_s}_toe"),
     })  # fmt: skip
 
+# limbs whose upper bone takes its twist from the bend plane: bone -> (root, middle, end joint)
+_HINGED: dict[str, tuple[str, str, str]] = {}
+for _s, _S in (("l", "Left"), ("r", "Right")):
+    _HINGED[f"{_S}Arm"] = (f"{_s}_shoulder", f"{_s}_elbow", f"{_s}_wrist")
+    _HINGED[f"{_S}UpLeg"] = (f"{_s}_hip", f"{_s}_knee", f"{_s}_ankle")
+_HINGE_BEND_DEG = (10.0, 30.0)
+"""Below the first bend the twist is the minimal rotation's, above the second the elbow or
+knee turns about the body's own hinge axis; in between the twist blends smoothly."""
+
 # capsules of the ground truth: (part, from joint, to joint); the torso has three
 _CAPSULE_SEGMENTS: tuple[tuple[str, str, str], ...] = (
     ("head", "head", "head_top"), ("neck", "neck", "head"), ("torso", "pelvis", "neck"),
@@ -390,6 +399,25 @@ def _frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray | None:
     return np.stack([e1, e2, np.cross(e1, e2)], axis=1)
 
 
+def _twist(d: np.ndarray, src: np.ndarray, dst: np.ndarray, fraction: float) -> np.ndarray:
+    """Rotation about unit ``d`` by ``fraction`` of the angle taking ``src`` to ``dst`` (both
+    projected normal to ``d``)."""
+    src = src - np.dot(src, d) * d
+    dst = dst - np.dot(dst, d) * d
+    angle = fraction * np.arctan2(np.dot(d, np.cross(src, dst)), np.dot(src, dst))
+    K = np.array([[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * (K @ K)
+
+
+def _bend(J: np.ndarray, a: str, b: str, c: str) -> tuple[float, np.ndarray | None]:
+    """Bend angle (deg) at joint ``b`` of the chain a-b-c and the unit normal of its plane."""
+    ix = JOINTS.index
+    u, v = J[ix(b)] - J[ix(a)], J[ix(c)] - J[ix(b)]
+    n = np.cross(u, v)
+    angle = float(np.degrees(np.arctan2(np.linalg.norm(n), np.dot(u, v))))
+    return angle, _unit(n)
+
+
 def _aim(u: np.ndarray, pivot: np.ndarray, start: np.ndarray, d: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Vector ``v`` of length ``|u|`` with ``pivot + v + w - start`` along ``d`` (``s > 0``).
 
@@ -419,9 +447,15 @@ def pose_makehuman(
 
     The pelvis goes to the target's, its height multiplied by ``root_scale``: by default the
     body's leg length over the target's, so that a clip's feet stay near the floor (pass 1.0
-    to put the pelvis exactly on the target's). Bone lengths are
-    the body's; every link's direction is the target's, except the clavicles and the hip
-    joints, which move with the chest and pelvis.
+    to put the pelvis exactly on the target's). Bone lengths are the body's; every link's
+    direction is the target's, except the clavicles and the hip joints, which move with the
+    chest and pelvis.
+
+    Twist, which joint positions do not fix: the pelvis and chest take theirs from the hip and
+    shoulder lines, an upper arm or thigh from the bend plane of its elbow or knee (so that they
+    bend about the body's own hinge axis; see ``_HINGE_BEND_DEG``), every other bone the minimal
+    rotation from its parent's frame. Fingers, toes, clavicles and hip joints keep their
+    parent's frame.
     """
     T = np.asarray(joints, dtype=np.float64)
     if T.shape != (len(JOINTS), 3) or not np.all(np.isfinite(T)):
@@ -481,6 +515,13 @@ def pose_makehuman(
                 u = R[p] @ (rest_J[ix(c)] - body.bone_heads[b])
                 v = _aim(u, H[b], posed_joint(a), d, np.zeros(3))
                 R[b] = _rotation_between(u, v) @ R[p]
+                if name in _HINGED:
+                    bend, n_t = _bend(T, *_HINGED[name])
+                    _, n_r = _bend(rest_J, *_HINGED[name])
+                    lo, hi = _HINGE_BEND_DEG
+                    x = float(np.clip((bend - lo) / (hi - lo), 0.0, 1.0))
+                    if n_t is not None and n_r is not None and x > 0:
+                        R[b] = _twist(d, R[b] @ n_r, n_t, x * x * (3 - 2 * x)) @ R[b]
     t = H - np.einsum("bij,bj->bi", R, body.bone_heads)
     J = np.array([R[body.joint_bones[j]] @ rest_J[j] + t[body.joint_bones[j]] for j in range(len(JOINTS))])
     return MakeHumanPose(skin(body, R, t), J, R, t)

@@ -226,7 +226,10 @@ class Camera:
         z = p[:, 2]
         front = z > 1e-9
         xy = p[:, :2] / np.where(front, z, 1.0)[:, None]
-        in_fov = front & self._in_fov(xy)
+        in_fov = front
+        if self.dist.size and np.any(self.dist != 0):
+            # without distortion projection is a homography: the image test below is exact
+            in_fov = in_fov & self._in_fov(xy)
         uv = np.full((len(p), 2), -1.0)
         if np.any(in_fov):
             uv[in_fov] = self.project(pts[in_fov])
@@ -238,13 +241,14 @@ class Camera:
     def _in_fov(self, xy: np.ndarray) -> np.ndarray:
         """Normalized coordinates inside the undistorted image border.
 
-        The border, mapped through the inverse distortion, is star-shaped around the optical
-        axis; a point is inside when its radius is at most the border's radius at its angle
-        (the border sampled at 1024 points, linearly interpolated in angle).
+        The border, mapped through the inverse distortion, is star-shaped around its centroid;
+        a point is inside when its distance from the centroid is at most the border's at its
+        angle (the border sampled at 1024 points, linearly interpolated in angle).
         """
-        angle, radius = self._border_polar()
-        a = np.arctan2(xy[:, 1], xy[:, 0])
-        r = np.hypot(xy[:, 0], xy[:, 1])
+        pole, angle, radius = self._border_polar()
+        d = xy - pole
+        a = np.arctan2(d[:, 1], d[:, 0])
+        r = np.hypot(d[:, 0], d[:, 1])
         return r <= np.interp(a, angle, radius, period=2 * np.pi) * (1 + 1e-9)
 
     def _border_polar(self) -> tuple[np.ndarray, np.ndarray]:
@@ -270,9 +274,11 @@ class Camera:
             else:
                 x = np.c_[border, np.ones(len(border))] @ np.linalg.inv(self.K).T
                 und = x[:, :2] / x[:, 2:3]
-            angle = np.arctan2(und[:, 1], und[:, 0])
+            pole = und.mean(axis=0)
+            d = und - pole
+            angle = np.arctan2(d[:, 1], d[:, 0])
             order = np.argsort(angle)
-            cache = (angle[order], np.hypot(und[order, 0], und[order, 1]))
+            cache = (pole, angle[order], np.hypot(d[order, 0], d[order, 1]))
             object.__setattr__(self, "_polar_cache", cache)
         return cache
 

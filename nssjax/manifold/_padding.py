@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import InvalidInputError
 from .neighbours import Graph
 
-__all__ = ["bucket_size", "resolve_dtype", "padded_lists"]
+__all__ = ["bucket_size", "width_bucket", "resolve_dtype", "padded_lists"]
 
 
 def bucket_size(n: int, multiple: int = 64) -> int:
@@ -53,14 +53,20 @@ def resolve_dtype(dtype) -> jnp.dtype:
     return dt
 
 
-def padded_lists(
-    graph: Graph, n_pad: int, dtype, width_multiple: int = 1
-) -> tuple[jax.Array, jax.Array]:
+def width_bucket(k: int) -> int:
+    """Neighbour-list width bucket: the grid widths 6, 18, 26, then multiples of 8."""
+    for b in (6, 18, 26):
+        if k <= b:
+            return b
+    return -(-k // 8) * 8
+
+
+def padded_lists(graph: Graph, n_pad: int, dtype) -> tuple[jax.Array, jax.Array]:
     """Device copies ``(n_pad, K_pad)`` of the neighbour lists and weights (+inf when masked)."""
     n, k = graph.neighbours.shape
     if n_pad < n:
         raise ValueError(f"n_pad {n_pad} < N {n}")
-    k_pad = -(-k // width_multiple) * width_multiple
+    k_pad = width_bucket(k)
     nbr = np.repeat(np.arange(n_pad, dtype=np.int32)[:, None], k_pad, axis=1)
     w = np.full((n_pad, k_pad), np.inf, dtype=dtype)
     nbr[:n, :k] = graph.neighbours

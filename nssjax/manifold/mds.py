@@ -61,7 +61,11 @@ def _classical(D, valid, n_components: int, solver: str, max_iters: int):
         # deterministic start: centred pseudo-random directions (key 0)
         X0 = jax.random.normal(jax.random.PRNGKey(0), (n, n_components), dtype=dt)
         X0 = _centre(X0, valid)
-        lam, U, iters = lobpcg_standard(matvec, X0, m=max_iters)
+        # lobpcg's default tolerance (eps of the dtype, scaled by 10 n) allows a relative
+        # residual of ~1e-3 in float32 at n ~ 600; ask for ~1e-6 (float32) / 1e-10 (float64)
+        rel = 1e-6 if dt == jnp.float32 else 1e-10
+        tol = rel / (20.0 * jnp.maximum(jnp.sum(valid), 1))
+        lam, U, iters = lobpcg_standard(matvec, X0, m=max_iters, tol=tol)
     lam = jnp.maximum(lam, 0)
     Y = _fix_signs(U * jnp.sqrt(lam)[None, :] * valid.astype(dt)[:, None])
     return Y, lam, iters
@@ -82,21 +86,31 @@ def classical_mds(D, n_components: int = 3, *, valid=None, solver: str = "auto",
     return _classical(D, valid, int(n_components), solver, int(max_iters))
 
 
-@partial(jax.jit, static_argnames=("n_components",))
-def _landmark(DLn, landmark_nodes, valid, n_components: int):
+@partial(jax.jit, static_argnames=("n_components", "weighted"))
+def _landmark(DLn, landmark_nodes, valid, n_components: int, weighted: bool):
     """``DLn`` node-major ``(n, L)``: distance from landmark ``l`` to node ``v`` at ``[v, l]``."""
     dt = DLn.dtype
     L = DLn.shape[1]
     delta_nodes = jnp.where(valid[:, None], DLn * DLn, 0).astype(dt)  # (n, L)
     Delta = delta_nodes[landmark_nodes]  # (L, L)
     Delta = 0.5 * (Delta + Delta.T)
-    H = jnp.eye(L, dtype=dt) - 1.0 / L
-    B = -0.5 * H @ Delta @ H
-    lam, V = jnp.linalg.eigh(B)
+    if weighted:
+        # m_l: points in landmark l's geodesic Voronoi cell (each landmark counts itself)
+        nearest = jnp.argmin(jnp.where(valid[:, None], DLn, jnp.inf), axis=1)
+        m = jnp.zeros(L, dt).at[nearest].add(valid.astype(dt))
+        m = jnp.maximum(m, 1)
+    else:
+        m = jnp.ones(L, dt)
+    p = m / jnp.sum(m)
+    sq = jnp.sqrt(m)
+    H = jnp.eye(L, dtype=dt) - p[None, :]  # centring at the weighted landmark mean
+    B = -0.5 * H @ Delta @ H.T
+    lam, V = jnp.linalg.eigh(sq[:, None] * B * sq[None, :])
     lam, V = lam[::-1][:n_components], V[:, ::-1][:, :n_components]
     pos = lam > lam[0] * jnp.finfo(dt).eps * L
-    pinv = jnp.where(pos[None, :], V / jnp.sqrt(jnp.where(pos, lam, 1))[None, :], 0)  # L#.T
-    mu = jnp.mean(Delta, axis=0)
+    # y_x = -1/2 Lambda^(-1/2) V^T M^(1/2) (delta_x - Delta p): triangulation [deSilva2004]
+    pinv = jnp.where(pos[None, :], sq[:, None] * V / jnp.sqrt(jnp.where(pos, lam, 1))[None, :], 0)
+    mu = Delta @ p
     Y = -0.5 * (delta_nodes - mu[None, :]) @ pinv  # (n, k)
     Y = _centre(Y, valid)
     # PCA rotation: axes in order of decreasing variance
@@ -105,11 +119,23 @@ def _landmark(DLn, landmark_nodes, valid, n_components: int):
     return Y, jnp.sum(Y * Y, axis=0)
 
 
-def landmark_mds(DLn, landmark_nodes, n_components: int = 3, *, valid=None):
-    """Landmark MDS from node-major landmark distances ``(n, L)`` -> ``(Y, eigenvalues)``."""
+def landmark_mds(
+    DLn, landmark_nodes, n_components: int = 3, *, valid=None, weighted: bool = True
+):
+    """Landmark MDS from node-major landmark distances ``(n, L)`` -> ``(Y, eigenvalues)``.
+
+    ``weighted=True`` weights each landmark by the number of points in its geodesic Voronoi
+    cell, so that the landmark MDS centres and scales like classical MDS of all points does
+    (MaxMin landmarks crowd the extremities; unweighted, the embedding of non-Euclidean
+    geodesics drifts from the exact one: 3-4% Procrustes residual on a 639-point body even
+    with 256 landmarks, against under 1% weighted). ``weighted=False`` is de Silva and
+    Tenenbaum's original formula.
+    """
     DLn = jnp.asarray(DLn)
     valid = jnp.ones(DLn.shape[0], bool) if valid is None else jnp.asarray(valid, bool)
-    return _landmark(DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, int(n_components))
+    return _landmark(
+        DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, int(n_components), bool(weighted)
+    )
 
 
 @jax.jit

@@ -1,0 +1,163 @@
+"""Geodesics: relaxation and blocked Floyd-Warshall equal SciPy's shortest paths on the same
+graph (float64: 1e-9 relative, float32: 1e-5 relative), landmark rows equal exact rows, and
+the metric properties hold."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from scipy.sparse.csgraph import shortest_path
+
+from nssjax import InvalidInputError, Volume
+from nssjax.manifold import (
+    all_pairs,
+    floyd_warshall_all_pairs,
+    from_sources,
+    maxmin_landmarks,
+    reference_all_pairs,
+    volume_graph,
+)
+from nssjax.manifold import geodesic as geo
+from nssjax.synth import demo_volume
+
+TOL = {"float64": 1e-9, "float32": 1e-5}
+
+
+@cache
+def body(voxel_mm: float = 50.0):
+    return volume_graph(demo_volume(voxel_mm))
+
+
+def scipy_all_pairs(g):
+    return shortest_path(g.to_scipy(), directed=False)
+
+
+def assert_close(D, ref, dtype):
+    D = np.asarray(D, dtype=np.float64)
+    assert D.shape == ref.shape
+    np.testing.assert_array_equal(np.isfinite(D), np.isfinite(ref))
+    fin = np.isfinite(ref) & (ref > 0)
+    rel = np.abs(D[fin] - ref[fin]) / ref[fin]
+    assert rel.max(initial=0) <= TOL[dtype], f"max relative error {rel.max():.3g} ({dtype})"
+    assert np.all(np.diag(D) == 0)
+
+
+# Small fixed grid shapes (few size buckets, so few compilations); anisotropic voxels.
+blobs = st.builds(
+    lambda occ, vs: Volume(occ, vs),
+    arrays(np.bool_, (5, 5, 4), elements=st.booleans()),
+    st.sampled_from([(50.0, 50.0, 50.0), (20.0, 30.0, 45.0)]),
+).filter(lambda v: v.n_occupied >= 2)
+
+
+def blob_graph(vol):
+    g = volume_graph(vol)  # keep the largest component
+    if g.n < 2:
+        g = volume_graph(Volume(np.ones((2, 1, 1), bool), vol.voxel_size))
+    return g
+
+
+@given(blobs)
+def test_relaxation_equals_scipy_on_blobs(vol):
+    g = blob_graph(vol)
+    ref = scipy_all_pairs(g)
+    for dtype in ("float64", "float32"):
+        assert_close(all_pairs(g, method="relax", dtype=dtype), ref, dtype)
+
+
+@settings(max_examples=12)
+@given(blobs)
+def test_floyd_warshall_equals_scipy_on_blobs(vol):
+    g = blob_graph(vol)
+    ref = scipy_all_pairs(g)
+    for dtype in ("float64", "float32"):
+        D, done = floyd_warshall_all_pairs(g, dtype=dtype)
+        assert_close(D[: g.n, : g.n], ref, dtype)
+
+
+def test_reference_equals_scipy():
+    rng = np.random.default_rng(3)
+    g = volume_graph(Volume(rng.random((6, 5, 4)) < 0.7, (30.0, 30.0, 50.0)))
+    assert_close(reference_all_pairs(g), scipy_all_pairs(g), "float64")
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_body_relaxation_equals_scipy(dtype):
+    g = body()
+    assert_close(all_pairs(g, method="relax", dtype=dtype), scipy_all_pairs(g), dtype)
+
+
+def test_body_floyd_warshall_equals_scipy_and_skips_tiles():
+    g = body()
+    D, done = floyd_warshall_all_pairs(g, dtype="float64", tile=64)
+    assert_close(D[: g.n, : g.n], scipy_all_pairs(g), "float64")
+    nb = D.shape[0] // 64
+    assert done < nb * nb  # RCM order leaves tiles that cannot change
+
+
+def test_body_metric_properties():
+    g = body()
+    D = np.asarray(all_pairs(g, dtype="float64"))
+    np.testing.assert_allclose(D, D.T, rtol=1e-12)
+    assert np.all(np.diag(D) == 0)
+    assert np.all(D[~np.eye(g.n, dtype=bool)] > 0)
+    euclid = np.linalg.norm(g.points[:, None] - g.points[None], axis=-1)
+    assert np.all(D >= euclid * (1 - 1e-12))
+    for k in np.random.default_rng(4).choice(g.n, 40, replace=False):  # triangle inequality
+        assert np.all(D <= D[:, k, None] + D[None, k, :] + 1e-9)
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_landmark_rows_equal_exact_rows(dtype):
+    g = body()
+    lm = maxmin_landmarks(g.points, 100)
+    DL = np.asarray(from_sources(g, lm, dtype=dtype))
+    assert DL.shape == (100, g.n)
+    assert_close(DL[:, lm], scipy_all_pairs(g)[np.ix_(lm, lm)], dtype)
+    exact = np.asarray(all_pairs(g, dtype=dtype))[lm]
+    np.testing.assert_allclose(DL, exact, rtol=TOL[dtype])
+
+
+def test_maxmin_is_deterministic_and_spread():
+    g = body()
+    a = maxmin_landmarks(g.points, 30)
+    np.testing.assert_array_equal(a, maxmin_landmarks(g.points, 30))
+    assert len(set(a.tolist())) == 30
+    # the first landmark is the point farthest from the centroid (a hand or a foot)
+    c = g.points.mean(axis=0)
+    assert a[0] == np.argmax(np.linalg.norm(g.points - c, axis=1))
+    # covering radius shrinks as landmarks are added
+    def cover(idx):
+        return np.linalg.norm(g.points[:, None] - g.points[idx][None], axis=-1).min(axis=1).max()
+
+    assert cover(maxmin_landmarks(g.points, 40)) < cover(a) < cover(maxmin_landmarks(g.points, 5))
+
+
+def test_one_compilation_serves_a_size_bucket():
+    g1 = volume_graph(Volume(np.ones((5, 5, 4), bool), 50.0))  # 100 points
+    occ = np.ones((5, 5, 4), bool)
+    occ[0, 0, :] = False
+    g2 = volume_graph(Volume(occ, 50.0))  # 96 points, same bucket
+    all_pairs(g1, method="relax")
+    before = geo._relax_sources._cache_size()
+    all_pairs(g2, method="relax")
+    assert geo._relax_sources._cache_size() == before
+
+
+def test_bad_arguments():
+    g = body()
+    with pytest.raises(InvalidInputError, match="sources must lie"):
+        from_sources(g, np.array([0, g.n]))
+    with pytest.raises(InvalidInputError, match="method must be"):
+        all_pairs(g, method="dijkstra")
+    with pytest.raises(InvalidInputError, match="dtype must be float32 or float64"):
+        all_pairs(g, dtype="int32")
+    with jax.enable_x64(False):
+        with pytest.raises(InvalidInputError, match="64-bit mode"):
+            all_pairs(g, dtype="float64")

@@ -3,7 +3,8 @@
 Chu, Jenkins and Mataric, "Towards Model-free Markerless Motion Capture" (ICRA 2003).
 """
 
-from . import errors
+from . import errors, io
+from .config import Config, NSSConfig
 from .errors import (
     BVHParseError,
     CalibrationError,
@@ -15,6 +16,7 @@ from .errors import (
     TopologyNotFoundError,
 )
 from .manifold import Embedding, isomap
+from .pipeline import Result, Status, run
 from .types import Volume
 
 __version__ = "0.1.0"
@@ -22,14 +24,20 @@ __version__ = "0.1.0"
 __all__ = [
     "BVHParseError",
     "CalibrationError",
+    "Config",
     "DataNotFoundError",
     "DisconnectedVolumeError",
     "Embedding",
     "EmptyVolumeError",
     "InvalidInputError",
+    "NSSConfig",
     "NssjaxError",
+    "Result",
+    "Status",
     "TopologyNotFoundError",
     "Volume",
     "errors",
+    "io",
     "isomap",
+    "run",
 ]

@@ -1,0 +1,62 @@
+"""Settings of the whole pipeline, validated once on construction."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import jax.numpy as jnp
+
+from .errors import InvalidInputError
+from .skeleton.nss import NSSConfig
+
+__all__ = ["Config", "NSSConfig"]
+
+
+@dataclass(frozen=True)
+class Config:
+    """Settings for :func:`nssjax.run`.
+
+    Args:
+        connectivity: voxel neighbourhood, 6, 18 or 26 (the paper's epsilon ball of
+            sqrt(3) x voxel admits exactly the 26 neighbours).
+        epsilon_mm: an epsilon-ball radius in mm instead of grid connectivity.
+        components: ``"largest"`` keeps the largest connected component of the volume (and
+            warns about the rest); ``"raise"`` raises DisconnectedVolumeError.
+        landmarks: None (exact all-pairs Isomap), a number of landmarks, or ``"auto"``.
+        n_components: dimension of the intrinsic space (3).
+        min_voxels: volumes with fewer occupied voxels are refused.
+        dtype: ``"float32"`` (default) or ``"float64"`` (needs JAX's x64 mode).
+        nss: settings of the nonlinear spherical shells stage.
+    """
+
+    connectivity: int = 26
+    epsilon_mm: float | None = None
+    components: Literal["largest", "raise"] = "largest"
+    landmarks: int | Literal["auto"] | None = "auto"
+    n_components: int = 3
+    min_voxels: int = 50
+    dtype: str = "float32"
+    nss: NSSConfig = field(default_factory=NSSConfig)
+
+    def __post_init__(self):
+        if self.epsilon_mm is None and self.connectivity not in (6, 18, 26):
+            raise InvalidInputError(f"connectivity must be 6, 18 or 26, got {self.connectivity}")
+        if self.epsilon_mm is not None and not (self.epsilon_mm > 0):
+            raise InvalidInputError(f"epsilon_mm must be positive, got {self.epsilon_mm}")
+        if self.components not in ("largest", "raise"):
+            raise InvalidInputError(f"components must be 'largest' or 'raise', got {self.components!r}")
+        if self.n_components != 3:
+            raise InvalidInputError(
+                f"n_components must be 3: NSS shells live in a 3-D intrinsic space, got {self.n_components}"
+            )
+        if int(self.min_voxels) < 4:
+            raise InvalidInputError(f"min_voxels must be at least 4, got {self.min_voxels}")
+        if self.dtype not in ("float32", "float64"):
+            raise InvalidInputError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
+        if not isinstance(self.nss, NSSConfig):
+            raise InvalidInputError(f"nss must be an NSSConfig, got {type(self.nss).__name__}")
+
+    @property
+    def jax_dtype(self):
+        return jnp.dtype(self.dtype)

@@ -1,0 +1,148 @@
+"""``run``: the one place that knows the order of the stages.
+
+volume -> neighbourhood graph -> Isomap intrinsic space -> nonlinear spherical shells ->
+principal-curve tree -> refinement -> Shepard back-projection = skeleton curve.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import Enum
+from types import MappingProxyType
+
+import numpy as np
+
+from .config import Config
+from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError
+from .manifold.isomap import Embedding, isomap
+from .manifold.neighbours import Graph, Neighbours, neighbour_graph
+from .skeleton.nss import nss_skeleton
+from .skeleton.refine import SkeletonCurve
+from .skeleton.tree import ShellTree
+from .types import Volume
+
+__all__ = ["Status", "Result", "run"]
+
+
+class Status(Enum):
+    """What NSS found; each member carries a message for people."""
+
+    OK = "a tree of limbs at one or more branching nodes"
+    SINGLE_CURVE = "one curve with no branching (an elongated body without limbs)"
+    NO_LIMBS = "only a root: the volume has no elongated parts (a blob or sphere)"
+    FAILED = "the frame could not be processed (see the error)"
+
+    @property
+    def message(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    """Everything :func:`run` did to one volume.
+
+    ``skeleton.point_node`` and ``embedding.coords`` index the graph's points;
+    ``embedding.point_indices`` maps them to the volume's occupied voxels (``volume.indices()``).
+    """
+
+    volume: Volume
+    status: Status
+    embedding: Embedding | None
+    shell_tree: ShellTree | None
+    skeleton: SkeletonCurve | None
+    warnings: tuple[str, ...]
+    timings: MappingProxyType
+    error: str | None = None
+    posture: object | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status is Status.OK
+
+    @property
+    def n_limbs(self) -> int:
+        return 0 if self.skeleton is None else self.skeleton.n_limbs
+
+    def summary(self) -> str:
+        if self.skeleton is None:
+            return f"{self.status.name}: {self.error or self.status.message}"
+        return (
+            f"{self.status.name}: {self.skeleton.n_limbs} limb(s) at {len(self.skeleton.branching)} branching "
+            f"node(s), {self.skeleton.n_nodes} curve nodes, {len(self.warnings)} warning(s)"
+        )
+
+
+def _graph(volume: Volume, cfg: Config) -> Graph:
+    rule = (
+        Neighbours(epsilon_mm=cfg.epsilon_mm, components=cfg.components)
+        if cfg.epsilon_mm is not None
+        else Neighbours(connectivity=cfg.connectivity, components=cfg.components)
+    )
+    return neighbour_graph(volume, rule)
+
+
+def _status(curve: SkeletonCurve) -> Status:
+    if curve.branching and curve.limbs:
+        return Status.OK
+    if curve.n_nodes > 1:
+        return Status.SINGLE_CURVE
+    return Status.NO_LIMBS
+
+
+def run(volume: Volume, config: Config | None = None, *, throw: bool = True) -> Result:
+    """Skeleton curve of one voxel volume by Isomap and nonlinear spherical shells.
+
+    Assumes nothing about the body: a volume with k limbs gives a curve with k limbs. With
+    ``throw=False`` a volume that cannot be processed gives a Result with status FAILED and
+    the error's message instead of raising (for batch use).
+
+    Example:
+        >>> import nssjax, nssjax.synth
+        >>> result = nssjax.run(nssjax.synth.demo_volume(50.0))
+        >>> result.status.name, result.n_limbs
+        ('OK', 5)
+    """
+    cfg = config or Config()
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    warnings: list[str] = []
+    try:
+        if not isinstance(volume, Volume):
+            raise InvalidInputError(f"run needs an nssjax.Volume, got {type(volume).__name__}")
+        volume.require_occupied(cfg.min_voxels, "nssjax.run")
+        t = time.perf_counter()
+        graph = _graph(volume, cfg)
+        timings["graph"] = time.perf_counter() - t
+        if graph.dropped:
+            warnings.append(
+                f"the volume has {len(graph.dropped) + 1} connected components; kept the largest "
+                f"({graph.n} voxels), dropped {list(graph.dropped)} voxels"
+            )
+        if graph.n < cfg.min_voxels:
+            raise EmptyVolumeError(
+                f"the largest connected component has {graph.n} voxels; nssjax.run needs at least "
+                f"{cfg.min_voxels}. Check the carving or use a smaller voxel size"
+            )
+        emb = isomap(graph, n_components=cfg.n_components, landmarks=cfg.landmarks, dtype=cfg.jax_dtype)
+        for k in ("geodesics", "mds", "landmarks", "residual"):
+            if k in emb.timings:
+                timings[k] = float(emb.timings[k])
+        t = time.perf_counter()
+        radius = cfg.epsilon_mm if cfg.epsilon_mm is not None else float(
+            np.sqrt({6: 1, 18: 2, 26: 3}[cfg.connectivity]) * volume.voxel_size.max()
+        )
+        tree, curve = nss_skeleton(
+            graph.points, emb.coords, neighbours=graph.neighbours, mask=graph.mask,
+            neighbourhood_mm=radius, config=cfg.nss, dtype=cfg.jax_dtype,
+        )  # fmt: skip
+        timings["nss"] = time.perf_counter() - t
+        warnings.extend(curve.warnings)
+        status = _status(curve)
+    except (DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError) as exc:
+        if throw:
+            raise
+        timings["total"] = time.perf_counter() - t0
+        return Result(volume, Status.FAILED, None, None, None, tuple(warnings), MappingProxyType(timings), str(exc))
+    timings["total"] = time.perf_counter() - t0
+    return Result(volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings))

@@ -1,0 +1,178 @@
+"""Nonlinear spherical shells end to end: intrinsic points -> skeleton curve.
+
+Shells around the intrinsic mean, clusters per shell, the principal-curve tree, refinement,
+and Shepard's interpolation of every node back into the volume (Chu et al., steps 3-5).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from jaxtyping import Float, Int
+
+from ..errors import InvalidInputError
+from .clustering import graph_pairs, sweep_and_prune_pairs
+from .refine import LimbCurve, SkeletonCurve, refine_tree
+from .shells import ShellRule, shell_partition
+from .shepard import shepard
+from .tree import ShellTree, principal_curve_tree
+
+__all__ = ["NSSConfig", "nss_skeleton"]
+
+Clustering = Literal["sweep_and_prune", "graph"]
+
+
+@dataclass(frozen=True)
+class NSSConfig:
+    """Settings of the NSS stage.
+
+    Args:
+        n_shells: number of concentric shells (the paper: 25).
+        shell_rule: ``"equal_width"`` (the paper's) or ``"equal_count"``.
+        clustering: ``"sweep_and_prune"`` (the paper's boxes in intrinsic space) or ``"graph"``
+            (components of the voxel neighbourhood graph within a shell).
+        box_scale: box half-size = ``box_scale`` x the neighbourhood radius / 2, so that boxes
+            of graph neighbours overlap at ``box_scale`` = 1.
+        max_gap: shells a cluster may skip inward to find its parent.
+        min_branch_shells: leaf branches spanning fewer shells are noise.
+        min_branch_fraction: leaf branches with fewer than this fraction of the points are noise.
+        merge_branch_shells: branching nodes this close (in shells) are one branching node.
+        shepard_power, shepard_k: inverse-distance power and number of nearest points.
+        extend_tips: add a tip node at each limb's farthest voxels along its end direction,
+            the direction from ``tip_direction_nodes`` nodes back to the leaf.
+    """
+
+    n_shells: int = 25
+    shell_rule: ShellRule = "equal_width"
+    clustering: Clustering = "sweep_and_prune"
+    box_scale: float = 1.0
+    max_gap: int = 2
+    min_branch_shells: int = 2
+    min_branch_fraction: float = 0.015
+    merge_branch_shells: int = 2
+    shepard_power: float = 2.0
+    shepard_k: int = 16
+    extend_tips: bool = True
+    tip_direction_nodes: int = 3
+
+    def __post_init__(self):
+        if int(self.n_shells) != self.n_shells or self.n_shells < 2:
+            raise InvalidInputError(f"n_shells must be an integer >= 2, got {self.n_shells}")
+        if self.shell_rule not in ("equal_width", "equal_count"):
+            raise InvalidInputError(f"shell_rule must be 'equal_width' or 'equal_count', got {self.shell_rule!r}")
+        if self.clustering not in ("sweep_and_prune", "graph"):
+            raise InvalidInputError(f"clustering must be 'sweep_and_prune' or 'graph', got {self.clustering!r}")
+        if not (np.isfinite(self.box_scale) and self.box_scale > 0):
+            raise InvalidInputError(f"box_scale must be positive, got {self.box_scale}")
+        if int(self.tip_direction_nodes) < 1:
+            raise InvalidInputError(f"tip_direction_nodes must be at least 1, got {self.tip_direction_nodes}")
+        for name in ("max_gap", "min_branch_shells", "merge_branch_shells"):
+            if int(getattr(self, name)) < 0:
+                raise InvalidInputError(f"{name} must not be negative, got {getattr(self, name)}")
+        if not 0.0 <= self.min_branch_fraction < 1.0:
+            raise InvalidInputError(f"min_branch_fraction must be in [0, 1), got {self.min_branch_fraction}")
+        if not (np.isfinite(self.shepard_power) and self.shepard_power > 0):
+            raise InvalidInputError(f"shepard_power must be positive, got {self.shepard_power}")
+        if int(self.shepard_k) < 1:
+            raise InvalidInputError(f"shepard_k must be at least 1, got {self.shepard_k}")
+
+
+def nss_skeleton(
+    points: Float[np.ndarray, "N 3"],
+    intrinsic: Float[np.ndarray, "N 3"],
+    *,
+    neighbours: Int[np.ndarray, "N K"] | None = None,
+    mask=None,
+    neighbourhood_mm: float,
+    config: NSSConfig | None = None,
+    dtype=None,
+) -> tuple[ShellTree, SkeletonCurve]:
+    """The shell tree and skeleton curve of ``N`` voxel centres and their intrinsic coordinates.
+
+    ``neighbourhood_mm`` is the neighbourhood radius of the graph (sqrt(3) x voxel for 26
+    neighbours): the scale of the sweep-and-prune boxes. ``neighbours``/``mask`` (the graph's
+    fixed-width lists) are needed by the ``"graph"`` clustering.
+    """
+    cfg = config or NSSConfig()
+    X = np.asarray(points, dtype=np.float64)
+    Y = np.asarray(intrinsic, dtype=np.float64)
+    if X.shape != Y.shape or X.ndim != 2 or X.shape[1] != 3:
+        raise InvalidInputError(f"points and intrinsic must both be (N, 3), got {X.shape} and {Y.shape}")
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
+        raise InvalidInputError("points or intrinsic coordinates contain NaN or infinite values")
+    shells = shell_partition(Y, cfg.n_shells, cfg.shell_rule)
+    if cfg.clustering == "graph":
+        if neighbours is None or mask is None:
+            raise InvalidInputError("clustering='graph' needs the graph's neighbours and mask")
+        pairs = graph_pairs(neighbours, mask)
+    else:
+        pairs = sweep_and_prune_pairs(Y, 0.5 * cfg.box_scale * float(neighbourhood_mm))
+    tree = principal_curve_tree(Y, shells, pairs, max_gap=cfg.max_gap)
+    t, root, branching, limbs = refine_tree(
+        tree,
+        min_branch_shells=cfg.min_branch_shells,
+        min_branch_fraction=cfg.min_branch_fraction,
+        merge_branch_shells=cfg.merge_branch_shells,
+    )
+    alive = np.flatnonzero(t.alive)
+    new_id = np.full(len(t.alive), -1, dtype=np.int64)
+    new_id[alive] = np.arange(len(alive))
+    members = [t.members[i] for i in alive]
+    # node positions in intrinsic space: the mean of their (merged) points
+    Yn = np.array([Y[m].mean(axis=0) if len(m) else t.intrinsic[i] for i, m in zip(alive, members, strict=True)])
+    parent = np.where(t.parent[alive] >= 0, new_id[np.maximum(t.parent[alive], 0)], -1)
+    shell = t.shell[alive]
+    point_node = np.full(len(X), -1, dtype=np.int64)
+    for k, m in enumerate(members):
+        point_node[m] = k
+    tips = np.zeros(len(alive), dtype=bool)
+    limb_nodes = [[int(new_id[i]) for i in limb] for limb in limbs]
+    kw = {} if dtype is None else {"dtype": dtype}
+    E = np.asarray(shepard(Yn, Y, X, power=cfg.shepard_power, k=cfg.shepard_k, **kw), dtype=np.float64)
+    if cfg.extend_tips:
+        # the limb's end: its farthest voxels along the curve's last direction (a leaf node is
+        # the mean of a cluster, a shell width short of the extremity)
+        tol = 0.5 * float(neighbourhood_mm) / np.sqrt(3.0)
+        new_nodes = []
+        for limb in limb_nodes:
+            leaf, prev = limb[-1], limb[max(0, len(limb) - 1 - cfg.tip_direction_nodes)]
+            m = np.flatnonzero(np.isin(point_node, limb[-2:] if len(limb) > 2 else limb[-1:]))
+            d = E[leaf] - E[prev]
+            if len(m) == 0 or np.linalg.norm(d) < 1e-9:
+                new_nodes.append(None)
+                continue
+            proj = (X[m] - E[leaf]) @ (d / np.linalg.norm(d))
+            far = m[proj >= proj.max() - tol]
+            new_nodes.append((X[far].mean(axis=0), Y[far].mean(axis=0), int(np.round(np.median(shells.index[far])))))
+        for limb, node in zip(limb_nodes, new_nodes, strict=True):
+            if node is None:
+                continue
+            E = np.vstack([E, node[0][None]])
+            Yn = np.vstack([Yn, node[1][None]])
+            parent = np.append(parent, limb[-1])
+            shell = np.append(shell, node[2])
+            tips = np.append(tips, True)
+            limb.append(len(parent) - 1)
+    branch = np.full(len(parent), -1, dtype=np.int64)
+    limb_curves = []
+    for j, limb in enumerate(limb_nodes):
+        attach, nodes = limb[0], tuple(limb[1:])
+        branch[list(nodes)] = j
+        path = E[[attach, *nodes]]
+        limb_curves.append(LimbCurve(nodes, attach, float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())))
+    curve = SkeletonCurve(
+        euclidean=E,
+        intrinsic=Yn,
+        parent=parent.astype(np.int64),
+        shell=shell.astype(np.int64),
+        branch=branch,
+        point_node=point_node,
+        root=int(new_id[root]),
+        branching=tuple(int(new_id[b]) for b in branching),
+        limbs=tuple(limb_curves),
+        tips=tips,
+        warnings=tuple(t.warnings),
+    )
+    return tree, curve

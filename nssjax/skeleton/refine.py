@@ -1,0 +1,216 @@
+"""Refinement of the principal-curve tree into a skeleton curve (Chu et al., step 5).
+
+1. *Noise branches*: a leaf chain that spans fewer than ``min_branch_shells`` shells from the
+   node where it branches off, or holds less than ``min_branch_fraction`` of all points, is
+   merged into that node (its points go with it). Shortest first, until none is left.
+2. *Root*: shells near the mean are one cluster spread across the shell; the chain of
+   single-child nodes from the root is merged into one root, which is left with its true
+   descendants (upper and lower body, for a person).
+3. *Branching nodes*: nodes of degree >= 3. A branching node within ``merge_branch_shells``
+   shells of its nearest branching ancestor is merged into it (the arms may leave the torso a
+   shell or two after the head), so that a chest and a pelvis remain.
+4. *Limbs*: a chain from a branching node to a leaf, with no branching on the way. A tree with
+   no branching node is a single curve (a straight capsule) or the root alone (a sphere).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from jaxtyping import Float, Int
+
+from .tree import ShellTree
+
+__all__ = ["LimbCurve", "SkeletonCurve", "refine_tree", "EditableTree"]
+
+
+@dataclass(frozen=True)
+class LimbCurve:
+    """A limb: node ids from the one next to its branching node out to its tip."""
+
+    nodes: tuple[int, ...]
+    attach: int  # the branching node it leaves from
+    length_mm: float  # Euclidean length along the curve, from the attach node to the tip
+
+
+@dataclass(frozen=True, eq=False)
+class SkeletonCurve:
+    """The skeleton curve: a tree of points in the volume (and their intrinsic positions).
+
+    ``branch[m]`` is the limb of node ``m`` (an index into ``limbs``) or ``-1`` for trunk nodes
+    (root, torso chains, branching nodes). ``point_node[i]`` is the node whose voxels include
+    point ``i`` (points in the order of the graph the embedding was computed on).
+    """
+
+    euclidean: Float[np.ndarray, "M 3"]
+    intrinsic: Float[np.ndarray, "M 3"]
+    parent: Int[np.ndarray, " M"]
+    shell: Int[np.ndarray, " M"]
+    branch: Int[np.ndarray, " M"]
+    point_node: Int[np.ndarray, " N"]
+    root: int
+    branching: tuple[int, ...]
+    limbs: tuple[LimbCurve, ...]
+    tips: Int[np.ndarray, " M"]  # True where a node is an added tip (the limb's farthest point)
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.parent)
+
+    @property
+    def n_limbs(self) -> int:
+        return len(self.limbs)
+
+    def children(self) -> list[list[int]]:
+        out: list[list[int]] = [[] for _ in range(self.n_nodes)]
+        for i, p in enumerate(self.parent):
+            if p >= 0:
+                out[p].append(int(i))
+        return out
+
+    def node_points(self, node: int) -> np.ndarray:
+        return np.flatnonzero(self.point_node == node)
+
+    def limb_points(self, limb: int) -> np.ndarray:
+        return np.flatnonzero(np.isin(self.point_node, self.limbs[limb].nodes))
+
+    def edges(self) -> Int[np.ndarray, "E 2"]:
+        child = np.flatnonzero(self.parent >= 0)
+        return np.stack([self.parent[child], child], axis=1)
+
+
+class EditableTree:
+    """A host-side tree under refinement: parent links and the points of each node."""
+
+    def __init__(self, tree: ShellTree):
+        self.parent = tree.parent.copy()
+        self.shell = tree.shell.copy()
+        self.intrinsic = tree.intrinsic.copy()
+        self.members = tree.members()
+        self.alive = np.ones(len(self.parent), dtype=bool)
+        self.warnings: list[str] = list(tree.warnings)
+
+    def children(self, i: int) -> list[int]:
+        return [int(c) for c in np.flatnonzero((self.parent == i) & self.alive)]
+
+    def all_children(self) -> dict[int, list[int]]:
+        out: dict[int, list[int]] = {int(i): [] for i in np.flatnonzero(self.alive)}
+        for c in np.flatnonzero(self.alive):
+            p = int(self.parent[c])
+            if p >= 0:
+                out[p].append(int(c))
+        return out
+
+    def degree(self, i: int, ch: dict[int, list[int]] | None = None) -> int:
+        kids = ch[i] if ch is not None else self.children(i)
+        return len(kids) + (1 if self.parent[i] >= 0 else 0)
+
+    def merge_into(self, src: int, dst: int) -> None:
+        """Node ``src`` disappears; its points go to ``dst``, its children hang from ``dst``."""
+        self.members[dst] = np.concatenate([self.members[dst], self.members[src]]).astype(np.int64)
+        self.members[src] = np.zeros(0, dtype=np.int64)
+        self.parent[(self.parent == src) & self.alive] = dst
+        self.alive[src] = False
+
+
+def _leaf_chain(t: EditableTree, leaf: int, ch: dict[int, list[int]]) -> tuple[list[int], int]:
+    """Nodes from ``leaf`` up to (not including) the first node with >= 2 children or the root."""
+    chain = [leaf]
+    node = int(t.parent[leaf])
+    while node >= 0 and len(ch[node]) == 1 and t.parent[node] >= 0:
+        chain.append(node)
+        node = int(t.parent[node])
+    return chain, node
+
+
+def _prune_noise(t: EditableTree, min_branch_shells: int, min_points: int) -> int:
+    pruned = 0
+    while True:
+        ch = t.all_children()
+        best = None
+        for leaf in (i for i, kids in ch.items() if not kids and t.parent[i] >= 0):
+            chain, top = _leaf_chain(t, leaf, ch)
+            if top < 0 or len(ch[top]) < 2:
+                continue  # the only chain of its node: not a side branch
+            span = int(t.shell[chain[0]] - t.shell[top])
+            size = sum(len(t.members[c]) for c in chain)
+            if (span < min_branch_shells or size < min_points) and (best is None or (span, size) < best[0]):
+                best = ((span, size), chain, top)
+        if best is None:
+            return pruned
+        _, chain, top = best
+        for node in chain:
+            t.merge_into(node, top)
+        pruned += 1
+
+
+def _merge_root(t: EditableTree, root: int) -> None:
+    while True:
+        kids = t.children(root)
+        if len(kids) != 1:
+            return
+        t.merge_into(kids[0], root)
+
+
+def _merge_branchings(t: EditableTree, root: int, merge_branch_shells: int) -> None:
+    changed = True
+    while changed:
+        changed = False
+        ch = t.all_children()
+        for b in sorted(ch, key=lambda i: t.shell[i]):
+            if b == root or t.degree(b, ch) < 3:
+                continue
+            # nearest branching ancestor
+            chain = []
+            a = int(t.parent[b])
+            while a >= 0 and t.degree(a, ch) < 3 and a != root:
+                chain.append(a)
+                a = int(t.parent[a])
+            if a < 0 or t.degree(a, ch) < 3 and a != root:
+                continue
+            if a == root and t.degree(root, ch) < 3:
+                continue
+            if int(t.shell[b] - max(t.shell[a], 0)) <= merge_branch_shells:
+                for node in chain + [b]:
+                    t.merge_into(node, a)
+                changed = True
+                break
+
+
+def refine_tree(
+    tree: ShellTree, *, min_branch_shells: int = 2, min_branch_fraction: float = 0.015, merge_branch_shells: int = 2
+) -> tuple[EditableTree, int, list[int], list[list[int]]]:
+    """Apply the refinement steps; returns the edited tree, its root, branching nodes and limbs
+    (each limb as node ids from its branching node out to the leaf)."""
+    t = EditableTree(tree)
+    root = 0
+    min_points = int(np.ceil(min_branch_fraction * len(tree.point_node)))
+    n_pruned = _prune_noise(t, min_branch_shells, min_points)
+    if n_pruned:
+        t.warnings.append(f"merged {n_pruned} noise branch(es) shorter than {min_branch_shells} shells")
+    _merge_root(t, root)
+    _merge_branchings(t, root, merge_branch_shells)
+    # pruning again: merging may have left short side branches at the merged nodes
+    _prune_noise(t, min_branch_shells, min_points)
+    ch = t.all_children()
+    branching = sorted(i for i in ch if t.degree(i, ch) >= 3)
+    limbs: list[list[int]] = []
+    if branching:
+        nbrs = {i: list(kids) + ([int(t.parent[i])] if t.parent[i] >= 0 else []) for i, kids in ch.items()}
+        for leaf in sorted(i for i, nb in nbrs.items() if len(nb) == 1):
+            # walk the undirected path from the leaf to the first branching node (it may pass
+            # through a root of degree 2)
+            chain, prev, cur = [leaf], -1, leaf
+            while True:
+                nxt = [j for j in nbrs[cur] if j != prev]
+                if not nxt:
+                    break
+                prev, cur = cur, nxt[0]
+                if cur in branching:
+                    break
+                chain.append(cur)
+            if cur in branching:
+                limbs.append([cur] + chain[::-1])
+    return t, root, branching, limbs

@@ -1,0 +1,130 @@
+"""The principal-curve tree: cluster means as nodes, linked across adjacent shells.
+
+Each cluster of a shell becomes a node at the mean of its intrinsic points; a node's parent
+is the cluster of the nearest inner shell that it overlaps (shares box overlaps or graph edges
+with). A node that overlaps several clusters of that shell would close a cycle (two limbs
+touching, or a ring of torso): the link with the most overlapping pairs is kept, the others
+are broken and reported. The tree is rooted at the innermost cluster, or at a virtual node at
+the mean when the innermost shell holds several clusters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from jaxtyping import Float, Int
+
+from .clustering import clusters_within_shells
+from .shells import Shells
+
+__all__ = ["ShellTree", "principal_curve_tree"]
+
+
+@dataclass(frozen=True, eq=False)
+class ShellTree:
+    """Nodes of the principal-curve tree in intrinsic space (node 0 is the root)."""
+
+    intrinsic: Float[np.ndarray, "M 3"]
+    shell: Int[np.ndarray, " M"]  # -1 for a virtual root
+    parent: Int[np.ndarray, " M"]  # -1 for the root
+    point_node: Int[np.ndarray, " N"]  # node of every intrinsic point
+    shells: Shells
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.parent)
+
+    def children(self) -> list[list[int]]:
+        out: list[list[int]] = [[] for _ in range(self.n_nodes)]
+        for i, p in enumerate(self.parent):
+            if p >= 0:
+                out[p].append(i)
+        return out
+
+    def members(self) -> list[np.ndarray]:
+        order = np.argsort(self.point_node, kind="stable")
+        bounds = np.searchsorted(self.point_node[order], np.arange(self.n_nodes + 1))
+        return [order[bounds[i] : bounds[i + 1]] for i in range(self.n_nodes)]
+
+
+def principal_curve_tree(
+    intrinsic: Float[np.ndarray, "N 3"], shells: Shells, pairs: Int[np.ndarray, "P 2"], *, max_gap: int = 2
+) -> ShellTree:
+    """Build the tree from shell membership and the overlapping point pairs.
+
+    ``max_gap``: a cluster with no overlap in the next inner shell may link up to this many
+    shells further in (thin shells at coarse voxels can miss a limb).
+    """
+    Y = np.asarray(intrinsic, dtype=np.float64)
+    n = len(Y)
+    cluster, cshell = clusters_within_shells(shells.index, pairs)
+    C = len(cshell)
+    counts = np.bincount(cluster, minlength=C)
+    means = np.zeros((C, Y.shape[1]))
+    np.add.at(means, cluster, Y)
+    means /= counts[:, None]
+    warnings: list[str] = []
+    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    a, b = cluster[pairs[:, 0]], cluster[pairs[:, 1]]
+    cross = a != b
+    links = sp.coo_matrix((np.ones(int(cross.sum())), (a[cross], b[cross])), shape=(C, C)).tocsr()
+    links = (links + links.T).tocsr()
+    parent = np.full(C, -1, dtype=np.int64)
+    innermost = int(cshell.min())
+    for c in range(C):
+        s = int(cshell[c])
+        row = links.getrow(c)
+        nb, w = row.indices, row.data
+        inner = cshell[nb] < s
+        nb, w = nb[inner], w[inner]
+        if len(nb) == 0:
+            continue
+        best_shell = int(cshell[nb].max())
+        if s - best_shell > max_gap and s > innermost:
+            warnings.append(f"cluster {c} (shell {s}) links inward only {s - best_shell} shells in")
+        at = cshell[nb] == best_shell
+        cand, cw = nb[at], w[at]
+        order = np.lexsort((cand, -cw))
+        parent[c] = cand[order[0]]
+        if len(cand) > 1:
+            warnings.append(
+                f"shell {s}: a cluster touches {len(cand)} clusters of shell {best_shell}; kept the link with "
+                f"{int(cw[order[0]])} overlapping pairs, broke {len(cand) - 1} (touching limbs or a ring of torso?)"
+            )
+    roots = np.flatnonzero(parent < 0)
+    first_roots = roots[cshell[roots] == innermost]
+    # orphans outside the innermost shell: attach to the nearest inner cluster in intrinsic space
+    for c in roots:
+        if cshell[c] == innermost:
+            continue
+        inner = np.flatnonzero(cshell < cshell[c])
+        j = inner[np.argmin(np.linalg.norm(means[inner] - means[c], axis=1))]
+        parent[c] = j
+        warnings.append(f"cluster {c} (shell {int(cshell[c])}) overlaps no inner cluster; attached to the nearest")
+    if len(first_roots) == 1:
+        root = int(first_roots[0])
+        order = np.concatenate([[root], np.delete(np.arange(C), root)])
+        intrinsic_nodes = means[order]
+        node_shell = cshell[order]
+        virtual = False
+    else:
+        order = np.arange(C)
+        intrinsic_nodes = np.vstack([shells.centre[None], means])
+        node_shell = np.concatenate([[-1], cshell])
+        virtual = True
+    # renumber: the root is node 0
+    remap = np.empty(C, dtype=np.int64)
+    if virtual:
+        remap[order] = np.arange(C) + 1
+        new_parent = np.concatenate([[-1], np.where(parent < 0, 0, remap[np.maximum(parent, 0)])])
+    else:
+        remap[order] = np.arange(C)
+        p = parent[order]
+        new_parent = np.where(p < 0, -1, remap[np.maximum(p, 0)])
+    point_node = remap[cluster]
+    assert n == len(point_node)
+    return ShellTree(intrinsic_nodes, node_shell.astype(np.int64), new_parent.astype(np.int64), point_node, shells,
+                     tuple(warnings))  # fmt: skip

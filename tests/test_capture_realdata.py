@@ -144,12 +144,14 @@ def dino(shared_data):
     h, w = imgs[0].shape[:2]
     rig = Rig(tuple(Camera.from_projection(P, (w, h), name=f"v{i:03d}") for i, P in enumerate(Ps)))
     sils = [_dino_silhouette(im) for im in imgs]
-    # The README's box is "rough": it cuts the tail off. Pad it by 25 % on every side.
-    lo, hi = np.array([-0.03, -0.05, -0.73]), np.array([0.05, 0.04, -0.53])
-    lo, hi = lo - 0.25 * (hi - lo), hi + 0.25 * (hi - lo)
+    # The README's box (x -0.03..0.05, y -0.05..0.04, z -0.73..-0.53) is "rough": the tail
+    # reaches y = -0.083. A box with a margin around the carved object:
+    lo, hi = np.array([-0.05, -0.10, -0.75]), np.array([0.06, 0.05, -0.51])
     vs = (hi - lo) / 128
     grid = VoxelGrid((128, 128, 128), vs, lo + vs / 2)
-    vol = Carver(rig, grid, CarveSettings(min_views=36), batch=1).carve(sils)
+    # The recipe's silhouettes lose dark, shadowed parts of the body in a few views; with
+    # k = 34 of 36 one or two such views no longer carve those parts away from all.
+    vol = Carver(rig, grid, CarveSettings(k=34, min_views=36), batch=1).carve(sils)
     return rig, sils, vol
 
 
@@ -158,23 +160,22 @@ def test_oxford_dino_one_component(dino):
     _, sizes = _components(vol.occupancy)
     frac = sizes.max() / sizes.sum()
     print(f"dino 128^3: {vol.n_occupied} voxels, largest component {frac:.4f}")
+    o = vol.occupancy
+    assert not (o[0].any() or o[-1].any() or o[:, 0].any() or o[:, -1].any() or o[..., 0].any()
+                or o[..., -1].any()), "the object must lie inside the grid"
     assert frac >= 0.95
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured min IoU 0.80, median 0.86 against the README recipe's silhouettes; cause "
-    "not yet found (a view whose silhouette misses parts, carving them from all, is suspected)",
-)
 def test_oxford_dino_reprojection_covers_silhouettes(dino):
     rig, sils, vol = dino
     h, w = sils[0].shape
-    # Reprojection: the corners of every surface voxel (a voxel's footprint is ~2 px), the
-    # gaps between them closed and the outline filled.
+    # Reprojection: 27 points in the inner half of every surface voxel (a voxel's footprint
+    # is ~2.5 px, so they land ~1 px apart), the gaps closed and the outline filled.
     surface = vol.occupancy & ~ndi.binary_erosion(vol.occupancy)
     centres = vol.origin + np.argwhere(surface) * vol.voxel_size
-    corners = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
-    pts = (centres[:, None] + corners[None] * vol.voxel_size).reshape(-1, 3)
+    o = (-0.25, 0.0, 0.25)
+    offsets = np.array([[x, y, z] for x in o for y in o for z in o])
+    pts = (centres[:, None] + offsets[None] * vol.voxel_size).reshape(-1, 3)
     ious = []
     for cam, sil in zip(rig, sils, strict=True):
         uv = np.floor(cam.project(pts) + 0.5).astype(int)

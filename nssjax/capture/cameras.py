@@ -181,7 +181,19 @@ class Camera:
     def to_camera(self, points: Float[np.ndarray, "N 3"]) -> Float[np.ndarray, "N 3"]:
         """World points (mm) in this camera's frame (z = depth along the optical axis)."""
         p = _points(points)
-        return np.einsum("ij,nj->ni", self.R, p) + self.tvec
+        R, t = self.R, self.tvec
+        x, y, z = p[:, 0], p[:, 1], p[:, 2]
+        # elementwise, so that a point's result does not depend on the batch it came in
+        return np.stack([R[i, 0] * x + R[i, 1] * y + R[i, 2] * z + t[i] for i in range(3)], axis=1)
+
+    def _pinhole(self, pc: np.ndarray) -> np.ndarray:
+        """Pixels of camera-frame points by the distortion-free pinhole formula."""
+        K = self.K
+        x, y, z = pc[:, 0], pc[:, 1], pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = (K[0, 0] * x + K[0, 1] * y + K[0, 2] * z) / z
+            v = (K[1, 1] * y + K[1, 2] * z) / z
+        return np.stack([u, v], axis=1)
 
     def project(self, points: Float[np.ndarray, "N 3"]) -> Float[np.ndarray, "N 2"]:
         """Pixel coordinates (u, v) of world points, distortion included (cv2.projectPoints).
@@ -194,9 +206,7 @@ class Camera:
             return np.zeros((0, 2))
         if not self._opencv_k:
             # skew / mirrored K (only without distortion): the pinhole formula itself.
-            x = self.to_camera(p) @ self.K.T
-            with np.errstate(divide="ignore", invalid="ignore"):
-                return x[:, :2] / x[:, 2:3]
+            return self._pinhole(self.to_camera(p))
         uv, _ = cv2.projectPoints(p, self.rvec, self.tvec, self.K, self.dist)
         return uv.reshape(-1, 2)
 
@@ -232,7 +242,10 @@ class Camera:
             in_fov = in_fov & self._in_fov(xy)
         uv = np.full((len(p), 2), -1.0)
         if np.any(in_fov):
-            uv[in_fov] = self.project(pts[in_fov])
+            if self._opencv_k:
+                uv[in_fov] = self.project(pts[in_fov])
+            else:
+                uv[in_fov] = self._pinhole(p[in_fov])
         in_image = (
             (uv[:, 0] >= -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] < h - 0.5)
         )

@@ -37,7 +37,8 @@ def test_grid_matches_the_paper():
 def test_jax_carve_equals_reference_voxel_for_voxel(scene):
     rig, grid, bodies, carver, sils = scene
     sil = sils[0, "center"]
-    for settings in (CarveSettings(), CarveSettings(k=6, min_views=7)):
+    # (k=None, the default, is compared on real data in test_capture_realdata.py)
+    for settings in (CarveSettings(k=6, min_views=7),):
         c = Carver(rig, grid, settings, lut=carver.lut)
         got = c.carve(sil).occupancy
         ref = carve_reference(rig, grid, sil, settings)
@@ -126,3 +127,15 @@ def test_rest_body_is_one_component(scene):
     lab, n = ndi.label(vol, np.ones((3, 3, 3)))
     sizes = np.bincount(lab.ravel())[1:]
     assert sizes.max() / sizes.sum() > 0.99
+
+
+def test_windowed_rendering_equals_full_image(scene, monkeypatch):
+    import nssjax.synth.cameras as synth_cameras
+
+    rig, _, bodies, _, sils = scene
+    full = lambda cam, lo, hi, margin=3: (slice(0, cam.height), slice(0, cam.width))  # noqa: E731
+    monkeypatch.setattr(synth_cameras, "_pixel_window", full)
+    for coverage in ("center", "any"):
+        for c in (0, 5):  # two of the cameras: full-image rendering is slow
+            ref = synth_cameras.render_capsules(rig[c], bodies[0], coverage=coverage)
+            assert np.array_equal(ref, sils[0, coverage][c])

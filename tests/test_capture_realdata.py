@@ -28,7 +28,7 @@ from nssjax.errors import CalibrationError
 UU_SIZE = (644, 486)
 UU_BOUNDS = ((-1000.0, -1500.0, -2200.0), (1500.0, 1500.0, 200.0))  # mm, z = 0 floor, -z up
 BG_FRAMES = range(0, 130, 5)  # background.avi says 134 frames, 132 decode
-BOARD_FRAMES = range(0, 128, 16)  # the board lies still: 8 frames of checkerboard.avi
+BOARD_FRAMES = range(0, 128, 32)  # the board lies still: 4 frames of checkerboard.avi
 
 
 def _components(occ):
@@ -68,8 +68,12 @@ def test_uu_frame_200_one_person_sized_component(uu):
 
 
 def test_uu_jax_carve_equals_reference(uu):
-    _, rig, masks, grid, _, vol = uu
-    assert np.array_equal(vol.occupancy, carve_reference(rig, grid, masks, CarveSettings()))
+    _, rig, masks, _, _, _ = uu
+    grid = VoxelGrid.from_bounds(*UU_BOUNDS, 50.0)  # the reference is slow: 50 mm
+    for settings in (CarveSettings(), CarveSettings(k=3)):
+        jax_occ = Carver(rig, grid, settings).carve(masks).occupancy
+        assert jax_occ.sum() > 1000
+        assert np.array_equal(jax_occ, carve_reference(rig, grid, masks, settings))
 
 
 @pytest.fixture(scope="module")

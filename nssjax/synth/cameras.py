@@ -163,14 +163,38 @@ def _ray_segment_distance(o, d, a, b):
     return np.linalg.norm(diff, axis=-1), s
 
 
+def _pixel_window(camera: Camera, lo: np.ndarray, hi: np.ndarray, margin: int = 3):
+    """Rows and columns (slices) of the image that a box's projection can touch, or None
+    for the whole image (box reaching behind the camera)."""
+    # a 9x9x9 lattice of the box: with lens distortion its outline bends between corners
+    t = np.linspace(0.0, 1.0, 9)
+    g = np.stack(np.meshgrid(t, t, t, indexing="ij"), -1).reshape(-1, 3)
+    pts = lo + g * (hi - lo)
+    if np.any(camera.to_camera(pts)[:, 2] <= 1e-6):
+        return slice(0, camera.height), slice(0, camera.width)
+    uv = camera.project(pts)
+    c0, r0 = np.floor(uv.min(axis=0)).astype(int) - margin
+    c1, r1 = np.ceil(uv.max(axis=0)).astype(int) + margin + 1
+    return (
+        slice(int(np.clip(r0, 0, camera.height)), int(np.clip(r1, 0, camera.height))),
+        slice(int(np.clip(c0, 0, camera.width)), int(np.clip(c1, 0, camera.width))),
+    )
+
+
 def render_capsules(camera: Camera, body: Capsules, *, coverage: str = "center") -> np.ndarray:
     """Exact silhouette of a union of capsules (see the module docstring)."""
     if coverage not in ("center", "any"):
         raise InvalidInputError(f"coverage must be 'center' or 'any', got {coverage!r}")
     o, dirs = pixel_rays(camera)
-    d = dirs[0].reshape(-1, 3)
-    hit = np.zeros(len(d), dtype=bool)
     f = min(abs(camera.K[0, 0]), abs(camera.K[1, 1]))
+    lo, hi = body.bounds()
+    if coverage == "any":
+        depth = np.linalg.norm(np.stack([lo, hi]) - o, axis=1).max()
+        grow = depth * np.sqrt(0.5) / f
+        lo, hi = lo - grow, hi + grow
+    rows, cols = _pixel_window(camera, lo, hi)
+    d = dirs[0][rows, cols].reshape(-1, 3)
+    hit = np.zeros(len(d), dtype=bool)
     chunk = 1 << 16
     for s0 in range(0, len(d), chunk):
         dist, s = _ray_segment_distance(o, d[s0 : s0 + chunk], body.a, body.b)
@@ -178,7 +202,9 @@ def render_capsules(camera: Camera, body: Capsules, *, coverage: str = "center")
         if coverage == "any":
             r = r + s * (np.sqrt(0.5) / f)  # half a pixel's diagonal at the depth reached
         hit[s0 : s0 + chunk] = np.any(dist <= r, axis=1)
-    return hit.reshape(camera.height, camera.width)
+    out = np.zeros((camera.height, camera.width), dtype=bool)
+    out[rows, cols] = hit.reshape(rows.stop - rows.start, cols.stop - cols.start)
+    return out
 
 
 def render_mesh(camera: Camera, vertices, faces) -> np.ndarray:

@@ -232,24 +232,30 @@ class Camera:
         the point is outside the field of view)."""
         pts = _points(points)
         p = self.to_camera(pts)
-        w, h = self._size()
-        z = p[:, 2]
-        front = z > 1e-9
-        xy = p[:, :2] / np.where(front, z, 1.0)[:, None]
-        in_fov = front
-        if self.dist.size and np.any(self.dist != 0):
-            # without distortion projection is a homography: the image test below is exact
-            in_fov = in_fov & self._in_fov(xy)
+        in_fov = self._front_and_fov(p)
         uv = np.full((len(p), 2), -1.0)
         if np.any(in_fov):
             if self._opencv_k:
                 uv[in_fov] = self.project(pts[in_fov])
             else:
                 uv[in_fov] = self._pinhole(p[in_fov])
-        in_image = (
-            (uv[:, 0] >= -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] < h - 0.5)
-        )
-        return uv, in_fov & in_image
+        return uv, in_fov & self.in_image(uv)
+
+    def in_image(self, uv: Float[np.ndarray, "N 2"]) -> Bool[np.ndarray, " N"]:
+        """True where pixel coordinates fall on the image (nearest pixel centre inside)."""
+        w, h = self._size()
+        return (uv[:, 0] >= -0.5) & (uv[:, 0] < w - 0.5) & (uv[:, 1] >= -0.5) & (uv[:, 1] < h - 0.5)
+
+    def _front_and_fov(self, p: np.ndarray) -> np.ndarray:
+        """Camera-frame points in front of the camera and inside the field of view."""
+        self._size()
+        z = p[:, 2]
+        front = z > 1e-9
+        if self.dist.size and np.any(self.dist != 0):
+            # without distortion projection is a homography: the image test is exact
+            xy = p[:, :2] / np.where(front, z, 1.0)[:, None]
+            return front & self._in_fov(xy)
+        return front
 
     def _in_fov(self, xy: np.ndarray) -> np.ndarray:
         """Normalized coordinates inside the undistorted image border.

@@ -264,12 +264,14 @@ def carve_reference(
         w, h = cam.image_size
         if mask.shape != (h, w):
             raise InvalidInputError(f"silhouette of {cam.name} is {mask.shape}, expected {(h, w)}")
-        seen = cam.sees(centres)
+        # every voxel projected by OpenCV (the LUT projects only those in the field of view)
         if cam._opencv_k:
-            uv, _ = cv2.projectPoints(centres[seen], cam.rvec, cam.tvec, cam.K, cam.dist)
+            uv, _ = cv2.projectPoints(centres, cam.rvec, cam.tvec, cam.K, cam.dist)
             uv = uv.reshape(-1, 2)
         else:
-            uv = cam.project(centres[seen])
+            uv = cam.project(centres)
+        seen = cam._front_and_fov(cam.to_camera(centres)) & cam.in_image(uv)
+        uv = uv[seen]
         cr = _pixel_index(uv)
         inside = np.zeros(len(centres), dtype=bool)
         inside[seen] = mask[cr[:, 1], cr[:, 0]]

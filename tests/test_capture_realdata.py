@@ -113,10 +113,13 @@ def test_uu_extrinsics_from_the_floor_board(uu, uu_extrinsics):
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "uu_4cam's config.xml extrinsics do not fit checkerboard.xml's 115 mm board: with "
-        "config.xml's own K the floor board in cam2/cam3 is reproduced at 0.18/0.24 px by poses "
-        "1.0/1.25 m closer than config.xml's (config.xml's pose is off by ~9 px RMS on the same "
-        "corners); the carve with those poses no longer overlaps the config.xml carve"
+        "uu_4cam's config.xml extrinsics are not in the metric frame of checkerboard.xml's "
+        "115 mm board: with config.xml's own K the floor board is reproduced at 0.18 (cam2) and "
+        "0.24 px (cam3) by poses 1.0 and 1.25 m closer to it than config.xml's, whose own "
+        "reprojection of the same corners is ~9 px RMS off. The two agree only up to a "
+        "similarity of scale ~0.76 (127 mm, 3.7 deg residual), so the re-estimated cam2/cam3 "
+        "beside config.xml's cam1/cam4 carve a different blob (IoU ~0.4; ~0.75 after "
+        "registering config.xml by that similarity)"
     ),
 )
 def test_uu_carve_with_reestimated_extrinsics(uu, uu_extrinsics):

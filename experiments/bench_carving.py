@@ -9,6 +9,7 @@ carving one frame (median of several runs); LUT build and JAX compile times repo
 from __future__ import annotations
 
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -63,13 +64,16 @@ def main() -> None:
             ))
             print(rows[-1], flush=True)
     meta = dict(jax=jax.__version__, devices=[str(d) for d in jax.devices()],
-                machine=platform.machine(), processor=platform.processor())
+                machine=platform.machine(), processor=platform.processor(),
+                load_average=list(os.getloadavg()))
     OUT.mkdir(exist_ok=True)
     (OUT / "carving_cpu.json").write_text(json.dumps(dict(meta=meta, rows=rows), indent=2))
     lines = [
         "# Carving throughput (CPU)", "",
         f"jax {meta['jax']} on {meta['devices']}; one frame, medians of 7 (JAX) / 3 (reference) runs; "
-        "G vc/s = 10^9 voxels x cameras per second. Compile = first call minus a later one.", "",
+        "G vc/s = 10^9 voxels x cameras per second. Compile = first call minus a later one. "
+        f"Load average at the end {meta['load_average'][0]:.1f} on {os.cpu_count()} CPUs "
+        "(other jobs shared the machine).", "",
         "| cameras | voxel | grid | LUT build | compile | JAX frame | JAX batch-16 / frame "
         "| reference frame | JAX G vc/s | JAX batch G vc/s | reference G vc/s | speed-up |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",

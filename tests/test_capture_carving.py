@@ -99,8 +99,10 @@ def test_mesh_and_capsule_silhouettes_agree():
     from nssjax.synth import Capsules
 
     sphere = Capsules(centre[None], centre[None], np.array([radius]), np.array([0]), ("ball",))
+    quads = np.stack([a, b, d, c], -1).reshape(-1, 4)
     for cam in rig:
         m1, m2 = render_mesh(cam, v, faces), render_capsules(cam, sphere)
+        assert np.array_equal(render_mesh(cam, v, quads), m1)
         # fillConvexPoly also fills the pixels its edges touch: a ring about one pixel wide
         # around a ~30 px disc, so IoU ~0.92 while the exact silhouette lies inside.
         iou = np.sum(m1 & m2) / np.sum(m1 | m2)

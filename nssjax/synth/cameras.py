@@ -208,13 +208,18 @@ def render_capsules(camera: Camera, body: Capsules, *, coverage: str = "center")
 
 
 def render_mesh(camera: Camera, vertices, faces) -> np.ndarray:
-    """Silhouette of a triangle mesh (vertices (V, 3) mm, faces (F, 3) vertex indices)."""
+    """Silhouette of a mesh: vertices (V, 3) mm, faces (F, 3) triangles or (F, 4) quads
+    (split into two triangles each) as vertex indices."""
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces)
     if v.ndim != 2 or v.shape[1] != 3:
         raise InvalidInputError(f"vertices must be (V, 3), got {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
-        raise InvalidInputError(f"faces must be (F, 3) integer vertex indices, got {f.shape} {f.dtype}")
+    if f.ndim != 2 or f.shape[1] not in (3, 4) or not np.issubdtype(f.dtype, np.integer):
+        raise InvalidInputError(
+            f"faces must be (F, 3) or (F, 4) integer vertex indices, got {f.shape} {f.dtype}"
+        )
+    if f.shape[1] == 4:
+        f = np.concatenate([f[:, [0, 1, 2]], f[:, [0, 2, 3]]])
     if f.size and (f.min() < 0 or f.max() >= len(v)):
         raise InvalidInputError("faces index vertices that do not exist")
     front = camera.to_camera(v)[:, 2] > 1e-6

@@ -141,3 +141,21 @@ def test_windowed_rendering_equals_full_image(scene, monkeypatch):
         for c in (0, 5):  # two of the cameras: full-image rendering is slow
             ref = synth_cameras.render_capsules(rig[c], bodies[0], coverage=coverage)
             assert np.array_equal(ref, sils[0, coverage][c])
+
+
+def test_makehuman_mesh_on_the_virtual_rig(scene, shared_data):
+    from nssjax.synth.makehuman import load_makehuman, voxelize_mesh
+    from nssjax.synth.voxelize import Grid
+
+    rig, grid, _, carver, _ = scene
+    body = load_makehuman(shared_data / "bodymodel" / "makehuman")
+    sils = render_silhouettes(rig, (body.vertices, body.triangles))
+    vol = carver.carve(sils).occupancy
+    truth = voxelize_mesh(
+        body.vertices, body.triangles, Grid(tuple(grid.origin), grid.shape, tuple(grid.voxel_size))
+    )
+    recall = np.sum(vol & truth) / truth.sum()
+    ghost = int(np.sum(vol & ~truth))
+    print(f"MakeHuman at 50 mm: recall {recall:.4f}, ghost voxels {ghost} (body {truth.sum()})")
+    assert recall >= 0.99
+    assert 0 < ghost < 2 * truth.sum()

@@ -1,1 +1,41 @@
-"""kinematics stage."""
+"""kinematics stage: rotation representations (``rotations``); posture fitting builds on them."""
+
+from .rotations import (
+    EULER_ORDERS,
+    euler_to_matrix,
+    frame_from_z_axis,
+    local_rotations,
+    matrix_to_euler,
+    matrix_to_quaternion,
+    matrix_to_rotvec,
+    nearest_rotation,
+    quaternion_conjugate,
+    quaternion_continuity,
+    quaternion_multiply,
+    quaternion_to_matrix,
+    quaternion_to_rotvec,
+    rotation_between,
+    rotvec_to_matrix,
+    rotvec_to_quaternion,
+    unwrap_euler,
+)
+
+__all__ = [
+    "EULER_ORDERS",
+    "euler_to_matrix",
+    "frame_from_z_axis",
+    "local_rotations",
+    "matrix_to_euler",
+    "matrix_to_quaternion",
+    "matrix_to_rotvec",
+    "nearest_rotation",
+    "quaternion_conjugate",
+    "quaternion_continuity",
+    "quaternion_multiply",
+    "quaternion_to_matrix",
+    "quaternion_to_rotvec",
+    "rotation_between",
+    "rotvec_to_matrix",
+    "rotvec_to_quaternion",
+    "unwrap_euler",
+]

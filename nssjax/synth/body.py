@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import Float
 
+from ..kinematics.rotations import rotvec_to_matrix as rotation_matrix  # moved; kept importable here
 from .shapes import Capsules
 from .skeleton import JOINT_PARENTS, JOINTS, PARTS, Proportions, joint_index
 
@@ -19,19 +20,6 @@ __all__ = ["rest_joints", "pose_joints", "body_capsules", "rotation_matrix"]
 _PARENT_IDX = np.array(
     [-1 if JOINT_PARENTS[j] is None else JOINTS.index(JOINT_PARENTS[j]) for j in JOINTS]
 )
-
-
-def rotation_matrix(rotvec: Float[np.ndarray, "... 3"]) -> Float[np.ndarray, "... 3 3"]:
-    """Rodrigues' formula: rotation vectors (axis * angle in radians) to matrices."""
-    v = np.asarray(rotvec, dtype=np.float64)
-    theta = np.linalg.norm(v, axis=-1, keepdims=True)
-    k = np.where(theta > 1e-12, v / np.maximum(theta, 1e-12), 0.0)
-    K = np.zeros(v.shape[:-1] + (3, 3))
-    K[..., 0, 1], K[..., 0, 2] = -k[..., 2], k[..., 1]
-    K[..., 1, 0], K[..., 1, 2] = k[..., 2], -k[..., 0]
-    K[..., 2, 0], K[..., 2, 1] = -k[..., 1], k[..., 0]
-    s, c = np.sin(theta)[..., None], np.cos(theta)[..., None]
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
 
 
 def rest_joints(prop: Proportions | None = None) -> Float[np.ndarray, "21 3"]:

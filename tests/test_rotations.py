@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import doctest
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -269,3 +271,11 @@ def test_bad_input_messages():
     with pytest.raises(nssjax.InvalidInputError, match="zero length"):
         rot.quaternion_to_matrix(np.zeros(4))
     assert rot.matrix_to_euler(np.zeros((0, 3, 3)), "ZXY").shape == (0, 3)
+
+
+@pytest.mark.parametrize("module", ["nssjax.kinematics.rotations", "nssjax.sequence.filtering"])
+def test_docstring_examples(module):
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.NORMALIZE_WHITESPACE)
+    assert result.attempted > 0 and result.failed == 0

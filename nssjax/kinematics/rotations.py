@@ -204,6 +204,9 @@ def quaternion_continuity(q: Float[np.ndarray, "T ... 4"], axis: int = 0) -> Flo
     The first quaternion keeps its sign; each later one is flipped when it points away from
     its (already corrected) predecessor. The rotations are unchanged, but per-component
     interpolation and filtering no longer see the jumps of the double cover.
+
+    >>> quaternion_continuity(np.array([[1.0, 0.0, 0.0, 0.0], [-0.6, 0.0, 0.0, -0.8]]))[1]
+    array([ 0.6, -0. , -0. ,  0.8])
     """
     arr, out = _array(q, "q", (4,))
     if arr.ndim < 2:
@@ -255,6 +258,11 @@ def matrix_to_euler(R: Float[np.ndarray, "... 3 3"], order: str) -> Float[np.nda
     the shared axis and the third is 0. The third angle is always solved from the residual
     ``(R_a R_b)^T R``, which absorbs any error of the first, so the angles reproduce ``R`` to
     rounding error near the lock as well (where the split between first and third is ill-posed).
+
+    >>> matrix_to_euler(euler_to_matrix(np.array([30.0, 45.0, 20.0]), "ZXY"), "ZXY").round(6)
+    array([30., 45., 20.])
+    >>> matrix_to_euler(euler_to_matrix(np.array([30.0, 90.0, 20.0]), "ZXY"), "ZXY").round(6)  # locked
+    array([50., 90.,  0.])
     """
     m, out = _rotations(R)
     i, j, k = _order(order)
@@ -324,6 +332,11 @@ def rotation_between(u: Float[np.ndarray, "... 3"], v: Float[np.ndarray, "... 3"
 
     Its axis is ``u x v`` and its angle the angle between them; for opposite directions the
     axis is a perpendicular of ``u`` (the one orthogonal to u's smallest coordinate axis).
+
+    >>> rotation_between(np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 2.0])).round(6) + 0.0
+    array([[ 0.,  0., -1.],
+           [ 0.,  1.,  0.],
+           [ 1.,  0.,  0.]])
     """
     a, out_a = _array(u, "u", (3,))
     b, out_b = _array(v, "v", (3,))
@@ -357,6 +370,11 @@ def frame_from_z_axis(
     the parent's X), which is already orthogonal. A hint within ``tol`` (sine of the angle) of
     parallel to ``z``, or a zero vector, has no X: ``on_degenerate="raise"`` raises
     InvalidInputError, ``"nan"`` returns NaN frames there, so a sequence can flag those frames.
+
+    >>> frame_from_z_axis(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.5]))
+    array([[1., 0., 0.],
+           [0., 1., 0.],
+           [0., 0., 1.]])
     """
     if on_degenerate not in ("raise", "nan"):
         raise InvalidInputError(f"on_degenerate must be 'raise' or 'nan', got {on_degenerate!r}")

@@ -231,6 +231,12 @@ def test_frame_from_z_axis():
         rot.frame_from_z_axis(z[:2], bad_hint)
     F = rot.frame_from_z_axis(z[:2], bad_hint, on_degenerate="nan")
     assert np.all(np.isfinite(F[0])) and np.all(np.isnan(F[1]))
+    failed = z[:3].copy()
+    failed[2, 1] = np.nan  # a failed frame's axis: NaN in, NaN out
+    F = rot.frame_from_z_axis(failed, hint[:3], on_degenerate="nan")
+    assert np.all(np.isfinite(F[:2])) and np.all(np.isnan(F[2]))
+    with pytest.raises(nssjax.InvalidInputError, match="NaN"):
+        rot.frame_from_z_axis(failed, hint[:3])
 
 
 def test_local_rotations_invert_forward_composition():

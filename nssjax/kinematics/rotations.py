@@ -51,7 +51,7 @@ EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _ORTHO_ATOL = 1e-4  # largest |R^T R - I| entry accepted as a rotation (float32 products stay far below)
 
 
-def _array(x, name: str, tail: tuple[int, ...]) -> tuple[np.ndarray, type]:
+def _array(x, name: str, tail: tuple[int, ...], *, finite: bool = True) -> tuple[np.ndarray, type]:
     """``x`` as float64 with trailing shape ``tail``, and the dtype results are returned in."""
     try:
         arr = np.asarray(x)
@@ -62,7 +62,7 @@ def _array(x, name: str, tail: tuple[int, ...]) -> tuple[np.ndarray, type]:
     if arr.shape[arr.ndim - len(tail) :] != tail or arr.ndim < len(tail):
         want = "(..., " + ", ".join(map(str, tail)) + ")"
         raise InvalidInputError(f"{name} must have shape {want}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.all(np.isfinite(arr)):
         bad = int(np.count_nonzero(~np.isfinite(arr).reshape(-1, *tail).all(axis=tuple(range(1, len(tail) + 1)))))
         raise InvalidInputError(f"{name} has {bad} entries with NaN or infinite values")
     return arr, out
@@ -369,7 +369,8 @@ def frame_from_z_axis(
     ``x_hint = Z x w`` for its chosen vector ``w`` (torso: between the arm roots; other bodies:
     the parent's X), which is already orthogonal. A hint within ``tol`` (sine of the angle) of
     parallel to ``z``, or a zero vector, has no X: ``on_degenerate="raise"`` raises
-    InvalidInputError, ``"nan"`` returns NaN frames there, so a sequence can flag those frames.
+    InvalidInputError, ``"nan"`` returns NaN frames there (and where an input is NaN, e.g. a
+    failed frame's), so a sequence can flag those frames.
 
     >>> frame_from_z_axis(np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.5]))
     array([[1., 0., 0.],
@@ -378,9 +379,11 @@ def frame_from_z_axis(
     """
     if on_degenerate not in ("raise", "nan"):
         raise InvalidInputError(f"on_degenerate must be 'raise' or 'nan', got {on_degenerate!r}")
-    a, out_a = _array(z, "z", (3,))
-    h, out_h = _array(x_hint, "x_hint", (3,))
+    a, out_a = _array(z, "z", (3,), finite=on_degenerate == "raise")
+    h, out_h = _array(x_hint, "x_hint", (3,), finite=on_degenerate == "raise")
     a, h = np.broadcast_arrays(a, h)
+    missing = ~(np.isfinite(a).all(axis=-1) & np.isfinite(h).all(axis=-1))  # failed frames stay NaN
+    a, h = np.where(missing[..., None], 1.0, a), np.where(missing[..., None], 0.0, h)
     nz = np.linalg.norm(a, axis=-1, keepdims=True)
     nh = np.linalg.norm(h, axis=-1, keepdims=True)
     Z = a / np.where(nz > 0, nz, 1.0)
@@ -395,7 +398,7 @@ def frame_from_z_axis(
         )
     X = x_perp / np.where(nx > 0, nx, 1.0)
     R = np.stack([X, np.cross(Z, X), Z], axis=-1)
-    R = np.where(bad[..., None, None], np.nan, R)
+    R = np.where((bad | missing)[..., None, None], np.nan, R)
     return R.astype(np.float32 if out_a is np.float32 and out_h is np.float32 else np.float64)
 
 

@@ -121,6 +121,17 @@ def test_quaternion_sign_flips_make_no_spikes():
     assert _angles(naive_R[:, 0], quaternion_to_matrix(q[:, 0])).max() > 20  # what continuity prevents
 
 
+def test_rotation_filter_commutes_with_a_fixed_rotation():
+    T = 120
+    clean = _smooth_rotations(T)
+    noisy = clean @ rotvec_to_matrix(np.random.default_rng(5).normal(scale=0.05, size=(T, 3)))
+    G = Rotation.from_rotvec([0.3, -2.0, 1.0]).as_matrix()
+    # turning the whole motion turns the filtered motion the same way (no preferred frame)
+    np.testing.assert_allclose(lowpass_rotations(G @ noisy, FS), G @ lowpass_rotations(noisy, FS), atol=1e-12)
+    still = np.broadcast_to(G, (T, 3, 3))
+    np.testing.assert_allclose(lowpass_rotations(still, FS), still, atol=1e-12)
+
+
 def test_short_sequences():
     assert min_frames(4) == 16 and min_frames(2) == 10
     x = np.sin(np.arange(16) / 5.0)

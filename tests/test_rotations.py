@@ -189,6 +189,19 @@ def test_unwrap_euler_across_frames(order):
     np.testing.assert_allclose(batched[:, 1], un)
 
 
+@given(st.integers(0, 2**32 - 1), st.sampled_from(ORDERS))
+def test_unwrap_euler_keeps_every_rotation(seed, order):
+    rng = np.random.default_rng(seed)
+    steps = rng.normal(scale=rng.choice([5.0, 60.0]), size=(30, 2, 3))
+    angles = np.cumsum(steps, axis=0)
+    wrapped = rot.matrix_to_euler(euler_to_matrix(angles, order), order)
+    un = rot.unwrap_euler(wrapped)
+    np.testing.assert_allclose(euler_to_matrix(un, order), euler_to_matrix(angles, order), atol=1e-11)
+    np.testing.assert_array_equal(un[0], wrapped[0])
+    # each frame is at least as near its predecessor as the wrapped angles were
+    assert np.all(np.sum(np.diff(un, axis=0) ** 2, -1) <= np.sum(np.diff(wrapped, axis=0) ** 2, -1) + 1e-9)
+
+
 @given(st.lists(st.floats(-1, 1), min_size=3, max_size=3), st.lists(st.floats(-1, 1), min_size=3, max_size=3))
 def test_rotation_between_is_minimal(u, v):
     u, v = np.array(u), np.array(v)

@@ -20,10 +20,12 @@ from nssjax.manifold import (
     floyd_warshall_all_pairs,
     from_sources,
     maxmin_landmarks,
+    point_graph,
     reference_all_pairs,
     volume_graph,
 )
 from nssjax.manifold import geodesic as geo
+from nssjax.manifold._coloured import coloured_layout, relax_coloured
 from nssjax.synth import demo_volume
 
 TOL = {"float64": 1e-9, "float32": 1e-5}
@@ -145,9 +147,28 @@ def test_one_compilation_serves_a_size_bucket():
     occ[0, 0, :] = False
     g2 = volume_graph(Volume(occ, 50.0))  # 96 points, same bucket
     all_pairs(g1, method="relax")
-    before = geo._relax_sources._cache_size()
+    before = relax_coloured._cache_size()
     all_pairs(g2, method="relax")
-    assert geo._relax_sources._cache_size() == before
+    assert relax_coloured._cache_size() == before
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_point_cloud_graph_uses_plain_relaxation_and_equals_scipy(dtype):
+    pts = np.random.default_rng(9).normal(size=(150, 3)) * 100
+    g = point_graph(pts, k=6)
+    assert g.grid_indices is None
+    before = geo._relax_sources._cache_size()
+    assert_close(all_pairs(g, dtype=dtype), scipy_all_pairs(g), dtype)
+    assert geo._relax_sources._cache_size() >= before
+
+
+def test_epsilon_beyond_one_voxel_equals_scipy():
+    rng = np.random.default_rng(10)
+    g = volume_graph(Volume(rng.random((6, 5, 4)) < 0.5, 30.0), epsilon_mm=65.0)
+    off = np.abs(g.grid_indices[g.neighbours] - g.grid_indices[:, None])[g.mask]
+    assert off.max() == 2  # offsets of two voxels: plain relaxation, not the colour classes
+    assert coloured_layout(g) is None
+    assert_close(all_pairs(g, dtype="float64"), scipy_all_pairs(g), "float64")
 
 
 def test_bad_arguments():

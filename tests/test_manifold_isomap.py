@@ -169,3 +169,17 @@ def test_errors_are_nssjax_errors():
         isomap(vol(), landmarks=10_000)
     with pytest.raises(InvalidInputError, match="Volume or an"):
         isomap("volume.npz")
+
+
+def test_residual_variance_equals_numpy():
+    from nssjax.manifold import residual_variance
+
+    rng = np.random.default_rng(8)
+    X = rng.normal(size=(128, 3)) * [40, 10, 3]
+    Y = X[:, :2] + rng.normal(size=(128, 2))
+    D = pairwise(X)
+    valid = np.arange(128) < 120
+    got = float(residual_variance(jnp.asarray(D), Y, Y, valid, valid))
+    off = ~np.eye(120, dtype=bool)
+    r = np.corrcoef(D[:120, :120][off], pairwise(Y[:120])[off])[0, 1]
+    assert got == pytest.approx(1 - r * r, rel=1e-9)

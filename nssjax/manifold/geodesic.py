@@ -30,6 +30,7 @@ from jax import lax
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import InvalidInputError
+from ._coloured import coloured_layout, relax_coloured
 from ._padding import bucket_size, padded_lists, resolve_dtype
 from .neighbours import Graph
 
@@ -39,15 +40,9 @@ __all__ = [
     "reference_all_pairs",
     "relax_all_pairs",
     "floyd_warshall_all_pairs",
-    "AUTO_FLOYD_WARSHALL_MAX_N",
 ]
 
 Method = Literal["auto", "relax", "floyd_warshall", "reference"]
-
-# Below this many points blocked Floyd-Warshall beats relaxation on CPU (measured by
-# experiments/bench_isomap.py --kernels); above it relaxation wins by a growing margin.
-AUTO_FLOYD_WARSHALL_MAX_N = 0
-
 
 # -- relaxation ---------------------------------------------------------------------------------
 def _sweep(D: jax.Array, nbr: jax.Array, w: jax.Array) -> jax.Array:
@@ -119,10 +114,27 @@ def relax_all_pairs(
     n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
     chunk = chunk or _chunk_for(n_pad)
     n_src = -(-n_pad // chunk) * chunk
-    nbr, w = padded_lists(graph, n_pad, dt)
     sources = jnp.where(jnp.arange(n_src) < graph.n, jnp.arange(n_src), -1).astype(jnp.int32)
-    D, sweeps = _relax_sources(nbr, w, sources, chunk, check_every)
-    return D[:, :n_pad], np.asarray(sweeps)
+    D, sweeps, _ = _run_relax(graph, n_pad, dt, sources, chunk, check_every)
+    return (D if n_src == n_pad else D[:, :n_pad]), np.asarray(sweeps)
+
+
+def _run_relax(graph: Graph, n_pad: int, dt, sources, chunk: int, check_every: int):
+    """Coloured Gauss-Seidel relaxation for voxel graphs, Jacobi otherwise; also returns the
+    neighbour-list width per node the kernel evaluated (for op counts)."""
+    layout = coloured_layout(graph)
+    if layout is None:
+        nbr, w = padded_lists(graph, n_pad, dt)
+        D, sweeps = _relax_sources(nbr, w, sources, chunk, check_every)
+        return D, sweeps, nbr.shape[1] * n_pad
+    keys, nbrs, ws = layout.device_tables(dt)
+    pos = np.full(n_pad, layout.M - 1, dtype=np.int32)
+    pos[: graph.n] = layout.pos
+    D, sweeps = relax_coloured(
+        nbrs, ws, jnp.asarray(pos), sources, keys, chunk, 1, layout.M
+    )
+    slots = sum(int(layout.tables[k][0].shape[1]) * layout.M for k in keys)
+    return D, sweeps, slots
 
 
 # -- blocked Floyd-Warshall ---------------------------------------------------------------------
@@ -214,13 +226,26 @@ def reference_all_pairs(graph: Graph, *, dtype=jnp.float64) -> jax.Array:
     return _fw_reference(_dense_init(graph, graph.n, dt))
 
 
+def _relax_stats(graph: Graph, dtype, check_every: int = 4):
+    dt = resolve_dtype(dtype)
+    n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
+    chunk = _chunk_for(n_pad)
+    n_src = -(-n_pad // chunk) * chunk
+    sources = jnp.where(jnp.arange(n_src) < graph.n, jnp.arange(n_src), -1).astype(jnp.int32)
+    D, sweeps, slots = _run_relax(graph, n_pad, dt, sources, chunk, check_every)
+    return (D if n_src == n_pad else D[:, :n_pad]), np.asarray(sweeps), slots
+
+
 # -- public -------------------------------------------------------------------------------------
 def _padded_all_pairs(graph: Graph, method: Method, dtype) -> tuple[jax.Array, dict]:
     if method == "auto":
-        method = "floyd_warshall" if graph.n <= AUTO_FLOYD_WARSHALL_MAX_N else "relax"
+        # relaxation measured faster than blocked Floyd-Warshall at every body size from 639
+        # points up (experiments/results/isomap_cpu.md, kernels table), by a growing margin
+        method = "relax"
     if method == "relax":
-        D, sweeps = relax_all_pairs(graph, dtype=dtype)
-        return D, {"method": "relax", "sweeps": int(sweeps.max())}
+        D, sweeps, slots = _relax_stats(graph, dtype)
+        ops = int(sweeps.sum()) * (D.shape[1] // len(sweeps)) * slots
+        return D, {"method": "relax", "sweeps": int(sweeps.max()), "minplus_ops": ops}
     if method == "floyd_warshall":
         D, done = floyd_warshall_all_pairs(graph, dtype=dtype)
         return D, {"method": "floyd_warshall", "tile_products": done}
@@ -257,8 +282,9 @@ def _check_sources(graph: Graph, sources) -> np.ndarray:
 
 def padded_from_sources(
     graph: Graph, sources, *, dtype=jnp.float32, check_every: int = 4
-) -> tuple[jax.Array, int]:
-    """Node-major distances ``(n_pad, L_pad)`` from ``sources`` (padding: +inf) and sweeps."""
+) -> tuple[jax.Array, dict]:
+    """Node-major distances ``(n_pad, L_pad)`` from ``sources`` (padding: +inf) and stats
+    (``sweeps``: the most any chunk needed; ``minplus_ops``: (min,+) pairs evaluated)."""
     dt = resolve_dtype(dtype)
     src = _check_sources(graph, sources)
     n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
@@ -266,9 +292,10 @@ def padded_from_sources(
     l_pad = -(-len(src) // chunk) * chunk
     padded = np.full(l_pad, -1, dtype=np.int32)
     padded[: len(src)] = src
-    nbr, w = padded_lists(graph, n_pad, dt)
-    D, sweeps = _relax_sources(nbr, w, jnp.asarray(padded), chunk, check_every)
-    return D, int(np.asarray(sweeps).max())
+    D, sweeps, slots = _run_relax(graph, n_pad, dt, jnp.asarray(padded), chunk, check_every)
+    sweeps = np.asarray(sweeps)
+    ops = int(sweeps.sum()) * chunk * slots
+    return D, {"sweeps": int(sweeps.max()), "minplus_ops": ops}
 
 
 def from_sources(graph: Graph, sources, *, dtype=jnp.float32) -> jax.Array:

@@ -177,8 +177,7 @@ def isomap(
         timings["mds"] = time.perf_counter() - t
         info["mds_iterations"] = int(iters)
         t = time.perf_counter()
-        pair = valid[:, None] & valid[None, :]
-        rv = float(residual_variance(D, Y, Y, pair))
+        rv = float(residual_variance(D, Y, Y, valid, valid))
         timings["residual"] = time.perf_counter() - t
         eig = np.asarray(lam)
         method_name, lm_idx = "exact", None
@@ -191,17 +190,17 @@ def isomap(
         lm_idx = maxmin_landmarks(graph.points, n_lm)
         timings["landmarks"] = time.perf_counter() - t
         t = time.perf_counter()
-        DLn, sweeps = padded_from_sources(graph, lm_idx, dtype=dt)
+        DLn, gstats = padded_from_sources(graph, lm_idx, dtype=dt)
         DLn = jax.block_until_ready(DLn[:, :n_lm])
         timings["geodesics"] = time.perf_counter() - t
-        info.update({"method": "relax_landmarks", "sweeps": sweeps, "n_landmarks": n_lm})
+        info.update({"method": "relax_landmarks", "n_landmarks": n_lm, **gstats})
         valid = jnp.arange(DLn.shape[0]) < n
         t = time.perf_counter()
         Y, lam = landmark_mds(DLn, lm_idx, k, valid=valid)
         Y = jax.block_until_ready(Y)
         timings["mds"] = time.perf_counter() - t
         t = time.perf_counter()
-        rv = float(residual_variance(DLn, Y, Y[jnp.asarray(lm_idx)], valid[:, None]))
+        rv = float(residual_variance(DLn, Y, Y[jnp.asarray(lm_idx)], valid))
         timings["residual"] = time.perf_counter() - t
         eig = np.asarray(lam)
         method_name = "landmark"

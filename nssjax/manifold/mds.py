@@ -25,6 +25,7 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+from jax import lax
 from jax.experimental.sparse.linalg import lobpcg_standard
 
 __all__ = ["classical_mds", "landmark_mds", "residual_variance"]
@@ -138,22 +139,56 @@ def landmark_mds(
     )
 
 
+def _block_rows(n: int) -> int:
+    for b in (256, 128, 64):
+        if n % b == 0 and n > b:
+            return b
+    return n
+
+
 @jax.jit
-def _resvar(D, A, B, pair):
-    """1 - corr(D, |A_i - B_j|)^2 over ``pair``; D ``(n, m)``, A ``(n, k)``, B ``(m, k)``."""
+def _resvar(D, A, B, row_valid, col_valid):
+    """1 - corr(D, |A_i - B_j|)^2 over valid pairs with D > 0 (a point with itself is left
+    out); D ``(n, m)``, A ``(n, k)``, B ``(m, k)``. Two passes over row blocks, so the
+    ``(n, m)`` embedding distances are never held at once."""
     dt = D.dtype
-    sq = jnp.sum(A * A, 1)[:, None] + jnp.sum(B * B, 1)[None, :] - 2 * A @ B.T
-    E = jnp.sqrt(jnp.maximum(sq, 0))
-    pair = jnp.broadcast_to(pair, D.shape)
-    w = pair.astype(dt)
-    Dm = jnp.where(pair, D, 0)
-    cnt = jnp.sum(w)
-    md, me = jnp.sum(Dm) / cnt, jnp.sum(E * w) / cnt
-    d, e = (Dm - md) * w, (E - me) * w
-    r = jnp.sum(d * e) / jnp.sqrt(jnp.sum(d * d) * jnp.sum(e * e))
+    n = D.shape[0]
+    b = _block_rows(n)
+    bb = jnp.sum(B * B, 1)
+
+    def block(args):
+        Dblk, Ablk, rv = args
+        sq = jnp.sum(Ablk * Ablk, 1)[:, None] + bb[None, :] - 2 * Ablk @ B.T
+        E = jnp.sqrt(jnp.maximum(sq, 0))
+        pair = rv[:, None] & col_valid[None, :] & (Dblk > 0)
+        return E, pair, jnp.where(pair, Dblk, 0)
+
+    blocks = (D.reshape(-1, b, D.shape[1]), A.reshape(-1, b, A.shape[1]), row_valid.reshape(-1, b))
+
+    def sums(args):
+        E, pair, Dm = block(args)
+        w = pair.astype(dt)
+        return jnp.stack([jnp.sum(w), jnp.sum(Dm), jnp.sum(E * w)])
+
+    cnt, sd, se = jnp.sum(lax.map(sums, blocks), axis=0)
+    md, me = sd / cnt, se / cnt
+
+    def moments(args):
+        E, pair, Dm = block(args)
+        d = jnp.where(pair, Dm - md, 0)
+        e = jnp.where(pair, E - me, 0)
+        return jnp.stack([jnp.sum(d * e), jnp.sum(d * d), jnp.sum(e * e)])
+
+    de, dd, ee = jnp.sum(lax.map(moments, blocks), axis=0)
+    r = de / jnp.sqrt(dd * ee)
     return 1 - r * r
 
 
-def residual_variance(D, Y_rows, Y_cols, pair):
-    """Isomap's residual variance ``1 - r^2`` between ``D`` ``(n, m)`` and embedding distances."""
-    return _resvar(jnp.asarray(D), jnp.asarray(Y_rows), jnp.asarray(Y_cols), jnp.asarray(pair))
+def residual_variance(D, Y_rows, Y_cols, row_valid=None, col_valid=None):
+    """Isomap's residual variance ``1 - r^2`` between ``D`` ``(n, m)`` and the embedding
+    distances ``|Y_rows[i] - Y_cols[j]|``, over valid rows and columns."""
+    D = jnp.asarray(D)
+    n, m = D.shape
+    rv = jnp.ones(n, bool) if row_valid is None else jnp.asarray(row_valid, bool)
+    cv = jnp.ones(m, bool) if col_valid is None else jnp.asarray(col_valid, bool)
+    return _resvar(D, jnp.asarray(Y_rows, D.dtype), jnp.asarray(Y_cols, D.dtype), rv, cv)

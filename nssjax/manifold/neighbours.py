@@ -59,6 +59,8 @@ class Graph:
         point_indices: ``(N,)`` index of each graph point among the caller's points.
         n_input: number of the caller's points (before components were dropped).
         dropped: sizes of the connected components that were dropped, largest first.
+        grid_indices: ``(N, 3)`` voxel indices of the points for voxel graphs, else None
+            (the geodesic kernels use their parity to order updates).
     """
 
     points: Float[np.ndarray, "N 3"]
@@ -68,13 +70,17 @@ class Graph:
     point_indices: Int[np.ndarray, " N"]
     n_input: int
     dropped: tuple[int, ...] = ()
+    grid_indices: Int[np.ndarray, "N 3"] | None = None
 
     def __post_init__(self):
         n, k = self.neighbours.shape
         if self.points.shape != (n, 3) or self.weights.shape != (n, k) or self.mask.shape != (n, k):
             raise InvalidInputError("Graph arrays must describe the same N points and K slots")
-        for name in ("points", "neighbours", "weights", "mask", "point_indices"):
-            object.__setattr__(self, name, _readonly(getattr(self, name)))
+        if self.grid_indices is not None and np.shape(self.grid_indices) != (n, 3):
+            raise InvalidInputError("Graph.grid_indices must be (N, 3)")
+        for name in ("points", "neighbours", "weights", "mask", "point_indices", "grid_indices"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, _readonly(getattr(self, name)))
 
     @property
     def n(self) -> int:
@@ -188,6 +194,7 @@ def _finish(
     mask: np.ndarray,
     components: Components,
     what: str,
+    grid: np.ndarray | None = None,
 ) -> Graph:
     n = len(points)
     rows = np.repeat(np.arange(n), nbr.shape[1])[mask.ravel()]
@@ -196,7 +203,7 @@ def _finish(
     )
     n_comp, labels = connected_components(adj, directed=False)
     if n_comp == 1:
-        return Graph(points, nbr, wt, mask, np.arange(n), n, ())
+        return Graph(points, nbr, wt, mask, np.arange(n), n, (), grid)
     sizes = np.bincount(labels)
     order = np.argsort(-sizes, kind="stable")
     if components == "raise":
@@ -221,7 +228,8 @@ def _finish(
     sub_wt = np.take_along_axis(wt[keep], sub_order, axis=1)
     sub_mask = np.take_along_axis(sub_mask, sub_order, axis=1)
     dropped = tuple(int(s) for s in sizes[order[1:]])
-    return Graph(points[keep], sub_nbr, sub_wt, sub_mask, keep, n, dropped)
+    sub_grid = None if grid is None else grid[keep]
+    return Graph(points[keep], sub_nbr, sub_wt, sub_mask, keep, n, dropped, sub_grid)
 
 
 def volume_graph(
@@ -270,7 +278,7 @@ def volume_graph(
     cand = np.take_along_axis(cand, order, axis=1)
     wt = np.where(mask, length[order], 0.0)
     nbr = np.where(mask, cand, np.arange(n)[:, None]).astype(np.int32)
-    return _finish(volume.points(), nbr, wt, mask, rule.components, "volume")
+    return _finish(volume.points(), nbr, wt, mask, rule.components, "volume", idx)
 
 
 def point_graph(

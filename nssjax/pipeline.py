@@ -133,7 +133,7 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True) -> 
             np.sqrt({6: 1, 18: 2, 26: 3}[cfg.connectivity]) * volume.voxel_size.max()
         )
         tree, curve = nss_skeleton(
-            graph.points, emb.coords, neighbours=graph.neighbours, mask=graph.mask,
+            graph.points, emb.coords, neighbours=graph.neighbours, mask=graph.mask, weights=graph.weights,
             neighbourhood_mm=radius, config=cfg.nss, dtype=cfg.jax_dtype,
         )  # fmt: skip
         timings["nss"] = time.perf_counter() - t

@@ -10,7 +10,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import scipy.sparse as sp
 from jaxtyping import Float, Int
+from scipy.sparse.csgraph import dijkstra
 
 from ..errors import InvalidInputError
 from .clustering import graph_pairs, sweep_and_prune_pairs
@@ -21,7 +23,7 @@ from .tree import ShellTree, principal_curve_tree
 
 __all__ = ["NSSConfig", "nss_skeleton"]
 
-Clustering = Literal["sweep_and_prune", "graph"]
+Clustering = Literal["sweep_and_prune", "graph", "both"]
 
 
 @dataclass(frozen=True)
@@ -31,27 +33,33 @@ class NSSConfig:
     Args:
         n_shells: number of concentric shells (the paper: 25).
         shell_rule: ``"equal_width"`` (the paper's) or ``"equal_count"``.
-        clustering: ``"sweep_and_prune"`` (the paper's boxes in intrinsic space) or ``"graph"``
-            (components of the voxel neighbourhood graph within a shell).
+        clustering: ``"sweep_and_prune"`` (the paper's boxes in intrinsic space), ``"graph"``
+            (components of the voxel neighbourhood graph within a shell) or ``"both"`` (pairs
+            from either: graph neighbours stay together where the embedding stretches them).
         box_scale: box half-size = ``box_scale`` x the neighbourhood radius / 2, so that boxes
             of graph neighbours overlap at ``box_scale`` = 1.
+        min_shell_width_scale: shells are at least this many neighbourhood radii thick (fewer
+            shells for a small body).
         max_gap: shells a cluster may skip inward to find its parent.
         min_branch_shells: leaf branches spanning fewer shells are noise.
         min_branch_fraction: leaf branches with fewer than this fraction of the points are noise.
-        merge_branch_shells: branching nodes this close (in shells) are one branching node.
+        merge_branch_fraction: branching nodes joined by a trunk shorter than this fraction of
+            the median limb length are one branching node.
         shepard_power, shepard_k: inverse-distance power and number of nearest points.
-        extend_tips: add a tip node at each limb's farthest voxels along its end direction,
-            the direction from ``tip_direction_nodes`` nodes back to the leaf.
+        extend_tips: add a tip node at each limb's extremity: its voxels geodesically farthest
+            from the limb's start (without a graph: farthest along the direction from
+            ``tip_direction_nodes`` nodes back to the leaf).
     """
 
     n_shells: int = 25
     shell_rule: ShellRule = "equal_width"
-    clustering: Clustering = "sweep_and_prune"
+    clustering: Clustering = "both"
     box_scale: float = 1.0
+    min_shell_width_scale: float = 0.5
     max_gap: int = 2
     min_branch_shells: int = 2
-    min_branch_fraction: float = 0.015
-    merge_branch_shells: int = 2
+    min_branch_fraction: float = 0.005
+    merge_branch_fraction: float = 0.4
     shepard_power: float = 2.0
     shepard_k: int = 16
     extend_tips: bool = True
@@ -62,13 +70,19 @@ class NSSConfig:
             raise InvalidInputError(f"n_shells must be an integer >= 2, got {self.n_shells}")
         if self.shell_rule not in ("equal_width", "equal_count"):
             raise InvalidInputError(f"shell_rule must be 'equal_width' or 'equal_count', got {self.shell_rule!r}")
-        if self.clustering not in ("sweep_and_prune", "graph"):
-            raise InvalidInputError(f"clustering must be 'sweep_and_prune' or 'graph', got {self.clustering!r}")
+        if self.clustering not in ("sweep_and_prune", "graph", "both"):
+            raise InvalidInputError(
+                f"clustering must be 'sweep_and_prune', 'graph' or 'both', got {self.clustering!r}"
+            )
+        if not (np.isfinite(self.min_shell_width_scale) and self.min_shell_width_scale >= 0):
+            raise InvalidInputError(f"min_shell_width_scale must be >= 0, got {self.min_shell_width_scale}")
         if not (np.isfinite(self.box_scale) and self.box_scale > 0):
             raise InvalidInputError(f"box_scale must be positive, got {self.box_scale}")
         if int(self.tip_direction_nodes) < 1:
             raise InvalidInputError(f"tip_direction_nodes must be at least 1, got {self.tip_direction_nodes}")
-        for name in ("max_gap", "min_branch_shells", "merge_branch_shells"):
+        if not 0.0 <= self.merge_branch_fraction < 1.0:
+            raise InvalidInputError(f"merge_branch_fraction must be in [0, 1), got {self.merge_branch_fraction}")
+        for name in ("max_gap", "min_branch_shells"):
             if int(getattr(self, name)) < 0:
                 raise InvalidInputError(f"{name} must not be negative, got {getattr(self, name)}")
         if not 0.0 <= self.min_branch_fraction < 1.0:
@@ -79,12 +93,54 @@ class NSSConfig:
             raise InvalidInputError(f"shepard_k must be at least 1, got {self.shepard_k}")
 
 
+def _tip(limb, point_node, X, Y, E, neighbours, mask, weights, tol, back):
+    """A limb's extremity: its voxels geodesically farthest from where it leaves the body.
+
+    A leaf node is the mean of a cluster, about a shell width short of the extremity; the
+    farthest voxels from the limb's first node (Dijkstra inside the limb's voxels) are the head
+    top, fingertips and toes. Without a graph, the farthest voxels along the curve's end
+    direction (``back`` nodes to the leaf) stand in.
+    """
+    members = np.flatnonzero(np.isin(point_node, limb[1:]))
+    if len(members) == 0:
+        return None
+    end = np.flatnonzero(np.isin(point_node, limb[-2:] if len(limb) > 2 else limb[-1:]))
+    if neighbours is not None and mask is not None and weights is not None:
+        local = np.full(len(X), -1, dtype=np.int64)
+        local[members] = np.arange(len(members))
+        nb = np.asarray(neighbours)[members]
+        ok = np.asarray(mask)[members] & (local[nb] >= 0)
+        rows = np.repeat(np.arange(len(members)), nb.shape[1])[ok.ravel()]
+        cols = local[nb].ravel()[ok.ravel()]
+        w = np.asarray(weights)[members].ravel()[ok.ravel()]
+        adj = sp.csr_matrix((w, (rows, cols)), shape=(len(members), len(members)))
+        base = local[np.flatnonzero(point_node == limb[1])]
+        d = dijkstra(adj, directed=False, indices=base, min_only=True)
+        if np.isfinite(d).any():
+            far = members[d >= np.max(np.where(np.isfinite(d), d, -np.inf)) - tol]
+            return _snap(far, X, Y)
+    leaf, prev = limb[-1], limb[max(0, len(limb) - 1 - back)]
+    v = E[leaf] - E[prev]
+    if len(end) == 0 or np.linalg.norm(v) < 1e-9:
+        return None
+    proj = (X[end] - E[leaf]) @ (v / np.linalg.norm(v))
+    far = end[proj >= proj.max() - tol]
+    return _snap(far, X, Y)
+
+
+def _snap(far, X, Y):
+    """The voxel of ``far`` nearest their mean: a tip that lies in the volume."""
+    k = far[np.argmin(np.linalg.norm(X[far] - X[far].mean(axis=0), axis=1))]
+    return X[k], Y[k], far
+
+
 def nss_skeleton(
     points: Float[np.ndarray, "N 3"],
     intrinsic: Float[np.ndarray, "N 3"],
     *,
     neighbours: Int[np.ndarray, "N K"] | None = None,
     mask=None,
+    weights=None,
     neighbourhood_mm: float,
     config: NSSConfig | None = None,
     dtype=None,
@@ -93,7 +149,8 @@ def nss_skeleton(
 
     ``neighbourhood_mm`` is the neighbourhood radius of the graph (sqrt(3) x voxel for 26
     neighbours): the scale of the sweep-and-prune boxes. ``neighbours``/``mask`` (the graph's
-    fixed-width lists) are needed by the ``"graph"`` clustering.
+    fixed-width lists) are needed by the ``"graph"`` clustering; with ``weights`` too they
+    place the limbs' tips geodesically.
     """
     cfg = config or NSSConfig()
     X = np.asarray(points, dtype=np.float64)
@@ -102,19 +159,32 @@ def nss_skeleton(
         raise InvalidInputError(f"points and intrinsic must both be (N, 3), got {X.shape} and {Y.shape}")
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
         raise InvalidInputError("points or intrinsic coordinates contain NaN or infinite values")
-    shells = shell_partition(Y, cfg.n_shells, cfg.shell_rule)
-    if cfg.clustering == "graph":
+    # shells thinner than the neighbourhood scale break a limb's cross-section into pieces: a
+    # small body gets fewer shells
+    r_max = float(np.linalg.norm(Y - Y.mean(axis=0), axis=1).max())
+    min_width = cfg.min_shell_width_scale * float(neighbourhood_mm)
+    n_shells = int(min(cfg.n_shells, max(2, np.floor(r_max / max(min_width, 1e-12)))))
+    extra: list[str] = []
+    if n_shells < cfg.n_shells:
+        extra.append(
+            f"used {n_shells} shells instead of {cfg.n_shells}: the body's intrinsic radius ({r_max:.0f} mm) "
+            f"allows no more shells of at least {min_width:.0f} mm"
+        )
+    shells = shell_partition(Y, n_shells, cfg.shell_rule)
+    pairs = []
+    if cfg.clustering in ("graph", "both"):
         if neighbours is None or mask is None:
-            raise InvalidInputError("clustering='graph' needs the graph's neighbours and mask")
-        pairs = graph_pairs(neighbours, mask)
-    else:
-        pairs = sweep_and_prune_pairs(Y, 0.5 * cfg.box_scale * float(neighbourhood_mm))
+            raise InvalidInputError(f"clustering={cfg.clustering!r} needs the graph's neighbours and mask")
+        pairs.append(graph_pairs(neighbours, mask))
+    if cfg.clustering in ("sweep_and_prune", "both"):
+        pairs.append(sweep_and_prune_pairs(Y, 0.5 * cfg.box_scale * float(neighbourhood_mm)))
+    pairs = np.unique(np.concatenate(pairs), axis=0)
     tree = principal_curve_tree(Y, shells, pairs, max_gap=cfg.max_gap)
     t, root, branching, limbs = refine_tree(
         tree,
         min_branch_shells=cfg.min_branch_shells,
         min_branch_fraction=cfg.min_branch_fraction,
-        merge_branch_shells=cfg.merge_branch_shells,
+        merge_branch_fraction=cfg.merge_branch_fraction,
     )
     alive = np.flatnonzero(t.alive)
     new_id = np.full(len(t.alive), -1, dtype=np.int64)
@@ -132,20 +202,14 @@ def nss_skeleton(
     kw = {} if dtype is None else {"dtype": dtype}
     E = np.asarray(shepard(Yn, Y, X, power=cfg.shepard_power, k=cfg.shepard_k, **kw), dtype=np.float64)
     if cfg.extend_tips:
-        # the limb's end: its farthest voxels along the curve's last direction (a leaf node is
-        # the mean of a cluster, a shell width short of the extremity)
         tol = 0.5 * float(neighbourhood_mm) / np.sqrt(3.0)
-        new_nodes = []
-        for limb in limb_nodes:
-            leaf, prev = limb[-1], limb[max(0, len(limb) - 1 - cfg.tip_direction_nodes)]
-            m = np.flatnonzero(np.isin(point_node, limb[-2:] if len(limb) > 2 else limb[-1:]))
-            d = E[leaf] - E[prev]
-            if len(m) == 0 or np.linalg.norm(d) < 1e-9:
-                new_nodes.append(None)
-                continue
-            proj = (X[m] - E[leaf]) @ (d / np.linalg.norm(d))
-            far = m[proj >= proj.max() - tol]
-            new_nodes.append((X[far].mean(axis=0), Y[far].mean(axis=0), int(np.round(np.median(shells.index[far])))))
+        new_nodes = [
+            _tip(limb, point_node, X, Y, E, neighbours, mask, weights, tol, cfg.tip_direction_nodes)
+            for limb in limb_nodes
+        ]
+        new_nodes = [
+            None if n is None else (n[0], n[1], int(np.round(np.median(shells.index[n[2]])))) for n in new_nodes
+        ]
         for limb, node in zip(limb_nodes, new_nodes, strict=True):
             if node is None:
                 continue
@@ -173,6 +237,6 @@ def nss_skeleton(
         branching=tuple(int(new_id[b]) for b in branching),
         limbs=tuple(limb_curves),
         tips=tips,
-        warnings=tuple(t.warnings),
+        warnings=tuple(extra + t.warnings),
     )
     return tree, curve

@@ -6,9 +6,11 @@
 2. *Root*: shells near the mean are one cluster spread across the shell; the chain of
    single-child nodes from the root is merged into one root, which is left with its true
    descendants (upper and lower body, for a person).
-3. *Branching nodes*: nodes of degree >= 3. A branching node within ``merge_branch_shells``
-   shells of its nearest branching ancestor is merged into it (the arms may leave the torso a
-   shell or two after the head), so that a chest and a pelvis remain.
+3. *Branching nodes*: nodes of degree >= 3. A branching node whose trunk to its nearest
+   branching ancestor is shorter than ``merge_branch_fraction`` x the median limb length is
+   merged into it (one arm may leave the torso a few shells before the head and the other
+   arm), so that a chest and a pelvis remain: the paper's merging of the root's descendants
+   with the limb roots' ascendants, without assuming how many limbs there are.
 4. *Limbs*: a chain from a branching node to a leaf, with no branching on the way. A tree with
    no branching node is a single curve (a straight capsule) or the root alone (a sphere).
 """
@@ -109,6 +111,11 @@ class EditableTree:
 
     def merge_into(self, src: int, dst: int) -> None:
         """Node ``src`` disappears; its points go to ``dst``, its children hang from ``dst``."""
+        n_dst, n_src = len(self.members[dst]), len(self.members[src])
+        if n_src and n_dst:
+            self.intrinsic[dst] = (n_dst * self.intrinsic[dst] + n_src * self.intrinsic[src]) / (n_dst + n_src)
+        elif n_src:
+            self.intrinsic[dst] = self.intrinsic[src]
         self.members[dst] = np.concatenate([self.members[dst], self.members[src]]).astype(np.int64)
         self.members[src] = np.zeros(0, dtype=np.int64)
         self.parent[(self.parent == src) & self.alive] = dst
@@ -154,33 +161,71 @@ def _merge_root(t: EditableTree, root: int) -> None:
         t.merge_into(kids[0], root)
 
 
-def _merge_branchings(t: EditableTree, root: int, merge_branch_shells: int) -> None:
-    changed = True
-    while changed:
-        changed = False
-        ch = t.all_children()
-        for b in sorted(ch, key=lambda i: t.shell[i]):
-            if b == root or t.degree(b, ch) < 3:
-                continue
-            # nearest branching ancestor
-            chain = []
-            a = int(t.parent[b])
-            while a >= 0 and t.degree(a, ch) < 3 and a != root:
+def _limbs(t: EditableTree) -> tuple[list[int], list[list[int]]]:
+    """Branching nodes, and limbs as node ids from their branching node out to the leaf."""
+    ch = t.all_children()
+    branching = sorted(i for i in ch if t.degree(i, ch) >= 3)
+    limbs: list[list[int]] = []
+    if not branching:
+        return branching, limbs
+    nbrs = {i: list(kids) + ([int(t.parent[i])] if t.parent[i] >= 0 else []) for i, kids in ch.items()}
+    for leaf in sorted(i for i, nb in nbrs.items() if len(nb) == 1):
+        # walk the undirected path from the leaf to the first branching node (it may pass
+        # through a root of degree 2)
+        chain, prev, cur = [leaf], -1, leaf
+        while True:
+            nxt = [j for j in nbrs[cur] if j != prev]
+            if not nxt:
+                break
+            prev, cur = cur, nxt[0]
+            if cur in branching:
+                break
+            chain.append(cur)
+        if cur in branching:
+            limbs.append([cur] + chain[::-1])
+    return branching, limbs
+
+
+def _path_length(t: EditableTree, nodes: list[int]) -> float:
+    P = t.intrinsic[nodes]
+    return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(nodes) > 1 else 0.0
+
+
+def _merge_branchings(t: EditableTree, merge_branch_fraction: float) -> int:
+    """Merge a branching node into its nearest branching ancestor when the trunk between them
+    is shorter than ``merge_branch_fraction`` x the median limb length (intrinsic space)."""
+    merged = 0
+    while True:
+        branching, limbs = _limbs(t)
+        if len(branching) < 2 or not limbs:
+            return merged
+        limit = merge_branch_fraction * float(np.median([_path_length(t, limb) for limb in limbs]))
+        best = None
+        bset = set(branching)
+        for b in branching:
+            chain, a = [], int(t.parent[b])
+            while a >= 0 and a not in bset:
                 chain.append(a)
                 a = int(t.parent[a])
-            if a < 0 or t.degree(a, ch) < 3 and a != root:
+            if a < 0:
                 continue
-            if a == root and t.degree(root, ch) < 3:
-                continue
-            if int(t.shell[b] - max(t.shell[a], 0)) <= merge_branch_shells:
-                for node in chain + [b]:
-                    t.merge_into(node, a)
-                changed = True
-                break
+            length = _path_length(t, [a, *chain[::-1], b])
+            if length < limit and (best is None or length < best[0]):
+                best = (length, a, chain + [b])
+        if best is None:
+            return merged
+        _, a, nodes = best
+        for node in nodes:
+            t.merge_into(node, a)
+        merged += 1
 
 
 def refine_tree(
-    tree: ShellTree, *, min_branch_shells: int = 2, min_branch_fraction: float = 0.015, merge_branch_shells: int = 2
+    tree: ShellTree,
+    *,
+    min_branch_shells: int = 2,
+    min_branch_fraction: float = 0.005,
+    merge_branch_fraction: float = 0.4,
 ) -> tuple[EditableTree, int, list[int], list[list[int]]]:
     """Apply the refinement steps; returns the edited tree, its root, branching nodes and limbs
     (each limb as node ids from its branching node out to the leaf)."""
@@ -191,26 +236,9 @@ def refine_tree(
     if n_pruned:
         t.warnings.append(f"merged {n_pruned} noise branch(es) shorter than {min_branch_shells} shells")
     _merge_root(t, root)
-    _merge_branchings(t, root, merge_branch_shells)
-    # pruning again: merging may have left short side branches at the merged nodes
-    _prune_noise(t, min_branch_shells, min_points)
-    ch = t.all_children()
-    branching = sorted(i for i in ch if t.degree(i, ch) >= 3)
-    limbs: list[list[int]] = []
-    if branching:
-        nbrs = {i: list(kids) + ([int(t.parent[i])] if t.parent[i] >= 0 else []) for i, kids in ch.items()}
-        for leaf in sorted(i for i, nb in nbrs.items() if len(nb) == 1):
-            # walk the undirected path from the leaf to the first branching node (it may pass
-            # through a root of degree 2)
-            chain, prev, cur = [leaf], -1, leaf
-            while True:
-                nxt = [j for j in nbrs[cur] if j != prev]
-                if not nxt:
-                    break
-                prev, cur = cur, nxt[0]
-                if cur in branching:
-                    break
-                chain.append(cur)
-            if cur in branching:
-                limbs.append([cur] + chain[::-1])
+    if _merge_branchings(t, merge_branch_fraction):
+        # merging may leave short side branches at the merged nodes
+        _prune_noise(t, min_branch_shells, min_points)
+        _merge_root(t, root)
+    branching, limbs = _limbs(t)
     return t, root, branching, limbs

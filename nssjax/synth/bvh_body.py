@@ -108,10 +108,14 @@ def _fill_optional(J: np.ndarray, prop_height: float) -> np.ndarray:
     return J
 
 
-def _head_centre(J: np.ndarray) -> np.ndarray:
-    """BVH head joints sit at the skull's base: the ground-truth head centre is halfway to the top."""
+def _head_centre(J: np.ndarray, r_head: float) -> np.ndarray:
+    """BVH head joints sit at the skull's base: the ground-truth head centre is halfway to the
+    end site. The head is a sphere there; its top (the extremity) is the sphere's point farthest
+    from the neck, ``r_head`` beyond the centre along neck -> head."""
     ix = JOINTS.index
     J[:, ix("head")] = 0.5 * (J[:, ix("head")] + J[:, ix("head_top")])
+    d = J[:, ix("head")] - J[:, ix("neck")]
+    J[:, ix("head_top")] = J[:, ix("head")] + d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9) * r_head
     return J
 
 
@@ -180,9 +184,9 @@ def bvh_motion(
         J = J * (float(stature_mm) / stature)
         stature = float(stature_mm)
     J = _fill_optional(J, stature)
-    J = _head_centre(J)
-    # stand the clip on the floor: the lowest foot point of the clip at z = radius of the foot
     prop = Proportions(height_mm=stature, thickness=thickness)
+    J = _head_centre(J, prop.radius("head"))
+    # stand the clip on the floor: the lowest foot point of the clip at z = radius of the foot
     feet = J[:, [JOINTS.index(n) for n in ("l_ankle", "r_ankle", "l_toe", "r_toe")], 2]
     J[..., 2] -= feet.min() - prop.radius("foot")
     name = os.path.splitext(os.path.basename(bvh.path))[0] if bvh.path else "bvh"

@@ -1,8 +1,10 @@
-"""Synthetic bodies with ground truth: procedural humans, motions, BVH-driven bodies,
-voxelization and an artifact model."""
+"""Synthetic bodies with ground truth: procedural humans, motions, BVH-driven bodies, the
+MakeHuman body (``synth.makehuman``), voxelization, an artifact model and virtual camera rigs."""
 
 from .artifacts import ArtifactModel
 from .body import body_capsules, pose_joints, rest_joints, rotation_matrix
+from .bvh_body import bvh_motion
+from .cameras import render_capsules, render_mesh, render_silhouettes, three_sided_rig
 from .groundtruth import (
     SynthFrame,
     SynthSequence,
@@ -17,7 +19,8 @@ from .skeleton import JOINTS, LIMBS, PARTS, Proportions
 from .voxelize import Grid, grid_for_bounds, voxelize_capsules
 
 __all__ = [
-    "ArtifactModel", "Capsules", "Grid", "JOINTS", "JointMotion", "LIMBS", "PARTS",
+    "ArtifactModel", "bvh_motion", "render_capsules", "render_mesh", "render_silhouettes", "three_sided_rig",
+    "Capsules", "Grid", "JOINTS", "JointMotion", "LIMBS", "PARTS",
     "PROCEDURAL_MOTIONS", "Proportions", "SynthFrame", "SynthSequence", "body_capsules",
     "demo_volume", "grid_for_bounds", "jumping_jacks", "pose_joints", "rest_joints",
     "rotation_matrix", "segment_distance", "separability", "standing", "synthesize",

@@ -7,7 +7,11 @@ a chunk, ``L`` sources in all):
 - *relaxation*: one sweep is the sparse min-plus product ``D <- min(D, A (min,+) D)`` with
   ``A`` the fixed-width neighbour list; iterated from ``D = 0 at the sources, +inf elsewhere``
   it reaches the exact distances after as many sweeps as the longest shortest path has edges
-  (Bellman-Ford), and it stops when a batch of sweeps changes nothing;
+  (Bellman-Ford), and it stops when a batch of sweeps changes nothing. Voxel graphs (6/18/26
+  neighbours) use the parity-coloured Gauss-Seidel variant of ``_coloured.py``: the 8 colour
+  classes are updated in turn, each from the others' current values, which halves the sweeps
+  for the same work; other graphs (point clouds, radii beyond one voxel) use plain Jacobi
+  sweeps;
 - *blocked Floyd-Warshall*: tiles of ``T x T``; per pivot block, the diagonal tile is closed,
   its row and column panels updated, and every row panel whose column tile holds a finite
   entry gets the min-plus tile product (rows whose column tile is all +inf cannot change and
@@ -108,20 +112,23 @@ def _chunk_for(n_sources: int) -> int:
 
 def relax_all_pairs(
     graph: Graph, *, dtype=jnp.float32, check_every: int = 4, chunk: int | None = None
-) -> tuple[jax.Array, np.ndarray]:
-    """All-pairs distances ``(n_pad, n_pad)`` (padded; rows/cols >= N are +inf) and sweeps."""
+) -> tuple[jax.Array, dict]:
+    """All-pairs distances ``(n_pad, n_pad)`` (padded; rows/cols >= N are +inf) and stats
+    (``sweeps``: the most any chunk needed; ``minplus_ops``: (min,+) pairs evaluated)."""
     dt = resolve_dtype(dtype)
     n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
     chunk = chunk or _chunk_for(n_pad)
     n_src = -(-n_pad // chunk) * chunk
     sources = jnp.where(jnp.arange(n_src) < graph.n, jnp.arange(n_src), -1).astype(jnp.int32)
-    D, sweeps, _ = _run_relax(graph, n_pad, dt, sources, chunk, check_every)
-    return (D if n_src == n_pad else D[:, :n_pad]), np.asarray(sweeps)
+    D, sweeps, slots = _run_relax(graph, n_pad, dt, sources, chunk, check_every)
+    sweeps = np.asarray(sweeps)
+    stats = {"sweeps": int(sweeps.max()), "minplus_ops": int(sweeps.sum()) * chunk * slots}
+    return (D if n_src == n_pad else D[:, :n_pad]), stats
 
 
 def _run_relax(graph: Graph, n_pad: int, dt, sources, chunk: int, check_every: int):
     """Coloured Gauss-Seidel relaxation for voxel graphs, Jacobi otherwise; also returns the
-    neighbour-list width per node the kernel evaluated (for op counts)."""
+    number of neighbour slots one sweep evaluates per source (for op counts)."""
     layout = coloured_layout(graph)
     if layout is None:
         nbr, w = padded_lists(graph, n_pad, dt)
@@ -130,9 +137,8 @@ def _run_relax(graph: Graph, n_pad: int, dt, sources, chunk: int, check_every: i
     keys, nbrs, ws = layout.device_tables(dt)
     pos = np.full(n_pad, layout.M - 1, dtype=np.int32)
     pos[: graph.n] = layout.pos
-    D, sweeps = relax_coloured(
-        nbrs, ws, jnp.asarray(pos), sources, keys, chunk, 1, layout.M
-    )
+    # one sweep per convergence test: the 8 unrolled phases already make a large body
+    D, sweeps = relax_coloured(nbrs, ws, jnp.asarray(pos), sources, keys, chunk, 1, layout.M)
     slots = sum(int(layout.tables[k][0].shape[1]) * layout.M for k in keys)
     return D, sweeps, slots
 
@@ -226,16 +232,6 @@ def reference_all_pairs(graph: Graph, *, dtype=jnp.float64) -> jax.Array:
     return _fw_reference(_dense_init(graph, graph.n, dt))
 
 
-def _relax_stats(graph: Graph, dtype, check_every: int = 4):
-    dt = resolve_dtype(dtype)
-    n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
-    chunk = _chunk_for(n_pad)
-    n_src = -(-n_pad // chunk) * chunk
-    sources = jnp.where(jnp.arange(n_src) < graph.n, jnp.arange(n_src), -1).astype(jnp.int32)
-    D, sweeps, slots = _run_relax(graph, n_pad, dt, sources, chunk, check_every)
-    return (D if n_src == n_pad else D[:, :n_pad]), np.asarray(sweeps), slots
-
-
 # -- public -------------------------------------------------------------------------------------
 def _padded_all_pairs(graph: Graph, method: Method, dtype) -> tuple[jax.Array, dict]:
     if method == "auto":
@@ -243,9 +239,8 @@ def _padded_all_pairs(graph: Graph, method: Method, dtype) -> tuple[jax.Array, d
         # points up (experiments/results/isomap_cpu.md, kernels table), by a growing margin
         method = "relax"
     if method == "relax":
-        D, sweeps, slots = _relax_stats(graph, dtype)
-        ops = int(sweeps.sum()) * (D.shape[1] // len(sweeps)) * slots
-        return D, {"method": "relax", "sweeps": int(sweeps.max()), "minplus_ops": ops}
+        D, stats = relax_all_pairs(graph, dtype=dtype)
+        return D, {"method": "relax", **stats}
     if method == "floyd_warshall":
         D, done = floyd_warshall_all_pairs(graph, dtype=dtype)
         return D, {"method": "floyd_warshall", "tile_products": done}

@@ -25,6 +25,7 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 from jax.experimental.sparse.linalg import lobpcg_standard
 
@@ -87,13 +88,13 @@ def classical_mds(D, n_components: int = 3, *, valid=None, solver: str = "auto",
     return _classical(D, valid, int(n_components), solver, int(max_iters))
 
 
-@partial(jax.jit, static_argnames=("n_components", "weighted"))
-def _landmark(DLn, landmark_nodes, valid, n_components: int, weighted: bool):
-    """``DLn`` node-major ``(n, L)``: distance from landmark ``l`` to node ``v`` at ``[v, l]``."""
+@partial(jax.jit, static_argnames=("weighted",))
+def _landmark_gram(DLn, landmark_nodes, valid, weighted: bool):
+    """The weighted landmark Gram matrix ``M^1/2 B M^1/2`` ``(L, L)``, ``sqrt(m)`` and the
+    weighted mean squared distance to each landmark."""
     dt = DLn.dtype
     L = DLn.shape[1]
-    delta_nodes = jnp.where(valid[:, None], DLn * DLn, 0).astype(dt)  # (n, L)
-    Delta = delta_nodes[landmark_nodes]  # (L, L)
+    Delta = jnp.where(valid[landmark_nodes][:, None], DLn[landmark_nodes] ** 2, 0)  # (L, L)
     Delta = 0.5 * (Delta + Delta.T)
     if weighted:
         # m_l: points in landmark l's geodesic Voronoi cell (each landmark counts itself)
@@ -106,18 +107,23 @@ def _landmark(DLn, landmark_nodes, valid, n_components: int, weighted: bool):
     sq = jnp.sqrt(m)
     H = jnp.eye(L, dtype=dt) - p[None, :]  # centring at the weighted landmark mean
     B = -0.5 * H @ Delta @ H.T
-    lam, V = jnp.linalg.eigh(sq[:, None] * B * sq[None, :])
-    lam, V = lam[::-1][:n_components], V[:, ::-1][:, :n_components]
-    pos = lam > lam[0] * jnp.finfo(dt).eps * L
-    # y_x = -1/2 Lambda^(-1/2) V^T M^(1/2) (delta_x - Delta p): triangulation [deSilva2004]
-    pinv = jnp.where(pos[None, :], sq[:, None] * V / jnp.sqrt(jnp.where(pos, lam, 1))[None, :], 0)
-    mu = Delta @ p
-    Y = -0.5 * (delta_nodes - mu[None, :]) @ pinv  # (n, k)
-    Y = _centre(Y, valid)
-    # PCA rotation: axes in order of decreasing variance
-    c, R = jnp.linalg.eigh(Y.T @ Y)
-    Y = _fix_signs(Y @ R[:, ::-1])
-    return Y, jnp.sum(Y * Y, axis=0)
+    return sq[:, None] * B * sq[None, :], sq, Delta @ p
+
+
+@partial(jax.jit, static_argnames=("k",))
+def _top_eigh(G, k: int):
+    dt = G.dtype
+    X0 = jax.random.normal(jax.random.PRNGKey(0), (G.shape[0], k), dtype=dt)
+    rel = 1e-6 if dt == jnp.float32 else 1e-10
+    lam, V, _ = lobpcg_standard(G, X0, m=200, tol=rel / (20.0 * G.shape[0]))
+    return lam, V
+
+
+@jax.jit
+def _triangulate(DLn, valid, pinv, mu):
+    """``y_x = -1/2 L# (delta_x - mu)`` for every node, centred over the valid ones."""
+    delta = jnp.where(valid[:, None], DLn * DLn, 0)
+    return _centre(-0.5 * (delta - mu[None, :]) @ pinv, valid)
 
 
 def landmark_mds(
@@ -131,12 +137,33 @@ def landmark_mds(
     geodesics drifts from the exact one: 3-4% Procrustes residual on a 639-point body even
     with 256 landmarks, against under 1% weighted). ``weighted=False`` is de Silva and
     Tenenbaum's original formula.
+
+    The top-k eigenpairs of the ``L x L`` landmark matrix come from LOBPCG, not LAPACK: right
+    after an XLA computation, LAPACK's ``eigh`` (NumPy's or XLA's, both on OpenBLAS threads)
+    took 0.1-1.6 s at L = 256 against XLA's spinning thread pool on 2 cores; LOBPCG 1-6 ms.
     """
     DLn = jnp.asarray(DLn)
+    dt = DLn.dtype
+    k = int(n_components)
     valid = jnp.ones(DLn.shape[0], bool) if valid is None else jnp.asarray(valid, bool)
-    return _landmark(
-        DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, int(n_components), bool(weighted)
-    )
+    G, sq, mu = _landmark_gram(DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, bool(weighted))
+    if 5 * k < G.shape[0]:
+        lam, V = (np.asarray(a, np.float64) for a in _top_eigh(G, k))
+        order = np.argsort(-lam)
+        lam, V = lam[order], V[:, order]
+    else:  # too few landmarks for LOBPCG: a tiny dense problem
+        lam, V = np.linalg.eigh(np.asarray(G, dtype=np.float64))
+        lam, V = lam[::-1][:k], V[:, ::-1][:, :k]
+    pos = lam > max(lam[0], 0) * np.finfo(np.dtype(dt)).eps * len(lam)
+    # y_x = -1/2 Lambda^(-1/2) V^T M^(1/2) (delta_x - Delta p): triangulation [deSilva2004]
+    pinv = np.where(pos[None, :], np.asarray(sq, np.float64)[:, None] * V / np.sqrt(np.where(pos, lam, 1))[None, :], 0)
+    Y = np.asarray(_triangulate(DLn, valid, jnp.asarray(pinv, dt), mu), dtype=np.float64)
+    # PCA rotation: axes in order of decreasing variance; signs fixed
+    _, R = np.linalg.eigh(Y.T @ Y)
+    Y = Y @ R[:, ::-1]
+    s = np.sign(np.sum(Y**3, axis=0))
+    Y = Y * np.where(s == 0, 1, s)
+    return jnp.asarray(Y, dt), jnp.asarray(np.sum(Y * Y, axis=0), dt)
 
 
 def _block_rows(n: int) -> int:

@@ -72,9 +72,12 @@ def test_clusters_are_components_within_shells(n_shells, n, data):
     assert np.all(np.diff(cshell) >= 0)  # ids ordered by shell
 
 
-@given(arrays(np.float64, st.tuples(st.integers(1, 40), st.just(3)), elements=st.floats(-50, 50), unique=True),
-       st.floats(1.0, 4.0), st.integers(1, 12))  # fmt: skip
+@given(arrays(np.float64, st.tuples(st.integers(1, 40), st.just(3)), elements=st.floats(-50, 50)),
+       st.floats(1.0, 4.0), st.sampled_from([1, 4, 16]))  # fmt: skip
 def test_shepard_matches_reference_and_is_exact_at_data(Yd, power, k):
+    # points on a 0.1 mm lattice: distinct points stay distinct in float32 (k is a static
+    # argument: a few values keep the compilations few)
+    Yd = np.round(Yd, 1)
     Yd = np.unique(Yd, axis=0)
     rng = np.random.default_rng(len(Yd))
     Xd = rng.normal(size=(len(Yd), 3)) * 100

@@ -17,7 +17,21 @@ from jaxtyping import Bool, Float, Int
 
 from .errors import DataNotFoundError, EmptyVolumeError, InvalidInputError
 
-__all__ = ["Volume"]
+__all__ = ["Volume", "as_points"]
+
+
+def as_points(points, what: str = "points") -> Float[np.ndarray, "N 3"]:
+    """``points`` as a float64 ``(N, 3)`` array in mm, or nssjax's error saying what is wrong."""
+    try:
+        pts = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(f"{what} must be an (N, 3) array of numbers in mm") from exc
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise InvalidInputError(f"{what} must have shape (N, 3), got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        bad = int(np.count_nonzero(~np.all(np.isfinite(pts), axis=1)))
+        raise InvalidInputError(f"{what} contain NaN or infinite values ({bad} rows); remove them first")
+    return pts
 
 
 def _as_vec3(value, name: str, *, positive: bool) -> np.ndarray:
@@ -163,14 +177,7 @@ class Volume:
         voxels around them, aligned so that voxel centres lie on multiples of the voxel size.
         Points outside a given grid are dropped.
         """
-        try:
-            pts = np.asarray(points, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InvalidInputError("points must be an (N, 3) array of numbers in mm") from exc
-        if pts.ndim != 2 or pts.shape[1] != 3:
-            raise InvalidInputError(f"points must have shape (N, 3), got {pts.shape}")
-        if not np.all(np.isfinite(pts)):
-            raise InvalidInputError("points contain NaN or infinite values; remove them first")
+        pts = as_points(points)
         vs = _as_vec3(voxel_size, "voxel_size", positive=True)
         if origin is None:
             if len(pts) == 0:

@@ -17,6 +17,11 @@ scipy_dijkstra_all, scipy_dijkstra_landmark_256) and a markdown table beside it 
   SciPy rows time only the shortest paths on a prebuilt graph; scikit-learn rows time
   ``Isomap.fit_transform`` from points.
 - ``gminplus_per_s``: (min,+) pairs evaluated by the relaxation kernel / geodesic seconds.
+- ``steady_peak_mb``: RSS sampled every 2 ms during the steady-state runs, over the RSS just
+  before them (what a frame costs once the kernels are compiled; results of earlier runs of
+  the same process that are still referenced count in the baseline).
+- ``--merge``: replace only the rows of this invocation's (method, voxel) pairs in an
+  existing JSON, keep the others, and rewrite the markdown from all rows.
 - The nssjax workers run with ``XLA_FLAGS=--xla_cpu_prefer_vector_width=512`` unless
   ``--no-vector-flag`` (the library never sets it; it is the caller's environment).
 - Peers that would take minutes are skipped above ``--all-pairs-max-n`` points (the row says
@@ -59,6 +64,35 @@ def _current_rss_mb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
+class _RssSampler:
+    """Largest RSS seen (every 2 ms) while active: the steady-state peak, without the one-time
+    compilation that ``ru_maxrss`` also counts."""
+
+    def __init__(self):
+        import threading
+
+        self.peak, self._on = 0.0, False
+        self._t = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while self._on:
+            self.peak = max(self.peak, _current_rss_mb())
+            time.sleep(0.002)
+
+    def __enter__(self):
+        self._on = True
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._on = False
+        self._t.join()
+        self.peak = max(self.peak, _current_rss_mb())
+
+
+STEADY: dict = {}
+
+
 def _timed(fn, repeats: int, warmup: bool = True):
     first = None
     if warmup:
@@ -66,11 +100,14 @@ def _timed(fn, repeats: int, warmup: bool = True):
         fn()
         first = time.perf_counter() - t
     times, outs = [], []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        o = fn()
-        times.append(time.perf_counter() - t)
-        outs.append(o)
+    base = _current_rss_mb()
+    with _RssSampler() as rss:
+        for _ in range(repeats):
+            t = time.perf_counter()
+            o = fn()
+            times.append(time.perf_counter() - t)
+            outs.append(o)
+    STEADY["steady_peak_mb"] = max(rss.peak - base, 0.0)
     return first, times, outs
 
 
@@ -159,6 +196,7 @@ def worker(method: str, voxel_mm: float, repeats: int) -> dict:
         compile_seconds=max(first - med, 0.0),
         peak_mb=max(_rss_mb() - base, 0.0),
         process_peak_mb=_rss_mb(),
+        steady_peak_mb=STEADY.get("steady_peak_mb"),
         runs=times,
         **extra,
     )
@@ -188,7 +226,9 @@ def _fmt(row) -> str:
         return "skipped"
     if "error" in row:
         return "error"
-    return f"{row['seconds']:.3g} s ({row['peak_mb']:.0f} MB)"
+    steady = row.get("steady_peak_mb")
+    mem = f"{row['peak_mb']:.0f} MB" + (f", steady {steady:.0f}" if steady is not None else "")
+    return f"{row['seconds']:.3g} s ({mem})"
 
 
 def _ratio(a, b) -> str:
@@ -205,7 +245,8 @@ def markdown(rows, kernel_rows, meta) -> str:
         "",
         f"Machine: {meta['machine']}. {meta['when']}. Command: `{meta['command']}`.",
         "Median of steady-state runs; compile time apart; peak MB = growth of the process's",
-        "peak RSS over its RSS after imports (each method in its own process). nssjax times the",
+        "peak RSS over its RSS after imports (each method in its own process; for nssjax it",
+        "includes compiling), steady = RSS peak during the steady runs only. nssjax times the",
         "whole `isomap()` (graph + geodesics + MDS + residual variance), float32; SciPy times",
         "only the shortest paths on a prebuilt graph. Shared, noisy machine: compare within a row.",
         "",
@@ -239,6 +280,15 @@ def markdown(rows, kernel_rows, meta) -> str:
             f"{_ratio(sl, l2)} | {g(ex, 'compile_seconds', '{:.2f}')} | {g(ex, 'sweeps', '{}')} "
             f"| {g(ex, 'gminplus_per_s')} | {g(l2, 'gminplus_per_s')} | {rv} |"
         )
+    runs = sorted({r.get("measured", "an earlier run") for r in rows if "seconds" in r})
+    if len(runs) > 1:
+        out += ["", "Rows come from several runs (`--merge`); each run's rows, every ratio within a row:"]
+        for when in runs:
+            cells = sorted({(r["voxel_mm"], r["method"]) for r in rows
+                            if "seconds" in r and r.get("measured", "an earlier run") == when})
+            sizes_ = sorted({c[0] for c in cells}, reverse=True)
+            out.append(f"- {when}: " + "; ".join(
+                f"{v:g} mm: " + ", ".join(m for vv, m in cells if vv == v) for v in sizes_))
     skipped = [r for r in rows if "skipped" in r or "error" in r]
     if skipped:
         out += ["", "Not run:"]
@@ -283,6 +333,7 @@ def main(argv=None) -> int:
     p.add_argument("--kernels", type=float, nargs="*", default=None,
                    help="also time relax vs blocked FW alone at these voxel sizes")
     p.add_argument("--no-vector-flag", action="store_true")
+    p.add_argument("--merge", action="store_true", help="update rows of an existing --json")
     p.add_argument("--timeout", type=float, default=900)
     p.add_argument("--worker", nargs=2, metavar=("METHOD", "VOXEL_MM"), help=argparse.SUPPRESS)
     a = p.parse_args(argv)
@@ -291,6 +342,7 @@ def main(argv=None) -> int:
         return 0
     from nssjax.synth import demo_volume
 
+    stamp = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     rows = []
     for v in a.voxel_mm:
         n = demo_volume(v).n_occupied
@@ -302,6 +354,7 @@ def main(argv=None) -> int:
                 continue
             row = run_one(m, v, a.repeats, not a.no_vector_flag, a.timeout)
             row.setdefault("n_points", n)
+            row["measured"] = stamp
             rows.append(row)
             print(json.dumps({k: row.get(k) for k in
                               ("method", "voxel_mm", "n_points", "seconds", "compile_seconds",
@@ -314,11 +367,16 @@ def main(argv=None) -> int:
             print(json.dumps({k: row.get(k) for k in ("method", "voxel_mm", "seconds", "error")}),
                   flush=True)
     a.json.parent.mkdir(parents=True, exist_ok=True)
+    kpath = a.json.with_name(a.json.stem + "_kernels.json")
+    if a.merge and a.json.exists():
+        new = {(r["method"], r["voxel_mm"]) for r in rows}
+        old = [r for r in json.loads(a.json.read_text()) if (r["method"], r["voxel_mm"]) not in new]
+        rows = old + rows
+        if not kernel_rows and kpath.exists():
+            kernel_rows = json.loads(kpath.read_text())
     a.json.write_text(json.dumps(rows, indent=1) + "\n")
     if kernel_rows:
-        a.json.with_name(a.json.stem + "_kernels.json").write_text(
-            json.dumps(kernel_rows, indent=1) + "\n"
-        )
+        kpath.write_text(json.dumps(kernel_rows, indent=1) + "\n")
     meta = {
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
         "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),

@@ -3,7 +3,7 @@
 ``isomap(volume_or_points, ...)`` -> :class:`Embedding`. Exact mode computes all-pairs graph
 geodesics and classical MDS; landmark mode [deSilva2004] computes geodesics from ``L`` MaxMin
 landmarks only and places every point by Landmark MDS, ``O(L N)`` memory instead of
-``O(N^2)``. ``landmarks="auto"`` is exact up to :data:`AUTO_EXACT_MAX_N` points and 256
+``O(N^2)``. ``landmarks="auto"`` is exact up to :data:`AUTO_EXACT_MAX_N` (2048) points and 256
 landmarks above (the threshold comes from experiments/results/isomap_cpu.md).
 """
 
@@ -29,10 +29,13 @@ from .neighbours import Graph, Neighbours, neighbour_graph
 
 __all__ = ["isomap", "Embedding", "AUTO_EXACT_MAX_N", "AUTO_LANDMARKS"]
 
-# Exact all-pairs Isomap up to this many points, landmarks above: exact time grows like
-# N^2.3 and memory like N^2 (measured, experiments/results/isomap_cpu.md), while the landmark
-# embedding stays within 1% of the exact one on bodies.
-AUTO_EXACT_MAX_N = 4096
+# Exact all-pairs Isomap up to this many points, 256 landmarks above. Measured on the demo
+# body (experiments/results/isomap_cpu.md, 2 cores): exact takes 0.07 s at 639 points and
+# 0.2 s at 1,136, but 1.3 s at 2,824 and 4.8 s at 4,999 (N^2 memory: 0.4 GB at 5k, 1 GB at
+# 9.6k), 3-17x the 256-landmark time from ~1,100 points up, while the landmark embedding
+# stays within 0.2-0.4% (Procrustes) of the exact one. So: exact through the paper's 50 mm
+# and 40 mm volumes, landmarks from ~35 mm voxels on.
+AUTO_EXACT_MAX_N = 2048
 AUTO_LANDMARKS = 256
 
 

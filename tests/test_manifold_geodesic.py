@@ -4,6 +4,7 @@ the metric properties hold."""
 
 from __future__ import annotations
 
+import dataclasses
 from functools import cache
 
 import jax
@@ -182,3 +183,12 @@ def test_bad_arguments():
     with jax.enable_x64(False):
         with pytest.raises(InvalidInputError, match="64-bit mode"):
             all_pairs(g, dtype="float64")
+
+
+def test_colour_classes_halve_the_sweeps():
+    g = body()
+    plain = dataclasses.replace(g, grid_indices=None)  # same graph, plain Jacobi sweeps
+    Dc, coloured = geo._padded_all_pairs(g, "relax", "float64")
+    Dj, jacobi = geo._padded_all_pairs(plain, "relax", "float64")
+    np.testing.assert_allclose(np.asarray(Dc), np.asarray(Dj), rtol=1e-12)
+    assert coloured["sweeps"] <= 0.6 * jacobi["sweeps"]

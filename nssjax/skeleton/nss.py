@@ -41,6 +41,8 @@ class NSSConfig:
         min_shell_width_scale: shells are at least this many neighbourhood radii thick (fewer
             shells for a small body).
         max_gap: shells a cluster may skip inward to find its parent.
+        max_loop_shells: clusters closing a loop this short (in shells) are merged, longer
+            loops (touching limbs) are broken.
         min_branch_shells: leaf branches spanning fewer shells are noise.
         min_branch_fraction: leaf branches with fewer than this fraction of the points are noise.
         merge_branch_fraction: branching nodes joined by a trunk shorter than this fraction of
@@ -57,6 +59,7 @@ class NSSConfig:
     box_scale: float = 1.0
     min_shell_width_scale: float = 0.5
     max_gap: int = 2
+    max_loop_shells: int = 3
     min_branch_shells: int = 2
     min_branch_fraction: float = 0.005
     merge_branch_fraction: float = 0.4
@@ -82,7 +85,7 @@ class NSSConfig:
             raise InvalidInputError(f"tip_direction_nodes must be at least 1, got {self.tip_direction_nodes}")
         if not 0.0 <= self.merge_branch_fraction < 1.0:
             raise InvalidInputError(f"merge_branch_fraction must be in [0, 1), got {self.merge_branch_fraction}")
-        for name in ("max_gap", "min_branch_shells"):
+        for name in ("max_gap", "max_loop_shells", "min_branch_shells"):
             if int(getattr(self, name)) < 0:
                 raise InvalidInputError(f"{name} must not be negative, got {getattr(self, name)}")
         if not 0.0 <= self.min_branch_fraction < 1.0:
@@ -179,7 +182,7 @@ def nss_skeleton(
     if cfg.clustering in ("sweep_and_prune", "both"):
         pairs.append(sweep_and_prune_pairs(Y, 0.5 * cfg.box_scale * float(neighbourhood_mm)))
     pairs = np.unique(np.concatenate(pairs), axis=0)
-    tree = principal_curve_tree(Y, shells, pairs, max_gap=cfg.max_gap)
+    tree = principal_curve_tree(Y, shells, pairs, max_gap=cfg.max_gap, max_loop_shells=cfg.max_loop_shells)
     t, root, branching, limbs = refine_tree(
         tree,
         min_branch_shells=cfg.min_branch_shells,

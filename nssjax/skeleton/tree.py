@@ -2,14 +2,16 @@
 
 Each cluster of a shell becomes a node at the mean of its intrinsic points; a node's parent
 is the cluster of the nearest inner shell that it overlaps (shares box overlaps or graph edges
-with). A node that overlaps several clusters of that shell would close a cycle (two limbs
-touching, or a ring of torso): the link with the most overlapping pairs is kept, the others
-are broken and reported. The tree is rooted at the innermost cluster, or at a virtual node at
-the mean when the innermost shell holds several clusters.
+with). A node that overlaps several clusters of that shell would close a cycle: a short loop (a
+ring of torso cut in two by a shell) is merged into one cross-section; a long one (two limbs
+touching) is broken, keeping the link with the most overlapping pairs, and reported. The tree
+is rooted at the innermost cluster, or at a virtual node at the mean when the innermost shell
+holds several clusters.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,21 +53,26 @@ class ShellTree:
 
 
 def principal_curve_tree(
-    intrinsic: Float[np.ndarray, "N 3"], shells: Shells, pairs: Int[np.ndarray, "P 2"], *, max_gap: int = 2
+    intrinsic: Float[np.ndarray, "N 3"],
+    shells: Shells,
+    pairs: Int[np.ndarray, "P 2"],
+    *,
+    max_gap: int = 2,
+    max_loop_shells: int = 3,
 ) -> ShellTree:
     """Build the tree from shell membership and the overlapping point pairs.
 
     ``max_gap``: a cluster with no overlap in the next inner shell may link up to this many
-    shells further in (thin shells at coarse voxels can miss a limb).
+    shells further in (thin shells at coarse voxels can miss a limb). ``max_loop_shells``: a
+    cluster touching several inner clusters whose branches met again at most this many shells
+    further in closes a short loop (one cross-section that a shell cut in two, like a ring of
+    torso around the mean); those clusters are merged. Longer loops (touching limbs) are
+    broken.
     """
     Y = np.asarray(intrinsic, dtype=np.float64)
     n = len(Y)
     cluster, cshell = clusters_within_shells(shells.index, pairs)
     C = len(cshell)
-    counts = np.bincount(cluster, minlength=C)
-    means = np.zeros((C, Y.shape[1]))
-    np.add.at(means, cluster, Y)
-    means /= counts[:, None]
     warnings: list[str] = []
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     a, b = cluster[pairs[:, 0]], cluster[pairs[:, 1]]
@@ -73,27 +80,85 @@ def principal_curve_tree(
     links = sp.coo_matrix((np.ones(int(cross.sum())), (a[cross], b[cross])), shape=(C, C)).tocsr()
     links = (links + links.T).tocsr()
     parent = np.full(C, -1, dtype=np.int64)
+    rep = np.arange(C)
+
+    def find(x: int) -> int:
+        root = x
+        while rep[root] != root:
+            root = rep[root]
+        while rep[x] != root:
+            rep[x], x = root, rep[x]
+        return int(root)
+
+    def path_up(x: int, stop_shell: int) -> list[int]:
+        out = [find(x)]
+        while parent[out[-1]] >= 0:
+            up = find(int(parent[out[-1]]))
+            if cshell[up] < stop_shell:
+                break
+            out.append(up)
+        return out
+
     innermost = int(cshell.min())
     for c in range(C):
         s = int(cshell[c])
         row = links.getrow(c)
-        nb, w = row.indices, row.data
-        inner = cshell[nb] < s
-        nb, w = nb[inner], w[inner]
-        if len(nb) == 0:
+        if row.nnz == 0:
             continue
+        reps = np.array([find(int(j)) for j in row.indices])
+        keep = cshell[reps] < s
+        if not keep.any():
+            continue
+        nb, w = np.unique(reps[keep], return_inverse=False), None
+        w = np.array([row.data[keep][reps[keep] == j].sum() for j in nb])
         best_shell = int(cshell[nb].max())
         if s - best_shell > max_gap and s > innermost:
             warnings.append(f"cluster {c} (shell {s}) links inward only {s - best_shell} shells in")
         at = cshell[nb] == best_shell
         cand, cw = nb[at], w[at]
+        if len(cand) > 1 and max_loop_shells > 0:
+            # a short loop (the candidates meet again within max_loop_shells shells) is one
+            # cross-section cut in two by the shells, e.g. a ring of torso: merge it
+            stop = best_shell - max_loop_shells
+            paths = {int(k): path_up(int(k), stop) for k in cand}
+            merged = False
+            for i, j in itertools.combinations(sorted(paths), 2):
+                pi, pj = [find(x) for x in paths[i]], [find(x) for x in paths[j]]
+                common = set(pi) & set(pj)
+                if not common or find(i) == find(j):
+                    continue
+                meet = max(common, key=lambda x: cshell[x])
+                for x in pi[: pi.index(meet)]:
+                    for y in pj[: pj.index(meet)]:
+                        if cshell[x] == cshell[y] and find(x) != find(y):
+                            rx, ry = find(x), find(y)
+                            rep[max(rx, ry)] = min(rx, ry)
+                merged = True
+            if merged:
+                warnings.append(f"shell {best_shell}: merged clusters closing a loop within {max_loop_shells} shells")
+                reps2 = np.unique([find(int(k)) for k in cand])
+                cw = np.array([cw[[find(int(k)) == r for k in cand]].sum() for r in reps2])
+                cand = reps2
         order = np.lexsort((cand, -cw))
-        parent[c] = cand[order[0]]
+        parent[find(c)] = cand[order[0]]
         if len(cand) > 1:
             warnings.append(
                 f"shell {s}: a cluster touches {len(cand)} clusters of shell {best_shell}; kept the link with "
-                f"{int(cw[order[0]])} overlapping pairs, broke {len(cand) - 1} (touching limbs or a ring of torso?)"
+                f"{int(cw[order[0]])} overlapping pairs, broke {len(cand) - 1} (touching limbs?)"
             )
+    # compact merged clusters
+    final = np.array([find(i) for i in range(C)])
+    keep_ids = np.unique(final)
+    new_id = np.full(C, -1, dtype=np.int64)
+    new_id[keep_ids] = np.arange(len(keep_ids))
+    cluster = new_id[final[cluster]]
+    parent = np.array([new_id[find(int(parent[k]))] if parent[k] >= 0 else -1 for k in keep_ids], dtype=np.int64)
+    cshell = cshell[keep_ids]
+    C = len(keep_ids)
+    counts = np.bincount(cluster, minlength=C)
+    means = np.zeros((C, Y.shape[1]))
+    np.add.at(means, cluster, Y)
+    means /= counts[:, None]
     roots = np.flatnonzero(parent < 0)
     first_roots = roots[cshell[roots] == innermost]
     # orphans outside the innermost shell: attach to the nearest inner cluster in intrinsic space

@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError
-from ..types import Volume
+from ..types import Volume, as_points
 
 __all__ = [
     "Graph",
@@ -289,15 +289,7 @@ def point_graph(
     components: Components = "largest",
 ) -> Graph:
     """The kNN (symmetrised) or epsilon-radius graph of a point cloud ``(N, 3)`` in mm."""
-    try:
-        pts = np.asarray(points, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError("points must be an (N, 3) array of numbers in mm") from exc
-    if pts.ndim != 2 or pts.shape[1] != 3:
-        raise InvalidInputError(f"points must have shape (N, 3), got {pts.shape}")
-    if not np.all(np.isfinite(pts)):
-        bad = int(np.count_nonzero(~np.all(np.isfinite(pts), axis=1)))
-        raise InvalidInputError(f"points contain NaN or infinite values ({bad} rows); remove them")
+    pts = as_points(points)
     n = len(pts)
     if n < 2:
         raise EmptyVolumeError(f"a neighbourhood graph needs at least 2 points, got {n}")

@@ -81,10 +81,11 @@ def markdown(rows) -> str:
     for r in rows:
         ts = "—" if r["topology_success_separable"] is None else f"{100 * r['topology_success_separable']:.0f}%"
         out.append(
-            f"| {r['motion']} | {r['voxel_mm']:g} | {r['variant']} | {r['frames']} | {100 * r['separable_fraction']:.0f}% "
-            f"| {ts} | {100 * r['topology_success_all']:.0f}% | {r['curve_to_bone_mm']:.1f} "
-            f"| {r['limb_end_error_mm_median']:.0f} / {r['limb_end_error_mm_p95']:.0f} "
-            f"| {100 * r['limb_end_within_2_voxels']:.0f}% | {r['seconds']['total']:.3f} | {r['first_frame_seconds']:.2f} |"
+            f"| {r['motion']} | {r['voxel_mm']:g} | {r['variant']} | {r['frames']} "
+            f"| {100 * r['separable_fraction']:.0f}% | {ts} | {100 * r['topology_success_all']:.0f}% "
+            f"| {r['curve_to_bone_mm']:.1f} | {r['limb_end_error_mm_median']:.0f} / {r['limb_end_error_mm_p95']:.0f} "
+            f"| {100 * r['limb_end_within_2_voxels']:.0f}% | {r['seconds']['total']:.3f} "
+            f"| {r['first_frame_seconds']:.2f} |"
         )
     return head + "\n".join(out) + "\n"
 

@@ -95,7 +95,7 @@ def main() -> None:
     ap.add_argument("--voxel-mm", type=float, nargs="+", default=[50.0, 25.0])
     ap.add_argument("--every", type=int, default=1, help="use every k-th frame of each motion")
     ap.add_argument("--fps", type=float, default=10.0)
-    ap.add_argument("--clustering", nargs="+", default=["both"], choices=["sweep_and_prune", "graph", "both"])
+    ap.add_argument("--clustering", nargs="+", default=["graph"], choices=["sweep_and_prune", "graph", "both"])
     ap.add_argument("--isomap", nargs="+", default=["auto"], choices=["auto", "exact", "landmark"])
     ap.add_argument("--motions", nargs="*", default=None, help="only these motions (names)")
     ap.add_argument("--json", type=Path, required=True)

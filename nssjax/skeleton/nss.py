@@ -36,6 +36,9 @@ class NSSConfig:
         clustering: ``"sweep_and_prune"`` (the paper's boxes in intrinsic space), ``"graph"``
             (components of the voxel neighbourhood graph within a shell) or ``"both"`` (pairs
             from either: graph neighbours stay together where the embedding stretches them).
+            The default is ``"graph"``: in experiments/results/skeleton_*_clustering.md it finds
+            the topology as often or more often than the others (50 mm: 93% vs 87% of 131_01's
+            separable frames) at about half the time per frame.
         box_scale: box half-size = ``box_scale`` x the neighbourhood radius / 2, so that boxes
             of graph neighbours overlap at ``box_scale`` = 1.
         min_shell_width_scale: shells are at least this many neighbourhood radii thick (fewer
@@ -55,7 +58,7 @@ class NSSConfig:
 
     n_shells: int = 25
     shell_rule: ShellRule = "equal_width"
-    clustering: Clustering = "both"
+    clustering: Clustering = "graph"
     box_scale: float = 1.0
     min_shell_width_scale: float = 0.5
     max_gap: int = 2

@@ -1,0 +1,27 @@
+"""A sequence compiles a few times, not once per frame: frames are padded to size buckets."""
+
+from __future__ import annotations
+
+import collections
+
+import jax
+
+import nssjax
+import nssjax.synth as S
+
+_COUNTS: collections.Counter = collections.Counter()
+_KEY = "/jax/core/compile/backend_compile_duration"
+jax.monitoring.register_event_duration_secs_listener(lambda name, duration, **kw: _COUNTS.update([name]))
+
+
+def test_a_sequence_compiles_a_few_times():
+    seq = S.synthesize(S.walking(), 50.0, frames=range(0, 60, 3))  # 20 frames, 585-632 voxels
+    per_frame = []
+    for frame in seq.frames:
+        before = _COUNTS[_KEY]
+        res = nssjax.run(frame.volume)
+        assert res.n_limbs == 5
+        per_frame.append(_COUNTS[_KEY] - before)
+    # the first frame compiles the kernels; a few more buckets appear; then nothing new
+    assert sum(per_frame[1:]) <= 10, per_frame
+    assert sum(per_frame[10:]) == 0, per_frame

@@ -1,5 +1,6 @@
-"""kinematics stage: rotation representations (``rotations``); posture fitting builds on them."""
+"""kinematics stage: rotation representations (``rotations``) and volume to posture (``posture``)."""
 
+from .posture import BODIES, BODY_PARENTS, LIMB_LABELS, LimbPosture, Posture, posture
 from .rotations import (
     EULER_ORDERS,
     euler_to_matrix,
@@ -21,6 +22,12 @@ from .rotations import (
 )
 
 __all__ = [
+    "BODIES",
+    "BODY_PARENTS",
+    "LIMB_LABELS",
+    "LimbPosture",
+    "Posture",
+    "posture",
     "EULER_ORDERS",
     "euler_to_matrix",
     "frame_from_z_axis",

@@ -1,0 +1,365 @@
+"""Volume to posture (Chu et al., step 6): one frame's skeleton curve to a two-link-limb body.
+
+Assumed topology only: a torso between two branching nodes and five limbs. The branching
+node with three limbs is the *chest*, the one with two the *pelvis*; the shortest chest limb
+is the *head*, the other two are the arms, the pelvis limbs the legs. Labels are consistent
+but not semantic (``arm1`` / ``arm2``, ``leg1`` / ``leg2``): ``arm1`` is the arm of the lower
+limb index of the curve, ``leg1`` the leg on the same side of the body as ``arm1``.
+
+Each limb is split at its bend. The paper's bend is the node with the largest angle between
+(limb root -> tip) and (limb root -> node); but every node of a straight upper segment has
+that same angle, so among the nodes at least ``min_bend_fraction`` of the root-tip distance
+from the root (near the root a voxel of zig-zag gives large angles) the bend is the node
+farthest from the root-tip line, and the paper's angle at that node decides whether the limb
+is bent: under ``bend_threshold_deg`` there is no split (``bent=False``; both segments lie on
+one line fitted to the limb's nodes, the sequence pass decides the lengths). The default is
+5 degrees, not 10: the limb root sits a few nodes down the limb (the shoulder is merged into
+the chest node), so a 15-20 degree elbow gives only 4-9 degrees at the root, and at 10 the
+walking arms' unsplit upper arms came out 10-12 degrees off. Bent limbs get a line fitted to
+the nodes on either side of the bend; root and tip are the end nodes projected onto their
+line, the bend the lines' closest point (or the bend node when that is far off).
+Before all this an end effector (a foot at about 90 degrees to the shin) is cut off: a
+terminal part shorter than ``effector_fraction`` of the limb (but at least a tenth of it) that
+turns by more than ``effector_turn_deg`` from the direction of the ``effector_window_mm`` of
+curve before it; the limb's tip becomes the node where it turns.
+
+Chest and pelvis are the median of their branching node's voxels (the node position itself is
+pulled off the midline by the limbs merged into it); the head centre is the mean of the head
+limb's voxels.
+
+Body frames (columns X, Y, Z): torso Z = pelvis -> chest, X = Z x (arm1 root - arm2 root);
+head Z = head centre - chest; every other body Z along its segment and X = parent X x own Z.
+Joint angles are each body's rotation relative to its parent (``local_rotations``).
+
+Radii: a segment's voxels (each limb voxel goes to the nearer of its two segments) give the
+median distance ``d`` to the segment's axis; for a solid cylinder of radius ``r`` that median
+is ``r / sqrt(2)``, so ``radius = sqrt(2) d``; for the head sphere the median distance to the
+centre is ``r / 2^(1/3)``, so ``radius = 2^(1/3) d``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from jaxtyping import Float, Int
+
+from ..errors import TopologyNotFoundError
+from .rotations import frame_from_z_axis, local_rotations
+
+__all__ = ["BODIES", "BODY_PARENTS", "LIMB_LABELS", "LimbPosture", "Posture", "posture"]
+
+BODIES: tuple[str, ...] = (
+    "torso", "head",
+    "arm1_upper", "arm1_lower", "arm2_upper", "arm2_lower",
+    "leg1_upper", "leg1_lower", "leg2_upper", "leg2_lower",
+)  # fmt: skip
+BODY_PARENTS: tuple[int, ...] = (-1, 0, 0, 2, 0, 4, 0, 6, 0, 8)
+LIMB_LABELS: tuple[str, ...] = ("head", "arm1", "arm2", "leg1", "leg2")
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a, dtype=np.float64)
+    a.flags.writeable = False
+    return a
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-12 else v
+
+
+def _angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle between ``u`` (3,) and each row of ``v`` (K, 3), in degrees."""
+    nu = np.linalg.norm(u)
+    nv = np.linalg.norm(v, axis=-1)
+    c = (v @ u) / np.maximum(nu * nv, 1e-12)
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ab = b - a
+    t = np.clip((points - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=-1)
+
+
+def _axis_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of points to the infinite line through a and b."""
+    d = _unit(b - a)
+    rel = points - a
+    return np.linalg.norm(rel - (rel @ d)[:, None] * d, axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class LimbPosture:
+    """One labelled limb: its joints (root, bend, tip, mm) and how it was split."""
+
+    label: str  # "head", "arm1", "arm2", "leg1", "leg2"
+    limb: int  # index into SkeletonCurve.limbs
+    attach: int  # branching node (chest or pelvis)
+    nodes: tuple[int, ...]  # curve nodes from the one next to the attach node to the (possibly cut) tip
+    root: Float[np.ndarray, " 3"]
+    bend: Float[np.ndarray, " 3"]  # on the root-tip line when not bent
+    tip: Float[np.ndarray, " 3"]
+    bend_node: int  # curve node chosen as the bend (-1 for the head)
+    bend_angle_deg: float  # the largest angle (root->tip, root->node); 0 for the head
+    bent: bool  # bend_angle_deg >= the threshold: the limb was split there
+    effector_cut: int  # nodes cut off the tip as an end effector (a foot), 0 if none
+    n_points: int  # voxels of the limb
+
+
+@dataclass(frozen=True, eq=False)
+class Posture:
+    """One frame's posture: labelled limbs, joint positions, body frames, rotations and radii.
+
+    ``bodies[b]`` has parent ``parents[b]`` (``-1``: the torso, the root); ``segments[b]`` is
+    its axis from the proximal to the distal joint (mm; the head's runs from the chest node to
+    the head centre); ``global_rotations[b]`` its frame (columns X, Y, Z, Z along the axis)
+    and ``local_rotations[b]`` the rotation relative to its parent (``R_parent^T R``; the
+    torso keeps its global one); ``radii[b]`` the cylinder radius (the head: sphere radius).
+    """
+
+    bodies: tuple[str, ...]
+    parents: tuple[int, ...]
+    segments: Float[np.ndarray, "B 2 3"]
+    global_rotations: Float[np.ndarray, "B 3 3"]
+    local_rotations: Float[np.ndarray, "B 3 3"]
+    radii: Float[np.ndarray, " B"]
+    limbs: tuple[LimbPosture, ...]  # in LIMB_LABELS order
+    pelvis: Float[np.ndarray, " 3"]  # the pelvis branching node
+    chest: Float[np.ndarray, " 3"]  # the chest branching node
+    head_centre: Float[np.ndarray, " 3"]
+    point_body: Int[np.ndarray, " N"]  # body index of each graph point (-1: unassigned)
+
+    def body(self, name: str) -> int:
+        return self.bodies.index(name)
+
+    def limb(self, label: str) -> LimbPosture:
+        return next(lp for lp in self.limbs if lp.label == label)
+
+    def direction(self, name: str) -> Float[np.ndarray, " 3"]:
+        """Unit axis of body ``name`` (proximal to distal)."""
+        s = self.segments[self.body(name)]
+        return _unit(s[1] - s[0])
+
+    @property
+    def joints(self) -> dict[str, np.ndarray]:
+        """Joint positions by name: pelvis, chest, head, and ``<limb>_root/_bend/_tip``."""
+        out = {"pelvis": self.pelvis, "chest": self.chest, "head": self.head_centre}
+        for lp in self.limbs:
+            out[f"{lp.label}_root"], out[f"{lp.label}_tip"] = lp.root, lp.tip
+            if lp.label != "head":
+                out[f"{lp.label}_bend"] = lp.bend
+        return out
+
+
+def _topology(curve) -> tuple[int, int, list[int], list[int]]:
+    by_attach: dict[int, list[int]] = {}
+    for k, limb in enumerate(curve.limbs):
+        by_attach.setdefault(int(limb.attach), []).append(k)
+    counts = sorted(len(v) for v in by_attach.values())
+    if curve.n_limbs != 5 or len(curve.branching) != 2 or counts != [2, 3]:
+        detail = ", ".join(f"node {b}: {len(v)}" for b, v in sorted(by_attach.items())) or "none"
+        raise TopologyNotFoundError(
+            f"posture needs five limbs at two branching nodes (three at the chest, two at the pelvis); "
+            f"the skeleton curve has {curve.n_limbs} limb(s) at {len(curve.branching)} branching node(s) "
+            f"(limbs per node: {detail}). Limbs that touch each other or the torso merge in the volume: "
+            f"such frames need the sequence's model (second pass)"
+        )
+    chest = next(b for b, v in by_attach.items() if len(v) == 3)
+    pelvis = next(b for b, v in by_attach.items() if len(v) == 2)
+    return chest, pelvis, sorted(by_attach[chest]), sorted(by_attach[pelvis])
+
+
+def _fit_line(P: np.ndarray, orient: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centroid and unit principal direction (oriented along ``orient``) of points ``P``."""
+    c = P.mean(axis=0)
+    if len(P) < 2:
+        return c, _unit(orient)
+    d = np.linalg.svd(P - c, full_matrices=False)[2][0]
+    return c, (d if float(d @ orient) >= 0 else -d)
+
+
+def _closest_midpoint(c1, d1, c2, d2) -> np.ndarray | None:
+    """Midpoint of the closest points of two lines; None when they are nearly parallel."""
+    b = float(d1 @ d2)
+    den = 1.0 - b * b
+    if den < 1e-6:
+        return None
+    w = c1 - c2
+    t1 = (b * float(d2 @ w) - float(d1 @ w)) / den
+    t2 = (float(d2 @ w) - b * float(d1 @ w)) / den
+    return 0.5 * ((c1 + t1 * d1) + (c2 + t2 * d2))
+
+
+def _cut_effector(
+    P: np.ndarray, arc: np.ndarray, fraction: float, turn_deg: float, window_mm: float, min_fraction: float = 0.1
+) -> int:
+    """Index of the last node to keep (``len(P) - 1`` when there is no end effector)."""
+    last = len(P) - 1
+    total = arc[-1]
+    best, best_turn = last, turn_deg
+    for k in range(1, last):
+        if total - arc[k] > fraction * total:
+            continue
+        if np.linalg.norm(P[last] - P[k]) < min_fraction * total:
+            continue
+        back = int(np.searchsorted(arc, arc[k] - window_mm, side="right")) - 1
+        back = max(0, min(back, k - 1))
+        d_in, d_out = P[k] - P[back], P[last] - P[k]
+        if np.linalg.norm(d_in) < 1e-9 or np.linalg.norm(d_out) < 1e-9:
+            continue
+        turn = float(_angle_deg(d_in, d_out[None])[0])
+        if turn > best_turn:
+            best, best_turn = k, turn
+    return best
+
+
+def posture(
+    result,
+    *,
+    bend_threshold_deg: float = 5.0,
+    min_bend_fraction: float = 0.2,
+    effector_fraction: float = 0.3,
+    effector_turn_deg: float = 50.0,
+    effector_window_mm: float = 150.0,
+) -> Posture:
+    """The posture of one frame from ``result = nssjax.run(volume)`` (host-side NumPy).
+
+    Raises TopologyNotFoundError unless the skeleton curve has five limbs at two branching
+    nodes (three at one, two at the other).
+    """
+    curve = getattr(result, "skeleton", None)
+    emb = getattr(result, "embedding", None)
+    if curve is None or emb is None:
+        status = getattr(getattr(result, "status", None), "name", "?")
+        raise TopologyNotFoundError(
+            f"posture needs a skeleton curve, but the result has none (status {status}: "
+            f"{getattr(result, 'error', None) or 'no curve'})"
+        )
+    chest_id, pelvis_id, chest_limbs, pelvis_limbs = _topology(curve)
+    E = np.asarray(curve.euclidean, dtype=np.float64)
+    pts = np.asarray(emb.points, dtype=np.float64)
+    pnode = np.asarray(curve.point_node)
+    # the branching nodes' own voxels centre them across the body better than the curve node
+    chest, pelvis = (np.median(pts[pnode == b], axis=0) if np.any(pnode == b) else E[b] for b in (chest_id, pelvis_id))
+
+    head_k = min(chest_limbs, key=lambda k: (curve.limbs[k].length_mm, k))
+    arms = [k for k in chest_limbs if k != head_k]
+
+    def limb_fit(label: str, k: int) -> LimbPosture:
+        limb = curve.limbs[k]
+        nodes = list(limb.nodes)
+        n_points = int(np.count_nonzero(np.isin(pnode, nodes)))
+        P = E[nodes]
+        if label == "head":
+            return LimbPosture(label, k, int(limb.attach), tuple(nodes), P[0], P[0], P[-1], -1, 0.0, False, 0, n_points)
+        seg = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+        keep = (
+            _cut_effector(P, seg, effector_fraction, effector_turn_deg, effector_window_mm)
+            if len(P) > 3
+            else len(P) - 1
+        )
+        cut = len(P) - 1 - keep
+        nodes, P = nodes[: keep + 1], P[: keep + 1]
+        root, tip = P[0], P[-1]
+        rt = tip - root
+        dist = np.linalg.norm(P - root, axis=1)
+        cand = np.flatnonzero((dist >= min_bend_fraction * np.linalg.norm(rt)) & (np.arange(len(P)) < len(P) - 1))
+        if len(cand) == 0 or np.linalg.norm(rt) < 1e-9:
+            cand = np.arange(len(P))
+        ang = _angle_deg(rt, P[cand] - root)
+        # every node of a straight upper segment has the same angle: of those, the bend is
+        # the farthest from the root-tip line (the node where the angle starts to fall)
+        off = np.linalg.norm(P[cand] - root, axis=1) * np.sin(np.radians(ang))
+        j = int(cand[int(np.argmax(off))])
+        angle = float(ang[int(np.argmax(off))])
+        # lines fitted to the nodes on either side of the bend; joints on those lines
+        c_up, d_up = _fit_line(P[: j + 1], rt)
+        c_lo, d_lo = _fit_line(P[j:], rt)
+        bent = angle >= bend_threshold_deg
+        if bent:
+            bend = _closest_midpoint(c_up, d_up, c_lo, d_lo)
+            if bend is None or np.linalg.norm(bend - P[j]) > 0.1 * np.linalg.norm(rt):
+                bend = P[j]
+            root = c_up + float((P[0] - c_up) @ d_up) * d_up
+            tip = c_lo + float((P[-1] - c_lo) @ d_lo) * d_lo
+        else:
+            c, d = _fit_line(P, rt)
+            root = c + float((P[0] - c) @ d) * d
+            tip = c + float((P[-1] - c) @ d) * d
+            rt = tip - root
+            t = float(np.clip((P[j] - root) @ rt / float(rt @ rt), 0.2, 0.8)) if rt @ rt > 0 else 0.5
+            bend = root + t * rt
+        return LimbPosture(
+            label, k, int(limb.attach), tuple(nodes), root, bend, tip, nodes[j], angle, bent, cut, n_points
+        )
+
+    a1, a2 = limb_fit("arm1", arms[0]), limb_fit("arm2", arms[1])
+    side = a1.root - a2.root
+    legs = [limb_fit("leg", k) for k in pelvis_limbs]
+    if float((legs[0].root - legs[1].root) @ side) < 0:
+        legs = legs[::-1]
+    l1, l2 = (dataclasses.replace(lg, label=f"leg{i + 1}") for i, lg in enumerate(legs))
+    head = limb_fit("head", head_k)
+    head_pts = pts[np.isin(pnode, head.nodes)]
+    head_centre = head_pts.mean(axis=0) if len(head_pts) else head.tip
+
+    segments = np.zeros((len(BODIES), 2, 3))
+    segments[0] = (pelvis, chest)
+    segments[1] = (chest, head_centre)
+    for i, lp in enumerate((a1, a2, l1, l2)):
+        segments[2 + 2 * i] = (lp.root, lp.bend)
+        segments[3 + 2 * i] = (lp.bend, lp.tip)
+
+    # frames
+    G = np.zeros((len(BODIES), 3, 3))
+    z_t = chest - pelvis
+    G[0] = frame_from_z_axis(z_t, np.cross(z_t, side))
+    for b in range(1, len(BODIES)):
+        p = BODY_PARENTS[b]
+        z = segments[b, 1] - segments[b, 0]
+        hint = np.cross(G[p][:, 0], z)
+        if np.linalg.norm(hint) <= 1e-6 * np.linalg.norm(z):  # parent X along this axis: use parent Y
+            hint = np.cross(G[p][:, 1], z)
+        G[b] = frame_from_z_axis(z, hint)
+    L = local_rotations(G, np.array(BODY_PARENTS))
+
+    # voxels to bodies and radii
+    point_body = np.full(len(pts), -1, dtype=np.int64)
+    trunk = curve.branch[pnode] < 0
+    point_body[trunk] = 0
+    point_body[np.isin(pnode, head.nodes)] = 1
+    radii = np.full(len(BODIES), np.nan)
+    for i, lp in enumerate((a1, a2, l1, l2)):
+        limb_nodes = curve.limbs[lp.limb].nodes
+        idx = np.flatnonzero(np.isin(pnode, limb_nodes))
+        up, lo = segments[2 + 2 * i], segments[3 + 2 * i]
+        nearer_upper = _segment_distance(pts[idx], *up) <= _segment_distance(pts[idx], *lo)
+        point_body[idx] = np.where(nearer_upper, 2 + 2 * i, 3 + 2 * i)
+    for b in range(len(BODIES)):
+        sel = pts[point_body == b]
+        if b == 1:
+            if len(sel):
+                radii[b] = 2 ** (1 / 3) * float(np.median(np.linalg.norm(sel - head_centre, axis=1)))
+        elif len(sel):
+            radii[b] = np.sqrt(2) * float(np.median(_axis_distance(sel, *segments[b])))
+    point_body.flags.writeable = False
+    return Posture(
+        bodies=BODIES,
+        parents=BODY_PARENTS,
+        segments=_readonly(segments),
+        global_rotations=_readonly(G),
+        local_rotations=_readonly(L),
+        radii=_readonly(radii),
+        limbs=tuple(_freeze(lp) for lp in (head, a1, a2, l1, l2)),
+        pelvis=_readonly(pelvis),
+        chest=_readonly(chest),
+        head_centre=_readonly(head_centre),
+        point_body=point_body,
+    )
+
+
+def _freeze(lp: LimbPosture) -> LimbPosture:
+    return dataclasses.replace(lp, root=_readonly(lp.root), bend=_readonly(lp.bend), tip=_readonly(lp.tip))

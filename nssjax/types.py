@@ -17,7 +17,14 @@ from jaxtyping import Bool, Float, Int
 
 from .errors import DataNotFoundError, EmptyVolumeError, InvalidInputError
 
-__all__ = ["Volume", "as_points"]
+__all__ = ["Volume", "as_points", "frozen"]
+
+
+def frozen(a, dtype=None) -> np.ndarray:
+    """A read-only contiguous copy of ``a`` (the caller's array is left writable)."""
+    out = np.array(a, dtype=dtype, copy=True, order="C")
+    out.flags.writeable = False
+    return out
 
 
 def as_points(points, what: str = "points") -> Float[np.ndarray, "N 3"]:

@@ -46,6 +46,8 @@ import numpy as np
 from jaxtyping import Float, Int
 
 from ..errors import TopologyNotFoundError
+from ..synth.shapes import segment_distance
+from ..types import frozen
 from .rotations import frame_from_z_axis, local_rotations
 
 __all__ = ["BODIES", "BODY_PARENTS", "LIMB_LABELS", "LimbPosture", "Posture", "posture"]
@@ -59,12 +61,6 @@ BODY_PARENTS: tuple[int, ...] = (-1, 0, 0, 2, 0, 4, 0, 6, 0, 8)
 LIMB_LABELS: tuple[str, ...] = ("head", "arm1", "arm2", "leg1", "leg2")
 
 
-def _readonly(a) -> np.ndarray:
-    a = np.array(a, dtype=np.float64)
-    a.flags.writeable = False
-    return a
-
-
 def _unit(v: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v)
     return v / n if n > 1e-12 else v
@@ -76,12 +72,6 @@ def _angle_deg(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     nv = np.linalg.norm(v, axis=-1)
     c = (v @ u) / np.maximum(nu * nv, 1e-12)
     return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
-
-
-def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    ab = b - a
-    t = np.clip((points - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(points - (a + t[:, None] * ab), axis=-1)
 
 
 def _axis_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -336,7 +326,8 @@ def posture(
         limb_nodes = curve.limbs[lp.limb].nodes
         idx = np.flatnonzero(np.isin(pnode, limb_nodes))
         up, lo = segments[2 + 2 * i], segments[3 + 2 * i]
-        nearer_upper = _segment_distance(pts[idx], *up) <= _segment_distance(pts[idx], *lo)
+        d = segment_distance(pts[idx], np.stack([up[0], lo[0]]), np.stack([up[1], lo[1]]))
+        nearer_upper = d[:, 0] <= d[:, 1]
         point_body[idx] = np.where(nearer_upper, 2 + 2 * i, 3 + 2 * i)
     for b in range(len(BODIES)):
         sel = pts[point_body == b]
@@ -349,17 +340,19 @@ def posture(
     return Posture(
         bodies=BODIES,
         parents=BODY_PARENTS,
-        segments=_readonly(segments),
-        global_rotations=_readonly(G),
-        local_rotations=_readonly(L),
-        radii=_readonly(radii),
+        segments=frozen(segments, np.float64),
+        global_rotations=frozen(G, np.float64),
+        local_rotations=frozen(L, np.float64),
+        radii=frozen(radii, np.float64),
         limbs=tuple(_freeze(lp) for lp in (head, a1, a2, l1, l2)),
-        pelvis=_readonly(pelvis),
-        chest=_readonly(chest),
-        head_centre=_readonly(head_centre),
+        pelvis=frozen(pelvis, np.float64),
+        chest=frozen(chest, np.float64),
+        head_centre=frozen(head_centre, np.float64),
         point_body=point_body,
     )
 
 
 def _freeze(lp: LimbPosture) -> LimbPosture:
-    return dataclasses.replace(lp, root=_readonly(lp.root), bend=_readonly(lp.bend), tip=_readonly(lp.tip))
+    return dataclasses.replace(
+        lp, root=frozen(lp.root, np.float64), bend=frozen(lp.bend, np.float64), tip=frozen(lp.tip, np.float64)
+    )

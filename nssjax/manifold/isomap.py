@@ -20,7 +20,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from ..errors import EmptyVolumeError, InvalidInputError
-from ..types import Volume
+from ..types import Volume, frozen
 from ._padding import resolve_dtype
 from .geodesic import Method, _padded_all_pairs, padded_from_sources
 from .landmarks import maxmin_landmarks
@@ -37,12 +37,6 @@ __all__ = ["isomap", "Embedding", "AUTO_EXACT_MAX_N", "AUTO_LANDMARKS"]
 # and 40 mm volumes, landmarks from ~35 mm voxels on.
 AUTO_EXACT_MAX_N = 2048
 AUTO_LANDMARKS = 256
-
-
-def _readonly(a) -> np.ndarray:
-    a = np.array(a, copy=True)
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -217,14 +211,14 @@ def isomap(
     mask[graph.point_indices] = True
     timings["total"] = time.perf_counter() - t0
     return Embedding(
-        coords=_readonly(coords),
-        points=_readonly(graph.points),
-        point_indices=_readonly(graph.point_indices),
-        mask=_readonly(mask),
-        eigenvalues=_readonly(eig),
+        coords=frozen(coords),
+        points=frozen(graph.points),
+        point_indices=frozen(graph.point_indices),
+        mask=frozen(mask),
+        eigenvalues=frozen(eig),
         residual_variance=rv,
         method=method_name,
-        landmark_indices=None if lm_idx is None else _readonly(lm_idx),
+        landmark_indices=None if lm_idx is None else frozen(lm_idx),
         dropped=graph.dropped,
         timings=MappingProxyType(timings),
         info=MappingProxyType(info),

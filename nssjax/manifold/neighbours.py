@@ -27,7 +27,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError
-from ..types import Volume, as_points
+from ..types import Volume, as_points, frozen
 
 __all__ = [
     "Graph",
@@ -39,12 +39,6 @@ __all__ = [
 ]
 
 Components = Literal["largest", "raise"]
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.ascontiguousarray(a)
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,7 +74,7 @@ class Graph:
             raise InvalidInputError("Graph.grid_indices must be (N, 3)")
         for name in ("points", "neighbours", "weights", "mask", "point_indices", "grid_indices"):
             if getattr(self, name) is not None:
-                object.__setattr__(self, name, _readonly(getattr(self, name)))
+                object.__setattr__(self, name, frozen(getattr(self, name)))
 
     @property
     def n(self) -> int:

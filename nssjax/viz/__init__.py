@@ -1,1 +1,28 @@
-"""Pictures: volumes, intrinsic spaces, skeleton curves (matplotlib)."""
+"""Pictures: volumes, intrinsic spaces, skeleton curves, the paper's Figs. 2-6 and animations (matplotlib)."""
+
+from .animation import animate, mp4_available
+from .figures import (
+    body_colour,
+    draw_bodies,
+    figure_cylinders,
+    figure_intrinsic,
+    figure_limb_split,
+    figure_motion,
+    figure_shells,
+    write_frame_figures,
+)
+from .volumes import plot_volumes
+
+__all__ = [
+    "plot_volumes",
+    "figure_intrinsic",
+    "figure_shells",
+    "figure_limb_split",
+    "figure_cylinders",
+    "figure_motion",
+    "write_frame_figures",
+    "animate",
+    "mp4_available",
+    "body_colour",
+    "draw_bodies",
+]

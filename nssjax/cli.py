@@ -106,9 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"nssjax {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     from .capture.cli import add_parser as add_capture_parser
+    from .sim.cli import add_parser as add_simulate_parser
 
     _synth_parser(sub)
     add_capture_parser(sub)
+    add_simulate_parser(sub)
     return parser
 
 

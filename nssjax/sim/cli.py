@@ -1,0 +1,52 @@
+"""``nssjax simulate MOTION.bvh --out DIR [--upper-body]``: drive the MuJoCo humanoid with a
+BVH clip; writes model.xml, trajectory.npz and tracking.png, prints per-joint RMS errors, and
+exits non-zero when the hierarchy cannot be mapped or the simulation went unstable."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+__all__ = ["add_parser"]
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Register the ``simulate`` sub-command on an ``argparse`` sub-parsers object."""
+    p = subparsers.add_parser(
+        "simulate",
+        help="drive a simulated humanoid (MuJoCo) with a BVH motion",
+        description=(
+            "Build a MuJoCo humanoid from the BVH's hierarchy (capsules, three hinges per joint, PD position "
+            "actuators), drive it with the motion at the physics time step and report per-joint tracking "
+            "errors, stability and (floating body) whether it stayed upright. Needs pip install 'nssjax[sim]'."
+        ),
+    )
+    p.add_argument("bvh", type=Path, help="the motion (BVH file)")
+    p.add_argument("--out", type=Path, default=Path("nssjax-sim"), help="output folder (created)")
+    p.add_argument("--upper-body", action="store_true", help="fixed-base upper body (Adonis-like) instead of full body")
+    p.add_argument("--seconds", type=float, default=None, help="simulate only the clip's first seconds")
+    p.add_argument("--timestep", type=float, default=0.002, help="physics time step in s (default 0.002)")
+    p.add_argument("--unit-mm", type=float, default=None, help="mm per file unit (default: guessed from stature)")
+    p.add_argument("--up", default=None, help="the file's up axis: x, y, z, -x, -y, -z (default: from the motion)")
+    p.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    p.set_defaults(func=main)
+    return p
+
+
+def main(args) -> int:
+    from .drive import save_result, simulate
+    from .mjcf import SimSettings
+
+    result = simulate(
+        args.bvh,
+        upper_body=args.upper_body,
+        settings=SimSettings(timestep=args.timestep),
+        unit_mm=args.unit_mm,
+        up=args.up,
+        max_seconds=args.seconds,
+        show_progress=True,
+    )
+    paths = save_result(result, args.out, plot=not args.no_plot)
+    print(result.report())
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0 if result.stable else 1

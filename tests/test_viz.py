@@ -133,6 +133,8 @@ def test_fig6_rows_and_columns(frame):
     assert len(_by_gid(fig.axes[5], "curve_edges")) == 1  # no posture: the skeleton curve instead
     with pytest.raises(InvalidInputError, match="titles"):
         figure_motion([(res, P)], titles=["a", "b"])
+    with pytest.raises(InvalidInputError, match="views"):
+        figure_motion([(res, P)], views=[(10, -20), (10, 0)])
     with pytest.raises(InvalidInputError, match="at least one"):
         figure_motion([])
 

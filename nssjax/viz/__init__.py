@@ -2,6 +2,8 @@
 
 from .animation import animate, mp4_available
 from .figures import (
+    FRONT,
+    SIDE,
     body_colour,
     draw_bodies,
     figure_cylinders,
@@ -14,6 +16,8 @@ from .figures import (
 from .volumes import plot_volumes
 
 __all__ = [
+    "FRONT",
+    "SIDE",
     "plot_volumes",
     "figure_intrinsic",
     "figure_shells",

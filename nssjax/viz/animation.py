@@ -163,7 +163,8 @@ def animate(
         fig.clear()
         ax = _axes3d(fig, 1, 2, 1, view=view, title="input volume")
         p = pts[t][keeps[t]]
-        _scatter(ax, p, cols[t] if cols else (0.12, 0.47, 0.71, 1.0), s, alpha=0.5)
+        grow = min(3.0, np.sqrt(len(pts[t]) / max(len(p), 1)))  # fewer points drawn larger: no see-through holes
+        _scatter(ax, p, cols[t] if cols else (0.12, 0.47, 0.71, 1.0), s * grow, alpha=0.5)
         _limits(ax, allp, half, centre)
         ax = _axes3d(fig, 1, 2, 2, view=view, title="recovered skeleton")
         ok = np.all(np.isfinite(segs[t]), axis=(1, 2))

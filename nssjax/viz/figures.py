@@ -33,6 +33,8 @@ from ..errors import InvalidInputError, NssjaxError
 from ..io.atomic import atomic_path
 
 __all__ = [
+    "FRONT",
+    "SIDE",
     "figure_intrinsic",
     "figure_shells",
     "figure_limb_split",
@@ -593,18 +595,22 @@ def figure_motion(
     path: str | os.PathLike | None = None,
     *,
     titles: Sequence[str] | None = None,
+    views: Sequence[tuple[float, float]] | None = None,
     max_points: int | None = 5000,
     align: bool = True,
 ):
     """Fig. 6: one row per ``(result, posture)`` pair (posture may be None: the topology was not
     found), columns: the volume, its intrinsic volume and the derived posture (cylinders and
     head sphere; the skeleton curve when there is no posture). ``titles`` name the rows
-    (the paper's: waving, walking, jumping jacks)."""
+    (the paper's: waving, walking, jumping jacks); ``views`` gives each row its (elevation,
+    azimuth) in degrees (default: all from the front, ``FRONT``)."""
     frames = list(frames)
     if not frames:
         raise InvalidInputError("figure_motion needs at least one (result, posture) pair")
     if titles is not None and len(titles) != len(frames):
         raise InvalidInputError(f"figure_motion: {len(titles)} titles for {len(frames)} frames")
+    if views is not None and len(views) != len(frames):
+        raise InvalidInputError(f"figure_motion: {len(views)} views for {len(frames)} frames")
     pairs = []
     for k, fr in enumerate(frames):
         if not (isinstance(fr, tuple | list) and len(fr) == 2):
@@ -622,24 +628,25 @@ def figure_motion(
         s = _marker_size(fig, 3, half, vox)
         keep = _subsample(len(X), max_points)
         colours = _point_colours_by_body(post) if post is not None else np.array([(0.12, 0.47, 0.71, 1.0)] * len(X))
-        ax = _axes3d(fig, rows, 3, 3 * i + 1, title=f"{name}: volume")
+        view = tuple(views[i]) if views is not None else FRONT
+        ax = _axes3d(fig, rows, 3, 3 * i + 1, view=view, title=f"{name}: volume")
         _scatter(ax, X[keep], colours[keep], s, alpha=0.6, gid="volume")
         _limits(ax, X, half)
-        ax = _axes3d(fig, rows, 3, 3 * i + 2, title=f"{name}: intrinsic volume")
+        ax = _axes3d(fig, rows, 3, 3 * i + 2, view=view, title=f"{name}: intrinsic volume")
         _scatter(ax, Y[keep], colours[keep], s, alpha=0.6, gid="intrinsic")
         _limits(ax, Y, half, centre=np.zeros(3))
         if post is not None:
-            ax = _axes3d(fig, rows, 3, 3 * i + 3, title=f"{name}: posture")
+            ax = _axes3d(fig, rows, 3, 3 * i + 3, view=view, title=f"{name}: posture")
             draw_bodies(ax, post.segments, post.radii, post.bodies, head_centre=post.head_centre, alpha=0.55)
         else:
-            ax = _axes3d(fig, rows, 3, 3 * i + 3, title=f"{name}: skeleton curve (no posture)")
+            ax = _axes3d(fig, rows, 3, 3 * i + 3, view=view, title=f"{name}: skeleton curve (no posture)")
             if res.skeleton is not None:
                 E = np.asarray(res.skeleton.euclidean, dtype=np.float64)
                 edges = res.skeleton.edges()
                 _segments(ax, E[edges].reshape(-1, 2, 3), _curve_edge_colours(res.skeleton, None), lw=2.2,
                           gid="curve_edges")  # fmt: skip
         _limits(ax, X, half)
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.01, top=1.0 - 0.25 / rows, wspace=0.0, hspace=0.08)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.01, top=1.0 - 0.16 / rows, wspace=0.0, hspace=0.08)
     return _finish(fig, path)
 
 

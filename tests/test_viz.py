@@ -231,3 +231,13 @@ def test_animate_refuses_bad_input(frame, tmp_path):
         with pytest.raises(InvalidInputError, match="ffmpeg"):
             animate(tmp_path / "a.mp4", vols, segs, fps=10.0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_curve_of_one_node_draws_no_edges(tmp_path):
+    g = np.indices((10, 10, 10)).reshape(3, -1).T
+    ball = nssjax.Volume.from_points(50.0 * g[np.linalg.norm(g - 4.5, axis=1) < 4.2], 50.0)
+    res = nssjax.run(ball)
+    assert res.skeleton.n_nodes == 1
+    fig = figure_shells(res)
+    assert _by_gid(fig.axes[3], "curve_edges") == []
+    assert len(write_frame_figures(res, None, tmp_path, "ball")) == 2

@@ -154,7 +154,10 @@ def _scatter(ax, P: np.ndarray, colour, s: float, alpha: float = 0.7, gid: str |
 def _segments(ax, segs: np.ndarray, colours, lw: float = 2.0, gid: str | None = None, alpha: float = 1.0, **kw):
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-    coll = Line3DCollection(np.asarray(segs, dtype=np.float64), colors=colours, linewidths=lw, alpha=alpha, **kw)
+    segs = np.asarray(segs, dtype=np.float64)
+    if not len(segs):  # a curve of one node: nothing to draw (mplot3d cannot scale to an empty collection)
+        return None
+    coll = Line3DCollection(segs, colors=colours, linewidths=lw, alpha=alpha, **kw)
     if gid is not None:
         coll.set_gid(gid)
     ax.add_collection3d(coll)

@@ -189,10 +189,8 @@ def simulate(
             stable, message, unstable_at, done = False, problem, float(t[k]), k
             break
         angles[k], pos[k], xmat[k] = qpos, data.xpos[seg_ids], data.xmat[seg_ids].reshape(S, 3, 3)
-        data.ctrl[:] = np.ravel(np.stack([q_ref[k], qd_ref[k]], axis=1)) if H else data.ctrl
+        data.ctrl[:] = np.ravel(np.stack([q_ref[k], qd_ref[k]], axis=1))  # (position, velocity) per hinge
         mujoco.mj_step(model, data)
-    if not stable:  # drain the progress bar's generator politely: nothing to do
-        pass
     sl = slice(0, done)
     act = hum.actuated
     parents = [hum.segments[i].parent for i in act]

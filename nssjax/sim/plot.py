@@ -31,8 +31,8 @@ def plot_tracking(result, path: str | os.PathLike, *, max_joints: int = 12) -> P
     colours = ("tab:red", "tab:green", "tab:blue")
     for k, name in enumerate(joints):
         ax = axes[k // cols][k % cols]
-        for c, h in enumerate(n for n in result.hinge_names if n.rsplit("_", 1)[0] == name):
-            i = result.hinge_names.index(h)
+        for h in (n for n in result.hinge_names if n.rsplit("_", 1)[0] == name):
+            i, c = result.hinge_names.index(h), "xyz".index(h[-1])  # colour by axis: x red, y green, z blue
             ax.plot(t, np.degrees(result.target_angles[:, i]), "--", color=colours[c], lw=1.0)
             ax.plot(t, np.degrees(result.angles[:, i]), "-", color=colours[c], lw=1.0, label=h.rsplit("_", 1)[1])
         ax.set_title(f"{name}: RMS {rms[name]:.1f}°", fontsize=9)

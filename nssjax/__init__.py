@@ -17,6 +17,7 @@ from .errors import (
 )
 from .manifold import Embedding, isomap
 from .pipeline import Result, Status, run
+from .sequence import Fill, Motion, SequenceConfig, run_sequence
 from .types import Volume
 
 __version__ = "0.1.0"
@@ -29,10 +30,13 @@ __all__ = [
     "DisconnectedVolumeError",
     "Embedding",
     "EmptyVolumeError",
+    "Fill",
     "InvalidInputError",
+    "Motion",
     "NSSConfig",
     "NssjaxError",
     "Result",
+    "SequenceConfig",
     "Status",
     "TopologyNotFoundError",
     "Volume",
@@ -40,4 +44,5 @@ __all__ = [
     "io",
     "isomap",
     "run",
+    "run_sequence",
 ]

@@ -14,7 +14,8 @@ from types import MappingProxyType
 import numpy as np
 
 from .config import Config
-from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError
+from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError, TopologyNotFoundError
+from .kinematics.posture import posture as _posture
 from .manifold.isomap import Embedding, isomap
 from .manifold.neighbours import Graph, Neighbours, neighbour_graph
 from .skeleton.nss import nss_skeleton
@@ -54,7 +55,7 @@ class Result:
     warnings: tuple[str, ...]
     timings: MappingProxyType
     error: str | None = None
-    posture: object | None = None
+    posture: object | None = None  # kinematics.Posture when the curve has a human's five limbs, else None
 
     @property
     def ok(self) -> bool:
@@ -129,8 +130,10 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True) -> 
             if k in emb.timings:
                 timings[k] = float(emb.timings[k])
         t = time.perf_counter()
-        radius = cfg.epsilon_mm if cfg.epsilon_mm is not None else float(
-            np.sqrt({6: 1, 18: 2, 26: 3}[cfg.connectivity]) * volume.voxel_size.max()
+        radius = (
+            cfg.epsilon_mm
+            if cfg.epsilon_mm is not None
+            else float(np.sqrt({6: 1, 18: 2, 26: 3}[cfg.connectivity]) * volume.voxel_size.max())
         )
         tree, curve = nss_skeleton(
             graph.points, emb.coords, neighbours=graph.neighbours, mask=graph.mask, weights=graph.weights,
@@ -139,10 +142,24 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True) -> 
         timings["nss"] = time.perf_counter() - t
         warnings.extend(curve.warnings)
         status = _status(curve)
+        body = None
+        if status is Status.OK:
+            t = time.perf_counter()
+            try:
+                body = _posture(_Partial(emb, curve))
+            except TopologyNotFoundError:
+                body = None  # not five limbs at a chest and a pelvis: the sequence pass fills the frame
+            timings["posture"] = time.perf_counter() - t
     except (DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError) as exc:
         if throw:
             raise
         timings["total"] = time.perf_counter() - t0
         return Result(volume, Status.FAILED, None, None, None, tuple(warnings), MappingProxyType(timings), str(exc))
     timings["total"] = time.perf_counter() - t0
-    return Result(volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings))
+    return Result(volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings), posture=body)
+
+
+@dataclass(frozen=True)
+class _Partial:
+    embedding: Embedding
+    skeleton: SkeletonCurve

@@ -115,6 +115,15 @@ def save_sequence(path: str | os.PathLike, volumes: Sequence[Volume], *, fps: fl
     return p
 
 
+def sequence_fps(path: str | os.PathLike) -> float | None:
+    """The capture rate stored in a sequence file by ``save_sequence(..., fps=)``, or None."""
+    _, data = _read(path)
+    if "fps" not in data:
+        return None
+    fps = float(np.asarray(data["fps"]))
+    return fps if np.isfinite(fps) and fps > 0 else None
+
+
 def load_sequence(path: str | os.PathLike, *, voxel_size=None, origin=None) -> list[Volume]:
     """Read a sequence file (a single-frame file gives a list of one)."""
     p, data = _read(path)

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 from jaxtyping import Float, Int
 
-from ..errors import TopologyNotFoundError
+from ..errors import InvalidInputError, TopologyNotFoundError
 from ..synth.shapes import segment_distance
 from ..types import frozen
 from .rotations import frame_from_z_axis, local_rotations
@@ -214,8 +214,14 @@ def posture(
     effector_fraction: float = 0.3,
     effector_turn_deg: float = 50.0,
     effector_window_mm: float = 150.0,
+    limb_order: tuple[int, int, int, int] | None = None,
+    hip_from_crotch: bool = True,
 ) -> Posture:
     """The posture of one frame from ``result = nssjax.run(volume)`` (host-side NumPy).
+
+    ``limb_order = (arm1, arm2, leg1, leg2)`` (indices into ``result.skeleton.limbs``) fixes the
+    labels, as the sequence pass does to keep them consistent between frames; by default arm1
+    is the lower-indexed arm and leg1 the leg on arm1's side.
 
     Raises TopologyNotFoundError unless the skeleton curve has five limbs at two branching
     nodes (three at one, two at the other).
@@ -237,6 +243,13 @@ def posture(
 
     head_k = min(chest_limbs, key=lambda k: (curve.limbs[k].length_mm, k))
     arms = [k for k in chest_limbs if k != head_k]
+    if limb_order is not None:
+        order = tuple(int(k) for k in limb_order)
+        if len(order) != 4 or sorted(order[:2]) != sorted(arms) or sorted(order[2:]) != sorted(pelvis_limbs):
+            raise InvalidInputError(
+                f"limb_order {limb_order} must list this curve's arms {sorted(arms)} then legs {sorted(pelvis_limbs)}"
+            )
+        arms = list(order[:2])
 
     def limb_fit(label: str, k: int) -> LimbPosture:
         limb = curve.limbs[k]
@@ -288,14 +301,55 @@ def posture(
 
     a1, a2 = limb_fit("arm1", arms[0]), limb_fit("arm2", arms[1])
     side = a1.root - a2.root
-    legs = [limb_fit("leg", k) for k in pelvis_limbs]
-    if float((legs[0].root - legs[1].root) @ side) < 0:
+    legs = [limb_fit("leg", k) for k in (pelvis_limbs if limb_order is None else order[2:])]
+    if limb_order is None and float((legs[0].root - legs[1].root) @ side) < 0:
         legs = legs[::-1]
     l1, l2 = (dataclasses.replace(lg, label=f"leg{i + 1}") for i, lg in enumerate(legs))
     head = limb_fit("head", head_k)
     head_pts = pts[np.isin(pnode, head.nodes)]
     head_centre = head_pts.mean(axis=0) if len(head_pts) else head.tip
 
+    limbs4 = (a1, a2, l1, l2)
+    segments, G, L, point_body, radii = _assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve)
+    if hip_from_crotch:
+        # the legs part at the crotch, below the hip joints: the pelvis (hip height) is about a
+        # thigh radius above the crotch node; each hip is where its thigh line meets that level
+        r_thigh = np.nanmean(radii[[6, 8]])
+        z_t = _unit(chest - pelvis)
+        if np.isfinite(r_thigh):
+            pelvis = pelvis + r_thigh * z_t
+            moved = []
+            for lp in (l1, l2):
+                d = _unit(lp.bend - lp.root)
+                c = float(d @ z_t)
+                if c < -0.5:  # the thigh points down the torso: meet the hip level
+                    root = lp.root + float((pelvis - lp.root) @ z_t) / c * d
+                    lp = dataclasses.replace(lp, root=root)
+                moved.append(lp)
+            l1, l2 = moved
+            limbs4 = (a1, a2, l1, l2)
+            segments, G, L, point_body, radii = _assemble(
+                pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve
+            )
+    point_body.flags.writeable = False
+    return Posture(
+        bodies=BODIES,
+        parents=BODY_PARENTS,
+        segments=frozen(segments, np.float64),
+        global_rotations=frozen(G, np.float64),
+        local_rotations=frozen(L, np.float64),
+        radii=frozen(radii, np.float64),
+        limbs=tuple(_freeze(lp) for lp in (head, a1, a2, l1, l2)),
+        pelvis=frozen(pelvis, np.float64),
+        chest=frozen(chest, np.float64),
+        head_centre=frozen(head_centre, np.float64),
+        point_body=point_body,
+    )
+
+
+def _assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve):
+    """Segments, frames, local rotations, voxel-to-body assignment and radii of a labelled body."""
+    a1, a2, l1, l2 = limbs4
     segments = np.zeros((len(BODIES), 2, 3))
     segments[0] = (pelvis, chest)
     segments[1] = (chest, head_centre)
@@ -329,6 +383,18 @@ def posture(
         d = segment_distance(pts[idx], np.stack([up[0], lo[0]]), np.stack([up[1], lo[1]]))
         nearer_upper = d[:, 0] <= d[:, 1]
         point_body[idx] = np.where(nearer_upper, 2 + 2 * i, 3 + 2 * i)
+    # the torso cylinder, extended from the pelvis to the head sphere, takes back the voxels of
+    # the limb roots inside it (shoulders and the tops of the thighs merged into the torso)
+    trunk_pts = pts[point_body == 0]
+    head_pts = pts[point_body == 1]
+    if len(trunk_pts) and len(head_pts):
+        r_torso = np.sqrt(2) * float(np.median(_axis_distance(trunk_pts, pelvis, chest)))
+        r_head = 2 ** (1 / 3) * float(np.median(np.linalg.norm(head_pts - head_centre, axis=1)))
+        axis = _unit(chest - pelvis)
+        top = max(float((head_centre - pelvis) @ axis) - r_head, float((chest - pelvis) @ axis))
+        along = (pts - pelvis) @ axis
+        inside = (_axis_distance(pts, pelvis, chest) <= r_torso) & (along >= 0.0) & (along <= top)
+        point_body[inside & np.isin(point_body, (2, 4, 6, 8))] = 0
     for b in range(len(BODIES)):
         sel = pts[point_body == b]
         if b == 1:
@@ -336,20 +402,7 @@ def posture(
                 radii[b] = 2 ** (1 / 3) * float(np.median(np.linalg.norm(sel - head_centre, axis=1)))
         elif len(sel):
             radii[b] = np.sqrt(2) * float(np.median(_axis_distance(sel, *segments[b])))
-    point_body.flags.writeable = False
-    return Posture(
-        bodies=BODIES,
-        parents=BODY_PARENTS,
-        segments=frozen(segments, np.float64),
-        global_rotations=frozen(G, np.float64),
-        local_rotations=frozen(L, np.float64),
-        radii=frozen(radii, np.float64),
-        limbs=tuple(_freeze(lp) for lp in (head, a1, a2, l1, l2)),
-        pelvis=frozen(pelvis, np.float64),
-        chest=frozen(chest, np.float64),
-        head_centre=frozen(head_centre, np.float64),
-        point_body=point_body,
-    )
+    return segments, G, L, point_body, radii
 
 
 def _freeze(lp: LimbPosture) -> LimbPosture:

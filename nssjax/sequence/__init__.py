@@ -1,5 +1,19 @@
-"""sequence stage: zero-phase low-pass filtering (``filtering``); the sequence pass builds on it."""
+"""sequence stage: the sequence pass (``run_sequence``): correspondence between frames, one
+normalized model, filled frames, zero-phase filtering (``filtering``), and the ``Motion``."""
 
 from .filtering import DEFAULT_CUTOFF_HZ, DEFAULT_ORDER, lowpass, lowpass_quaternions, lowpass_rotations, min_frames
+from .motion import Fill, Motion
+from .run import SequenceConfig, run_sequence
 
-__all__ = ["DEFAULT_CUTOFF_HZ", "DEFAULT_ORDER", "lowpass", "lowpass_quaternions", "lowpass_rotations", "min_frames"]
+__all__ = [
+    "DEFAULT_CUTOFF_HZ",
+    "DEFAULT_ORDER",
+    "Fill",
+    "Motion",
+    "SequenceConfig",
+    "lowpass",
+    "lowpass_quaternions",
+    "lowpass_rotations",
+    "min_frames",
+    "run_sequence",
+]

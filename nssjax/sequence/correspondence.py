@@ -1,0 +1,99 @@
+"""Body parts corresponded between frames (Chu et al., step 7): stable limb labels and sides.
+
+NSS labels a frame's limbs only up to symmetry: which arm is ``arm1`` depends on the order in
+which the curve's limbs were found. The sequence pass tracks the labels instead: each frame's
+two arms (and, separately, two legs) are assigned to the labels of the previously tracked
+frames whose positions, relative to the pelvis, they are closer to. For a chain of frames the
+greedy choice is optimal (each cost term depends only on one frame's swap relative to the
+last), and comparing with a window of earlier frames makes one bad frame harmless.
+
+``arm1_side`` then tells left from right without a body model: knees bend forward and feet
+point forward, so the bent legs' knees and the cut-off feet (``LimbPosture.effector_cut``) vote
+on the facing direction, which with the torso frame (X = Z x (arm1 root - arm2 root)) gives
+the side of arm1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..kinematics.posture import Posture
+
+__all__ = ["arm1_side", "limb_features", "track_labels"]
+
+_PAIRS = (("arm1", "arm2"), ("leg1", "leg2"))
+
+
+def limb_features(P: Posture) -> np.ndarray:
+    """(2 pairs, 2 limbs, 2 points, 3): root and tip of arm1, arm2, leg1, leg2, relative to the pelvis."""
+    out = np.empty((2, 2, 2, 3))
+    for i, pair in enumerate(_PAIRS):
+        for j, lab in enumerate(pair):
+            lp = P.limb(lab)
+            out[i, j] = (lp.root - P.pelvis, lp.tip - P.pelvis)
+    return out
+
+
+def track_labels(postures: Sequence[Posture | None], *, window: int = 3) -> list[tuple[bool, bool] | None]:
+    """For each frame with a posture: whether to swap (arms, legs) so that labels follow the sequence.
+
+    The first frame with a posture keeps its labels; frames without a posture give None.
+    """
+    history: list[np.ndarray] = []  # tracked features of the last frames with a posture
+    out: list[tuple[bool, bool] | None] = []
+    for P in postures:
+        if P is None:
+            out.append(None)
+            continue
+        F = limb_features(P)
+        swaps = [False, False]
+        if history:
+            ref = np.stack(history[-window:])  # (W, 2, 2, 2, 3)
+            for i in range(2):
+                keep = np.linalg.norm(ref[:, i] - F[i], axis=-1).sum()
+                swap = np.linalg.norm(ref[:, i] - F[i, ::-1], axis=-1).sum()
+                swaps[i] = bool(swap < keep)
+        G = F.copy()
+        for i in range(2):
+            if swaps[i]:
+                G[i] = F[i, ::-1]
+        history.append(G)
+        out.append((swaps[0], swaps[1]))
+    return out
+
+
+def arm1_side(postures: Sequence[Posture | None], results=None, *, min_votes: int = 3, margin: float = 0.3):
+    """``"left"``, ``"right"`` or None: which side of the body arm1 (and leg1) is on.
+
+    Votes, in the torso frame, for the direction the knees point to (legs bent by 10 degrees or
+    more) and the feet point to (limbs whose end effector was cut; ``results`` give the cut
+    nodes' positions); forward is -X of the torso frame exactly when arm1 is the left arm.
+    None when there are fewer than ``min_votes`` votes or their mean is within ``margin`` of 0.
+    """
+    votes: list[float] = []
+    for t, P in enumerate(postures):
+        if P is None:
+            continue
+        x = P.global_rotations[0][:, 0]
+        for lab in ("leg1", "leg2"):
+            lp = P.limb(lab)
+            rt = lp.tip - lp.root
+            n = float(rt @ rt)
+            if lp.bent and lp.bend_angle_deg >= 10.0 and n > 0:
+                knee = lp.bend - (lp.root + float((lp.bend - lp.root) @ rt) / n * rt)
+                if np.linalg.norm(knee) > 1e-9:
+                    votes.append(float(knee @ x) / float(np.linalg.norm(knee)))
+            if lp.effector_cut > 0 and results is not None and results[t] is not None:
+                curve = results[t].skeleton
+                toe = np.asarray(curve.euclidean[curve.limbs[lp.limb].nodes[-1]], dtype=np.float64) - lp.tip
+                toe = toe - float(toe @ rt) / max(n, 1e-12) * rt  # across the shin only
+                if np.linalg.norm(toe) > 1e-9:
+                    votes.append(float(toe @ x) / float(np.linalg.norm(toe)))
+    if len(votes) < min_votes:
+        return None
+    m = float(np.mean(votes))
+    if abs(m) < margin:
+        return None
+    return "left" if m < 0 else "right"

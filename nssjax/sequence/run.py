@@ -1,0 +1,248 @@
+"""``run_sequence``: the sequence pass (Chu et al., steps 7-8) over ``nssjax.run`` on every frame.
+
+1. every frame through ``nssjax.run`` (one compilation per size bucket, not per frame) and
+   ``kinematics.posture`` where the curve has the five limbs;
+2. labels corresponded between frames (``correspondence.track_labels``), postures rebuilt
+   with the tracked labels, the side of arm1 told from the knees and feet;
+3. frames whose lengths disagree with the sequence rejected (``normalize.outliers``);
+4. one normalized model (``normalize.normalized_model``), posed in each frame by the frame's
+   body frames (an unbent limb's two segments share the line fitted to it, the model's
+   lengths decide where it bends);
+5. frames without a posture filled from their neighbours (``fill.fill_gaps``) and flagged;
+6. joint angles (rotations relative to the parent) and the root low-pass filtered with a
+   zero-phase Butterworth filter, on quaternions without sign flips;
+7. forward kinematics of the model (JAX, batched over all frames at once).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import jax
+import numpy as np
+
+from .._progress import progress as _progress
+from ..config import Config
+from ..errors import InvalidInputError, NssjaxError
+from ..kinematics.model import (
+    JOINT_NAMES,
+    forward_kinematics,
+    globals_from_locals,
+    joint_positions,
+    locals_from_globals,
+)
+from ..kinematics.posture import posture
+from ..pipeline import run
+from ..types import Volume
+from .correspondence import arm1_side, track_labels
+from .fill import fill_gaps
+from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
+from .motion import Fill, Motion
+from .normalize import normalized_model, outliers
+
+__all__ = ["SequenceConfig", "run_sequence"]
+
+_fk = jax.jit(forward_kinematics)
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    """Settings of the sequence pass.
+
+    Args:
+        cutoff_hz: low-pass cutoff; None picks ``min(6, 0.3 x fps)`` (6 Hz is usual for human
+            motion; at the paper's 10 Hz the Nyquist limit is 5 Hz, so 3 Hz). 0 disables filtering.
+        order: Butterworth order (applied forward and backward: zero phase).
+        symmetric: both arms (and both legs) share lengths, radii and mirrored offsets.
+        min_bend_deg: frames where a limb bends at least this much tell where the limb splits.
+        outlier_tolerance: frames whose torso, head or limb lengths differ from the sequence's
+            median by more than this fraction are filled like frames without a posture.
+        track_window: earlier frames that each frame's labels are compared with.
+    """
+
+    cutoff_hz: float | None = None
+    order: int = DEFAULT_ORDER
+    symmetric: bool = True
+    min_bend_deg: float = 15.0
+    outlier_tolerance: float = 0.35
+    track_window: int = 3
+
+    def __post_init__(self) -> None:
+        c = self.cutoff_hz
+        if c is not None and (isinstance(c, bool) or not np.isfinite(c) or c < 0):
+            raise InvalidInputError(f"cutoff_hz must be None, 0 (no filtering) or a positive frequency, got {c!r}")
+        if not (0.0 < self.outlier_tolerance):
+            raise InvalidInputError(f"outlier_tolerance must be positive, got {self.outlier_tolerance}")
+        if int(self.track_window) < 1:
+            raise InvalidInputError(f"track_window must be at least 1, got {self.track_window}")
+
+    def cutoff_for(self, fps: float) -> float:
+        return min(6.0, 0.3 * fps) if self.cutoff_hz is None else float(self.cutoff_hz)
+
+
+@dataclass(frozen=True)
+class _Frames:
+    results: list = field(default_factory=list)
+    postures: list = field(default_factory=list)
+    reasons: list = field(default_factory=list)
+
+
+def _check_fps(fps) -> float:
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.floating, np.integer)):
+        raise InvalidInputError(f"fps must be the capture rate in Hz (a positive number), got {fps!r}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise InvalidInputError(f"fps must be the capture rate in Hz (a positive number), got {fps!r}")
+    return float(fps)
+
+
+def _frames(volumes, cfg: Config, show: bool) -> _Frames:
+    out = _Frames()
+    for t, v in enumerate(_progress(volumes, label="nssjax run", enabled=show)):
+        if not isinstance(v, Volume):
+            raise InvalidInputError(f"frame {t} is a {type(v).__name__}, not an nssjax.Volume")
+        res = run(v, cfg, throw=False)
+        out.results.append(res)
+        out.postures.append(res.posture)
+        if res.posture is not None:
+            out.reasons.append(None)
+        elif res.error is not None:
+            out.reasons.append(f"NSS failed: {res.error}")
+        else:
+            out.reasons.append(
+                f"{res.status.name}: {res.n_limbs} limb(s) at {len(res.skeleton.branching)} branching node(s), "
+                "not five (limbs touching each other or the torso)"
+            )
+    return out
+
+
+def run_sequence(
+    volumes: Iterable[Volume],
+    config: Config | None = None,
+    *,
+    fps: float,
+    sequence: SequenceConfig | None = None,
+    keep_results: bool = True,
+    progress: bool = False,
+) -> Motion:
+    """One kinematic motion for a sequence of voxel volumes captured at ``fps`` Hz.
+
+    Every frame gets a pose: its own posture where NSS found the five limbs, else one filled
+    from its neighbours (``Motion.fill`` says which). Raises TopologyNotFoundError when no
+    frame has a posture.
+
+    Example:
+        >>> import nssjax, nssjax.synth as S
+        >>> seq = S.synthesize(S.waving(n_frames=12), 50.0)
+        >>> motion = nssjax.run_sequence([f.volume for f in seq.frames], fps=seq.fps)
+        >>> motion.n_frames, motion.joints.shape
+        (12, (12, 15, 3))
+    """
+    fps = _check_fps(fps)
+    cfg = config or Config()
+    seq_cfg = sequence or SequenceConfig()
+    if isinstance(volumes, Volume):
+        raise InvalidInputError("run_sequence needs a sequence of volumes; for one volume use nssjax.run")
+    vols = list(volumes)
+    if not vols:
+        raise InvalidInputError("run_sequence needs at least one volume")
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    fr = _frames(vols, cfg, progress)
+    timings["frames"] = time.perf_counter() - t0
+    T = len(vols)
+    warnings: list[str] = []
+
+    # 2. labels corresponded between frames
+    t = time.perf_counter()
+    swaps = track_labels(fr.postures, window=int(seq_cfg.track_window))
+    postures: list = list(fr.postures)
+    for k, (P, sw) in enumerate(zip(fr.postures, swaps, strict=True)):
+        if P is None or sw == (False, False):
+            continue
+        a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
+        order = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
+        postures[k] = posture(fr.results[k], limb_order=order)
+    # 3. outliers
+    reasons = list(fr.reasons)
+    for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance):
+        postures[k] = None
+        reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"
+    side = arm1_side(postures, fr.results)
+    timings["correspondence"] = time.perf_counter() - t
+
+    # 4. the model, posed in each measured frame
+    t = time.perf_counter()
+    model, model_warnings = normalized_model(
+        postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side
+    )
+    warnings.extend(model_warnings)
+    measured = np.array([P is not None for P in postures])
+    B = len(model.bodies)
+    G = np.tile(np.eye(3), (T, B, 1, 1))
+    root = np.zeros((T, 3))
+    measured_joints = np.full((T, len(JOINT_NAMES), 3), np.nan)
+    for k, P in enumerate(postures):
+        if P is not None:
+            G[k], root[k] = P.global_rotations, P.pelvis
+            measured_joints[k] = joint_positions(P.segments)
+    # 5. fill
+    root, G, how = fill_gaps(root, G, measured)
+    fill = tuple({0: Fill.MEASURED, 1: Fill.INTERPOLATED, 2: Fill.HELD}[int(h)] for h in how)
+    timings["model"] = time.perf_counter() - t
+
+    # 6. filter joint angles and the root
+    t = time.perf_counter()
+    cutoff = seq_cfg.cutoff_for(fps)
+    L = np.asarray(locals_from_globals(G, model.parents))
+    used_cutoff: float | None = None
+    if cutoff > 0:
+        if T < min_frames(seq_cfg.order):
+            warnings.append(
+                f"{T} frames are too few to low-pass filter with a order-{seq_cfg.order} filter "
+                f"(needs {min_frames(seq_cfg.order)}); the motion is not filtered"
+            )
+        elif cutoff >= fps / 2:
+            raise InvalidInputError(f"cutoff_hz {cutoff:g} must be below the Nyquist frequency fps/2 = {fps / 2:g} Hz")
+        else:
+            try:
+                L = lowpass_rotations(L, fps, cutoff=cutoff, order=seq_cfg.order)
+                root = lowpass(root, fps, cutoff=cutoff, order=seq_cfg.order)
+                used_cutoff = cutoff
+            except NssjaxError as exc:
+                warnings.append(f"the motion is not filtered: {exc}")
+    timings["filter"] = time.perf_counter() - t
+
+    # 7. forward kinematics, all frames at once
+    t = time.perf_counter()
+    G = np.asarray(globals_from_locals(L, model.parents))
+    segments = np.asarray(_fk(model, root, G))
+    timings["forward_kinematics"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    n_filled = int(np.count_nonzero(~measured))
+    if n_filled:
+        warnings.append(f"{n_filled} of {T} frames had no posture of their own and were filled (see Motion.fill)")
+    return Motion(
+        model=model,
+        fps=fps,
+        root_positions=_ro(root),
+        global_rotations=_ro(G),
+        local_rotations=_ro(L),
+        segments=_ro(segments),
+        fill=fill,
+        reasons=tuple(reasons),
+        postures=tuple(postures),
+        measured_joints=_ro(measured_joints),
+        results=tuple(fr.results) if keep_results else None,
+        warnings=tuple(warnings),
+        timings=MappingProxyType(timings),
+        cutoff_hz=used_cutoff,
+    )
+
+
+def _ro(a) -> np.ndarray:
+    out = np.array(a, dtype=np.float64)
+    out.flags.writeable = False
+    return out

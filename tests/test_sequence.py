@@ -1,0 +1,229 @@
+"""The sequence pass (nssjax.run_sequence): labels, the normalized model, filled frames, filtering, BVH export."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import nssjax
+import nssjax.synth as S
+from nssjax.accuracy import BONES, score_motion
+from nssjax.errors import InvalidInputError, NssjaxError, TopologyNotFoundError
+from nssjax.io.bvh import forward_kinematics as bvh_fk
+from nssjax.io.bvh import read_bvh
+from nssjax.kinematics.model import (
+    JOINT_NAMES,
+    KinematicModel,
+    forward_kinematics,
+    globals_from_locals,
+    joint_positions,
+    locals_from_globals,
+)
+from nssjax.kinematics.posture import posture
+from nssjax.sequence import Fill, SequenceConfig
+from nssjax.sequence.correspondence import track_labels
+from nssjax.sequence.fill import slerp
+from nssjax.synth.skeleton import LIMBS, PARTS
+
+
+def _gt_limb(res, frame, limb_index: int) -> str:
+    """Ground-truth limb (e.g. ``l_arm``) most of a curve limb's voxels belong to."""
+    idx = frame.volume.indices()[res.embedding.point_indices]
+    lab = frame.labels[idx[:, 0], idx[:, 1], idx[:, 2]]
+    sk = res.skeleton
+    mine = lab[np.isin(sk.point_node, sk.limbs[limb_index].nodes)]
+    counts = {L.name: int(np.isin(mine, [PARTS.index(p) for p in L.parts]).sum()) for L in LIMBS}
+    return max(counts, key=counts.get)
+
+
+@pytest.fixture(scope="module")
+def walking():
+    seq = S.synthesize(S.walking(), 25.0)
+    return seq, nssjax.run_sequence([f.volume for f in seq.frames], fps=seq.fps)
+
+
+def test_walking_labels_are_consistent_and_sided(walking):
+    seq, motion = walking
+    assert all(f is Fill.MEASURED for f in motion.fill)  # every walking frame is separable at 25 mm
+    sides = set()
+    for res, frame, P in zip(motion.results, seq.frames, motion.postures, strict=True):
+        gt = {lab: _gt_limb(res, frame, P.limb(lab).limb) for lab in ("arm1", "arm2", "leg1", "leg2")}
+        assert gt["arm1"][0] == gt["leg1"][0] != gt["arm2"][0] == gt["leg2"][0], gt
+        sides.add(gt["arm1"][0])
+    assert len(sides) == 1  # the same physical arm is arm1 in all 60 frames
+    # knees and feet tell the side without a body model
+    assert motion.model.arm1_side == {"l": "left", "r": "right"}[sides.pop()]
+
+
+def test_walking_accuracy_and_model(walking):
+    seq, motion = walking
+    gt = np.stack([f.joints for f in seq.frames])
+    sc = score_motion(motion.joints, gt)
+    assert sc.arm1_side == motion.model.arm1_side[0]
+    assert sc.target_error_mm() <= 40.0  # measured 28.9 mm
+    assert sc.bone_dir_median_deg() <= 5.0  # measured 1.9 degrees
+    rel = sc.bone_length_mm / sc.gt_bone_length_mm - 1.0
+    names = [b[0] for b in BONES]
+    # the legs part below the hips and the thigh/shin split comes from bent frames: measured +9 / -3 %
+    tol = {n: (0.10 if n.endswith("leg1_upper") or n.endswith("leg2_upper") else 0.05) for n in names}
+    tol["head"] = 0.10  # chest node (between the shoulders) to head centre vs neck to head centre: -6 %
+    for n, r in zip(names, rel, strict=True):
+        assert abs(r) <= tol[n], (n, round(100 * float(r), 1))
+    # one model: the recovered bones keep their lengths in every frame
+    assert np.all(sc.bone_length_cv < 1e-9)
+    assert motion.cutoff_hz == pytest.approx(3.0)
+
+
+@pytest.mark.parametrize("name", ["waving", "jumping_jacks"])
+def test_model_bone_lengths_within_5_percent(name):
+    seq = S.synthesize(getattr(S, name)(n_frames=30), 25.0, frames=range(0, 30, 2))
+    motion = nssjax.run_sequence([f.volume for f in seq.frames], fps=seq.fps / 2)
+    sc = score_motion(motion.joints, np.stack([f.joints for f in seq.frames]))
+    for (n, _, _), r in zip(BONES, sc.bone_length_mm / sc.gt_bone_length_mm - 1.0, strict=True):
+        assert abs(r) <= (0.15 if n == "head" else 0.05), (n, round(100 * float(r), 1))
+    assert sc.target_error_mm() <= 40.0
+
+
+def test_track_labels_undoes_swapped_labels(walking):
+    _, motion = walking
+    rng = np.random.default_rng(0)
+    swapped = {(t, i) for t in range(1, motion.n_frames) for i in range(2) if rng.random() < 0.3}
+    mixed = []
+    for t, (res, P) in enumerate(zip(motion.results, motion.postures, strict=True)):
+        a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
+        arms = (a2, a1) if (t, 0) in swapped else (a1, a2)
+        legs = (l2, l1) if (t, 1) in swapped else (l1, l2)
+        mixed.append(posture(res, limb_order=arms + legs))
+    found = track_labels(mixed)
+    assert {(t, i) for t, sw in enumerate(found) for i in range(2) if sw[i]} == swapped
+
+
+def _fuse_arm(frame) -> nssjax.Volume:
+    """The frame's volume with a bridge of voxels from the left wrist to the left hip (arm fused)."""
+    v = frame.volume
+    J = dict(zip(S.JOINTS, frame.joints, strict=True))
+    occ = v.occupancy.copy()
+    for s in np.linspace(0, 1, 200):
+        p = (1 - s) * J["l_wrist"] + s * J["l_hip"]
+        i = np.round((p - v.origin) / v.voxel_size).astype(int)
+        occ[tuple(np.clip(i, 0, np.array(occ.shape) - 1))] = True
+    return nssjax.Volume(occ, v.voxel_size, v.origin)
+
+
+def test_fused_frames_are_filled_and_flagged():
+    seq = S.synthesize(S.waving(n_frames=20), 50.0)
+    vols = [f.volume for f in seq.frames]
+    vols[0], vols[9] = _fuse_arm(seq.frames[0]), _fuse_arm(seq.frames[9])
+    motion = nssjax.run_sequence(vols, fps=seq.fps)
+    assert motion.fill[0] is Fill.HELD and motion.fill[9] is Fill.INTERPOLATED
+    assert motion.reasons[9] is not None and "not five" in motion.reasons[9]
+    assert sum(f is Fill.MEASURED for f in motion.fill) == 18 and motion.reasons[5] is None
+    assert np.all(np.isnan(motion.measured_joints[[0, 9]])) and np.all(np.isfinite(motion.joints))
+    sc = score_motion(motion.joints, np.stack([f.joints for f in seq.frames]))
+    near = float(np.nanmean(sc.joint_error_mm[[8, 10]]))
+    assert float(np.mean(sc.joint_error_mm[9])) <= near + 30.0  # the filled frame is as good as its neighbours
+    assert any("filled" in w for w in motion.warnings)
+
+
+def test_bvh_export_reproduces_the_joints(walking, tmp_path):
+    bvhio = pytest.importorskip("bvhio")
+    _, motion = walking
+    model = motion.model
+    for units, up, scale, W in (("mm", "z", 1.0, np.eye(3)), ("m", "y", 1e-3, [[1, 0, 0], [0, 0, 1], [0, -1, 0]])):
+        path = motion.to_bvh(tmp_path / f"walk_{units}_{up}.bvh", channel_order="YXZ", units=units, up=up)
+        bvh = read_bvh(path)
+        assert bvh.frame_time == pytest.approx(1 / motion.fps) and bvh.n_frames == motion.n_frames
+        # offsets = the model's lengths and offsets
+        for b, name in enumerate(nssjax.kinematics.model.bvh_names(model)):
+            j = bvh.joints[bvh.index(name)]
+            want = np.linalg.norm(model.offsets[b]) * scale
+            assert np.linalg.norm(j.offset) == pytest.approx(want, abs=1e-6 + 1e-6 * want)
+            assert np.linalg.norm(j.end_site) == pytest.approx(model.lengths[b] * scale, rel=1e-6, abs=2e-6)
+        want = np.asarray(motion.segments[:, :, 0]) @ np.asarray(W, float).T * scale  # proximal joints (T, B, 3)
+        names = nssjax.kinematics.model.bvh_names(model)
+        ours = bvh_fk(bvh).positions[:, [bvh.index(n) for n in names]]
+        np.testing.assert_allclose(ours, want, atol=1e-4 * (1.0 if units == "m" else 1e3))
+        hierarchy = bvhio.readAsHierarchy(str(path))
+        layout = {j.Name: j for j, _, _ in hierarchy.layout()}
+        assert set(layout) == set(names)
+        worst = 0.0
+        for t in range(0, motion.n_frames, 7):
+            hierarchy.loadPose(t)
+            theirs = np.array([np.array(layout[n].PositionWorld, dtype=np.float64) for n in names])
+            worst = max(worst, float(np.abs(theirs - want[t]).max() / scale))
+        assert worst < 0.1  # mm: 1e-4 m (bvhio computes in float32)
+
+
+def test_rest_pose_stands_upright(walking):
+    _, motion = walking
+    bvh = motion.as_bvh()
+    names = nssjax.kinematics.model.bvh_names(motion.model)
+    rest = dataclasses.replace(bvh, motion=np.zeros_like(bvh.motion[:1]))
+    pos = bvh_fk(rest).positions[0]
+    z = {n: pos[bvh.index(n)][2] for n in names}
+    arm_up, arm_lo, leg_up, leg_lo = names[2], names[3], names[6], names[7]
+    assert z["Head"] > z["Hips"] and z[arm_lo] < z[arm_up] and z[leg_lo] < z[leg_up] < z["Hips"] + 1e-9
+    assert names[2] in ("LeftArm", "RightArm")  # sides known for walking
+
+
+def test_forward_kinematics_batched_jit_and_float32():
+    rng = np.random.default_rng(3)
+    model = KinematicModel(
+        lengths=rng.uniform(100, 500, 10), radii=rng.uniform(20, 100, 10), offsets=rng.normal(0, 100, (10, 3))
+    )
+    T = 7
+    L = np.asarray(nssjax.kinematics.rotvec_to_matrix(rng.normal(0, 1, (T, 10, 3))))
+    root = rng.normal(0, 500, (T, 3))
+    G = np.asarray(globals_from_locals(L))
+    np.testing.assert_allclose(np.asarray(locals_from_globals(G)), L, atol=1e-12)
+    seg = np.asarray(jax.jit(forward_kinematics)(model, root, G))
+    # reference: a plain loop over frames and bodies
+    for t in range(T):
+        prox = {}
+        for b, p in enumerate(model.parents):
+            prox[b] = root[t] if p < 0 else prox[p] + G[t, p] @ model.offsets[b]
+            np.testing.assert_allclose(seg[t, b, 0], prox[b], atol=1e-9)
+            np.testing.assert_allclose(seg[t, b, 1], prox[b] + model.lengths[b] * G[t, b][:, 2], atol=1e-9)
+    seg32 = np.asarray(forward_kinematics(model, root.astype(np.float32), G.astype(np.float32)))
+    assert seg32.dtype == np.float32
+    np.testing.assert_allclose(seg32, seg, rtol=0, atol=2e-3 * np.abs(seg).max())
+    J = joint_positions(seg)
+    assert J.shape == (T, len(JOINT_NAMES), 3)
+    # differentiable with respect to the model (a pytree) and the pose
+    g = jax.grad(lambda m: jnp.sum(forward_kinematics(m, root, G)[..., 1, :] ** 2))(model)
+    assert np.all(np.isfinite(np.asarray(g.lengths))) and np.abs(np.asarray(g.lengths)).sum() > 0
+
+
+def test_slerp_matches_the_rotation_halfway():
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    q1 = np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)])  # 90 degrees about Z
+    np.testing.assert_allclose(slerp(q0, q1, 0.5), [np.cos(np.pi / 8), 0, 0, np.sin(np.pi / 8)], atol=1e-12)
+    np.testing.assert_allclose(slerp(q0, -q1, 0.5), [np.cos(np.pi / 8), 0, 0, np.sin(np.pi / 8)], atol=1e-12)
+    np.testing.assert_allclose(slerp(q0, q0, 0.3), q0, atol=1e-12)
+
+
+def test_bad_input_gives_clear_errors(tmp_path):
+    vol = S.demo_volume(50.0)
+    with pytest.raises(InvalidInputError, match="at least one volume"):
+        nssjax.run_sequence([], fps=10)
+    with pytest.raises(InvalidInputError, match="fps"):
+        nssjax.run_sequence([vol], fps=0)
+    with pytest.raises(InvalidInputError, match="sequence of volumes"):
+        nssjax.run_sequence(vol, fps=10)
+    with pytest.raises(InvalidInputError, match="frame 1"):
+        nssjax.run_sequence([vol, np.zeros((4, 4, 4))], fps=10)
+    with pytest.raises(InvalidInputError, match="cutoff_hz"):
+        SequenceConfig(cutoff_hz=-1.0)
+    ball = nssjax.Volume(np.ones((8, 8, 8), bool), 50.0)
+    with pytest.raises(TopologyNotFoundError, match="no frame"):
+        nssjax.run_sequence([ball, ball], fps=10)
+    motion = nssjax.run_sequence([vol, vol], fps=10)
+    assert any("too few" in w for w in motion.warnings) and motion.cutoff_hz is None
+    with pytest.raises(NssjaxError):
+        motion.to_bvh(tmp_path / "missing" / "x.bvh")
+    with pytest.raises(InvalidInputError, match="units"):
+        motion.as_bvh(units="inch")

@@ -223,3 +223,23 @@ def test_real_wave_drives_the_upper_body_stably(shared_data):
     res = simulate(shared_data / "bvh" / "fair1_wave_hello.bvh", upper_body=True, max_seconds=1.5)
     assert res.stable
     assert max(res.rms_deg.values()) < 5.0, res.rms_deg
+
+
+# --- the motion nssjax recovers from a synthetic sequence ----------------------------------
+
+
+@pytest.mark.slow
+def test_motion_recovered_by_nssjax_drives_the_humanoid_stably_for_the_whole_clip():
+    import nssjax
+    import nssjax.synth as S
+
+    seq = S.synthesize(S.waving(n_frames=20), 50.0)
+    motion = nssjax.run_sequence([f.volume for f in seq.frames], fps=seq.fps)
+    for upper_body in (True, False):
+        res = simulate(motion, upper_body=upper_body)
+        assert res.stable, res.message
+        assert res.times[-1] == pytest.approx(19 / seq.fps)  # the whole clip, every 2 ms step
+        assert len(res.times) == 951 and np.all(np.isfinite(res.positions))
+        assert {"head", "l_arm_upper", "l_arm_lower", "r_arm_upper", "r_arm_lower"} <= set(res.joint_names)
+        if upper_body:  # recovered angles are noisier than the synthetic ones, but still tracked closely
+            assert max(res.rms_deg.values()) <= 5.0, res.rms_deg

@@ -97,6 +97,113 @@ def _synth_main(args) -> int:
     return 0
 
 
+def _load_frames(path: Path, voxel_mm: float | None):
+    """Frames of a volume file, a sequence file or a folder of frame files, and the stored fps."""
+    from .errors import DataNotFoundError
+    from .io import load_sequence, sequence_fps
+
+    vs = None if voxel_mm is None else float(voxel_mm)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.suffix in (".npz", ".npy") and not p.name.startswith("."))
+        if not files:
+            raise DataNotFoundError(f"{path} holds no .npz or .npy volume files")
+        vols = [v for f in files for v in load_sequence(f, voxel_size=vs)]
+        return vols, None
+    if not path.exists():
+        raise DataNotFoundError(f"input {path} does not exist")
+    return load_sequence(path, voxel_size=vs), sequence_fps(path)
+
+
+def _run_parser(sub) -> None:
+    p = sub.add_parser(
+        "run",
+        help="volumes to motion: NSS skeleton curves, the sequence pass and a BVH file",
+        description=(
+            "Run nssjax on a volume file (.npz/.npy), a sequence file (T x X x Y x Z .npz, e.g. from `nssjax synth` "
+            "or `nssjax capture`) or a folder of frame files (sorted by name), and write the motion as BVH. "
+            "Prints a per-frame summary: which frames had their own posture and why the others were filled."
+        ),
+    )
+    p.add_argument("input", type=Path, help="volume file, sequence file or folder of frames")
+    p.add_argument("-o", "--output", type=Path, required=True, help="BVH file to write")
+    p.add_argument("--fps", type=float, default=None, help="capture rate in Hz (default: the file's, else 10)")
+    p.add_argument("--voxel-mm", type=float, default=None, help="voxel edge in mm for files that store none (.npy)")
+    p.add_argument("--channel-order", default="ZXY", help="BVH rotation channel order (default ZXY)")
+    p.add_argument("--units", choices=["mm", "cm", "m"], default="mm", help="BVH length unit")
+    p.add_argument("--up", choices=["z", "y"], default="z", help="up axis of the BVH world (volumes are Z up)")
+    p.add_argument("--cutoff-hz", type=float, default=None, help="low-pass cutoff (default min(6, 0.3 fps); 0: off)")
+    p.add_argument("--figures", type=Path, default=None, help="also write the paper's figures and an animation here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_main)
+
+
+def _run_main(args) -> int:
+    from .io.atomic import check_output_path
+    from .sequence import Fill, SequenceConfig, run_sequence
+
+    if args.output.suffix.lower() != ".bvh":
+        raise NssjaxError(f"--output must name a .bvh file, got {args.output}")
+    check_output_path(args.output)
+    vols, stored_fps = _load_frames(args.input, args.voxel_mm)
+    fps = args.fps if args.fps is not None else (stored_fps or 10.0)
+    if args.fps is None and stored_fps is None:
+        print("nssjax run: the input stores no frame rate; using 10 Hz (pass --fps)", file=sys.stderr)
+    motion = run_sequence(
+        vols, fps=fps, sequence=SequenceConfig(cutoff_hz=args.cutoff_hz), progress=not args.quiet
+    )
+    path = motion.to_bvh(args.output, channel_order=args.channel_order, units=args.units, up=args.up)
+    for t, (f, why) in enumerate(zip(motion.fill, motion.reasons, strict=True)):
+        if f is not Fill.MEASURED:
+            print(f"  frame {t:4d}: {f.name.lower():12s} {why}")
+    for w in motion.warnings:
+        print(f"  warning: {w}")
+    print(f"{args.input}: {motion.summary()}")
+    print(f"wrote {path}")
+    if args.figures is not None:
+        from .demo import write_motion_figures
+
+        figs = write_motion_figures(motion, args.figures, args.output.stem)
+        print(f"wrote {len(figs)} figures to {args.figures}")
+    return 0
+
+
+def _demo_parser(sub) -> None:
+    from .demo import DEMO_MOTIONS
+
+    p = sub.add_parser(
+        "demo",
+        help="the paper's three motions on the built-in body: synthesize, capture, BVH, figures, accuracy",
+        description=(
+            "Synthesize waving, walking and jumping jacks on the built-in body, voxelize them, run the whole "
+            "pipeline (NSS per frame, the sequence pass), write BVH files, the paper's figures and animations "
+            "into --out, and print the accuracy against the ground truth the synthesis knows."
+        ),
+    )
+    p.add_argument("--out", type=Path, default=Path("nssjax-demo"), help="output folder (created)")
+    p.add_argument("--voxel-mm", type=float, default=25.0, help="voxel edge in mm (default 25; the paper used 50)")
+    p.add_argument("--frames", type=int, default=60, help="frames per motion (at 10 Hz)")
+    p.add_argument("--motions", nargs="+", default=list(DEMO_MOTIONS), help="procedural motions to run")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures and animations")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_demo_main)
+
+
+def _demo_main(args) -> int:
+    from .demo import run_demo
+
+    clips = run_demo(
+        args.out, voxel_mm=args.voxel_mm, n_frames=args.frames, motions=args.motions,
+        figures=not args.no_figures, progress=not args.quiet,
+    )  # fmt: skip
+    print(f"nssjax demo at {args.voxel_mm:g} mm voxels, 10 Hz; accuracy against the synthetic ground truth:")
+    for c in clips:
+        print("  " + c.line())
+    n_figs = sum(len(c.figures) for c in clips)
+    print(f"wrote {', '.join(str(c.bvh) for c in clips)}" + (f" and {n_figs} figures in {args.out / 'figures'}"
+                                                          if n_figs else ""))  # fmt: skip
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -109,6 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     from .sim.cli import add_parser as add_simulate_parser
 
     _synth_parser(sub)
+    _run_parser(sub)
+    _demo_parser(sub)
     add_capture_parser(sub)
     add_simulate_parser(sub)
     return parser

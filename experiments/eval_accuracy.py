@@ -1,0 +1,412 @@
+"""Accuracy of the whole pipeline (issue 7): synthetic bodies performing BVH clips and
+procedural motions, voxelized directly or carved from a virtual rig, through
+``nssjax.run_sequence``, scored against the bodies' own joints (``nssjax.accuracy``).
+
+    python experiments/eval_accuracy.py --bvh FILE [FILE ...] --voxel-mm 25 \\
+        --body capsules|makehuman --cameras 0|N --fps 10 --max-frames 60 --json OUT.json
+
+Per clip: each clip is resampled to ``--fps`` (then every ``--every``-th frame is kept, so the
+sequence runs at fps / every), posed on the body and voxelized directly (``--cameras 0``) or
+rendered by an N-camera three-sided rig (``synth.three_sided_rig`` around the clip's floor
+area, at least the paper's 4 x 4 x 2.5 m) and carved (``capture.Carver``, every camera that
+sees a voxel must see it in its silhouette). ``--artifacts`` perturbs the volumes with
+``synth.ArtifactModel()`` (after carving, for carved volumes).
+
+Measures (per frame and joint in the JSON's ``frames``; per clip and frame-weighted over all
+clips in ``summary``):
+
+- ``separable_fraction``: frames where no limb touches the rest of the body away from its
+  joint (ground truth of the directly voxelized frame, also for carved frames);
+- ``topology_success``: frames where NSS found the five limbs at a chest and a pelvis (a
+  posture of the frame's own); ``topology_success_separable``: the same over separable frames;
+- ``posture_coverage``: frames with a pose in the motion, measured or filled;
+- ``mpjpe_mm``: mean position error of the target joints (head, elbows, wrists, knees,
+  ankles: ``nssjax.accuracy.TARGET_JOINTS``) over frames with a pose; ``mpjpe_all_mm`` the
+  same over all 17 joints of the model. Recovered joints are matched to ground-truth joints by
+  the model's labels, one side assignment per sequence (``score_motion``);
+- ``bone_dir_err_deg_median``: median angle between recovered and true bone directions;
+- ``bone_length_cv``: mean over bones of the coefficient of variation of the recovered bone
+  length over the sequence (0 for one rigid model);
+- ``jitter_ratio``: mean |acceleration| of the target joints, recovered / ground truth;
+- ``sec_per_frame``: median seconds of ``nssjax.run`` per frame after a warm-up run of the
+  first frame (``compile_s``: the warm-up's extra seconds, the first compilation).
+
+A clip whose joint names cannot be mapped (or that fails otherwise before NSS) is listed in
+``skipped`` with the reason. ``--collect A.json B.json ... --md OUT.md`` writes one table of
+the summaries of earlier runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import nssjax
+import nssjax.synth as S
+from nssjax.accuracy import BONES, TARGET_JOINTS, score_motion
+from nssjax.capture import Carver, VoxelGrid
+from nssjax.errors import NssjaxError
+from nssjax.kinematics.model import JOINT_NAMES
+from nssjax.sequence.motion import Fill
+from nssjax.synth.bvh_body import bvh_motion
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED = ROOT.parent / "shared" / "data"
+PAPER_BOX_MM = (4000.0, 4000.0, 2500.0)
+_TARGET_COLS = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
+TARGETS = {
+    "direct": {
+        "topology_success_separable": 1.0, "posture_coverage": 1.0, "mpjpe_mm": 40.0, "bone_dir_err_deg_median": 5.0,
+    },
+    "carved": {"topology_success_separable": 0.95, "mpjpe_mm": 60.0},
+}  # fmt: skip
+"""The issue's targets at 25 mm: direct voxelization, and 8-camera carving."""
+
+
+# ---------------------------------------------------------------------------------------------
+# the body performing a motion, and its volumes
+
+
+def _leg_length(J: np.ndarray) -> float:
+    ix = S.JOINTS.index
+    hip, knee, ankle = (J[[ix(f"l_{n}"), ix(f"r_{n}")]] for n in ("hip", "knee", "ankle"))
+    return float(np.mean(np.linalg.norm(knee - hip, axis=1) + np.linalg.norm(ankle - knee, axis=1)))
+
+
+def synthesize(motion, body: str, voxel: float, artifacts, mh_body=None):
+    """Direct frames (ground truth) and the silhouette source of each frame: Capsules, or a
+    posed MakeHuman mesh ``(vertices, triangles)``."""
+    if body == "capsules":
+        seq = S.synthesize(motion, voxel, artifacts=artifacts)
+        return seq, [f.capsules for f in seq.frames]
+    from nssjax.synth.makehuman import makehuman_motion_frames, pose_makehuman
+
+    # the same root scale and lift as makehuman_motion_frames, to render the same skin
+    rs = _leg_length(mh_body.joints) / float(np.mean([_leg_length(J) for J in motion.joints]))
+    seq = makehuman_motion_frames(mh_body, motion, voxel, root_scale=rs, artifacts=artifacts)
+    poses = [pose_makehuman(mh_body, J, root_scale=rs) for J in motion.joints]
+    lift = np.array([0.0, 0.0, -min(float(p.vertices[:, 2].min()) for p in poses)])
+    return seq, [(p.vertices + lift, mh_body.triangles) for p in poses]
+
+
+def rig_for(seq, n_cameras: int):
+    """A three-sided rig around the motion's floor area (at least the paper's box)."""
+    lo = np.min([f.volume.origin for f in seq.frames], axis=0)
+    hi = np.max([f.volume.origin + (np.array(f.volume.shape) - 1) * f.volume.voxel_size for f in seq.frames], axis=0)
+    centre = (lo + hi) / 2
+    size = np.maximum(np.array(PAPER_BOX_MM), np.r_[hi[:2] - lo[:2] + 1000.0, hi[2] + 500.0])
+    box_lo = np.r_[centre[:2] - size[:2] / 2, 0.0]
+    return S.three_sided_rig(n_cameras, bounds=(box_lo, box_lo + size))
+
+
+def carved_volumes(seq, sources, n_cameras: int, voxel: float, artifacts, seed: int = 1):
+    """Silhouettes of each frame from the rig, carved on the direct frames' grid grown by 300 mm
+    (down to the floor, z = 0)."""
+    rig = rig_for(seq, n_cameras)
+    v0 = seq.frames[0].volume
+    vs = np.asarray(v0.voxel_size, dtype=np.float64)
+    k = np.ceil(300.0 / vs).astype(int)
+    k_floor = np.r_[k[:2], int(np.floor(v0.origin[2] / vs[2]))]  # down to the floor, z = 0
+    shape = np.array(v0.shape) + k + k_floor
+    grid = VoxelGrid(tuple(shape.tolist()), vs, v0.origin - k_floor * vs)  # aligned with the direct grid
+    sils = [S.render_silhouettes(rig, src, coverage="any") if isinstance(src, S.Capsules) else
+            S.render_silhouettes(rig, src) for src in sources]  # fmt: skip
+    masks = [np.stack([s[c] for s in sils]) for c in range(len(rig))]
+    vols = Carver(rig, grid).carve(masks)
+    if artifacts is not None:
+        rng = np.random.default_rng(seed)
+        out = []
+        for v in vols:
+            lab = np.where(v.occupancy, 0, -1).astype(np.int8)
+            out.append(artifacts.apply(v, lab, rng)[0])
+        vols = out
+    return vols
+
+
+# ---------------------------------------------------------------------------------------------
+# one clip
+
+
+def _f(x):
+    return None if x is None or not np.isfinite(x) else float(x)
+
+
+def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
+    fps_seq = args.fps / args.every
+    artifacts = S.ArtifactModel() if args.artifacts else None
+    t = time.perf_counter()
+    seq, sources = synthesize(motion, args.body, args.voxel_mm, artifacts, mh_body)
+    vols = seq.volumes if args.cameras == 0 else carved_volumes(seq, sources, args.cameras, args.voxel_mm, artifacts)
+    t_synth = time.perf_counter() - t
+    T = len(vols)
+    cfg = nssjax.Config()
+    t = time.perf_counter()
+    warm = nssjax.run(vols[0], cfg, throw=False)  # compiles this size bucket
+    t_warm = time.perf_counter() - t
+    row: dict = {"bvh": name, "frames": T, "fps": fps_seq, "synth_s": t_synth}
+    sep = seq.separable
+    row["separable_fraction"] = float(sep.mean())
+    try:
+        motion_out = nssjax.run_sequence(vols, cfg, fps=fps_seq)
+    except NssjaxError as exc:  # no frame with a posture: nothing to score
+        row.update(
+            error=f"{type(exc).__name__}: {exc}", topology_success=0.0,
+            topology_success_separable=0.0 if sep.any() else None, posture_coverage=0.0,
+            mpjpe_mm=None, mpjpe_all_mm=None, bone_dir_err_deg_median=None, bone_length_cv=None,
+            jitter_ratio=None, sec_per_frame=None, compile_s=t_warm, frames_detail=[],
+        )  # fmt: skip
+        return row
+    per_frame_s = np.array([r.timings["total"] for r in motion_out.results])
+    topo = np.array([r.posture is not None for r in motion_out.results])
+    J = np.array(motion_out.joints)
+    posed = np.all(np.isfinite(J), axis=(1, 2))
+    score = score_motion(J, seq.joints)
+    err = score.joint_error_mm
+    sec = float(np.median(per_frame_s))
+    row.update(
+        topology_success=float(topo.mean()),
+        topology_success_separable=float(topo[sep].mean()) if sep.any() else None,
+        posture_coverage=float(posed.mean()),
+        measured_fraction=float(np.mean([f is Fill.MEASURED for f in motion_out.fill])),
+        mpjpe_mm=_f(np.nanmean(err[posed][:, _TARGET_COLS])) if posed.any() else None,
+        mpjpe_all_mm=_f(np.nanmean(err[posed])) if posed.any() else None,
+        mpjpe_measured_mm=_f(np.nanmean(err[topo][:, _TARGET_COLS])) if topo.any() else None,
+        bone_dir_err_deg_median=_f(score.bone_dir_median_deg()),
+        bone_length_cv=_f(np.nanmean(score.bone_length_cv)),
+        jitter_ratio=_f(score.jitter_ratio),
+        sec_per_frame=sec,
+        compile_s=max(t_warm - sec, 0.0),
+        arm1_side=score.arm1_side,
+        joint_error_mm_mean={n: _f(np.nanmean(err[:, i])) if posed.any() else None for i, n in enumerate(JOINT_NAMES)},
+        bone_dir_err_deg_by_bone={b[0]: _f(np.nanmedian(score.bone_dir_error_deg[:, i])) for i, b in enumerate(BONES)},
+        bone_length_mm={b[0]: _f(v) for b, v in zip(BONES, score.bone_length_mm, strict=True)},
+        gt_bone_length_mm={b[0]: _f(v) for b, v in zip(BONES, score.gt_bone_length_mm, strict=True)},
+        warm_up_status=warm.status.name,
+    )  # fmt: skip
+    row["frames_detail"] = [
+        {
+            "t": k,
+            "separable": bool(sep[k]),
+            "n_limbs": int(r.n_limbs),
+            "topology": bool(topo[k]),
+            "fill": motion_out.fill[k].name,
+            "reason": motion_out.reasons[k],
+            "seconds": float(per_frame_s[k]),
+            "joint_error_mm": [_f(e) for e in err[k]],
+            "bone_dir_err_deg": [_f(e) for e in score.bone_dir_error_deg[k]],
+        }
+        for k, r in enumerate(motion_out.results)
+    ]
+    return row
+
+
+# ---------------------------------------------------------------------------------------------
+# summaries and tables
+
+KEYS = (
+    "separable_fraction", "topology_success", "topology_success_separable", "posture_coverage", "mpjpe_mm",
+    "bone_dir_err_deg_median", "bone_length_cv", "jitter_ratio", "sec_per_frame",
+)  # fmt: skip
+
+
+def summarize(clips: list[dict]) -> dict:
+    """The clips' keys over all their frames: fractions and means frame-weighted (topology of
+    separable frames weighted by separable frames), the bone-direction median pooled over all
+    frames and bones."""
+    out: dict = {"frames": int(sum(c["frames"] for c in clips)), "clips": len(clips)}
+
+    def wmean(key, weight):
+        pairs = [(c[key], weight(c)) for c in clips if c.get(key) is not None and weight(c) > 0]
+        w = sum(p[1] for p in pairs)
+        return float(sum(v * n for v, n in pairs) / w) if w > 0 else None
+
+    n = lambda c: c["frames"]  # noqa: E731
+    out["separable_fraction"] = wmean("separable_fraction", n)
+    out["topology_success"] = wmean("topology_success", n)
+    out["topology_success_separable"] = wmean(
+        "topology_success_separable", lambda c: c["frames"] * c["separable_fraction"]
+    )
+    out["posture_coverage"] = wmean("posture_coverage", n)
+    posed = lambda c: c["frames"] * c["posture_coverage"]  # noqa: E731
+    for k in ("mpjpe_mm", "mpjpe_all_mm", "bone_length_cv", "jitter_ratio", "sec_per_frame", "compile_s"):
+        out[k] = wmean(k, posed if k.startswith("mpjpe") else n)
+    ang = [e for c in clips for f in c.get("frames_detail", []) for e in f["bone_dir_err_deg"] if e is not None]
+    out["bone_dir_err_deg_median"] = float(np.median(ang)) if ang else None
+    return out
+
+
+def _pct(x):
+    return "—" if x is None else f"{100 * x:.0f}%"
+
+
+def _num(x, fmt=".1f"):
+    return "—" if x is None else format(x, fmt)
+
+
+def _cells(r) -> str:
+    g = r.get
+    return (
+        f"{g('frames', 0)} | {_pct(g('separable_fraction'))} | {_pct(g('topology_success'))} "
+        f"| {_pct(g('topology_success_separable'))} | {_pct(g('posture_coverage'))} | {_num(g('mpjpe_mm'))} "
+        f"| {_num(g('mpjpe_all_mm'))} | {_num(g('bone_dir_err_deg_median'))} | {_num(g('bone_length_cv'), '.3f')} "
+        f"| {_num(g('jitter_ratio'), '.2f')} | {_num(g('sec_per_frame'), '.2f')} | {_num(g('compile_s'), '.1f')} |"
+    )
+
+
+_HEAD = (
+    "frames | separable | topology | topology (separable) | posture coverage | MPJPE target mm "
+    "| MPJPE all mm | bone dir median deg | bone length CV | jitter ratio | s/frame | compile s |"
+)
+
+
+def clip_table(result: dict) -> str:
+    lines = ["| clip | " + _HEAD, "|---" * (1 + _HEAD.count("|")) + "|"]
+    for c in result["clips"]:
+        lines.append(f"| {c['bvh']} | " + _cells(c))
+    if result["summary"]:
+        lines.append("| **all (frame-weighted)** | " + _cells(result["summary"]))
+    for s in result.get("skipped", []):
+        lines.append(f"| {s['bvh']} | skipped: {s['reason'][:160]} |")
+    return "\n".join(lines) + "\n"
+
+
+def config_label(cfg: dict) -> tuple[str, ...]:
+    cams = "direct" if cfg["cameras"] == 0 else f"{cfg['cameras']} cameras"
+    return (cfg["body"], f"{cfg['voxel_mm']:g}", cams, "yes" if cfg["artifacts"] else "no")
+
+
+def target_check(cfg: dict, s: dict) -> str:
+    """The issue's targets that apply to a configuration (at 25 mm, clean volumes): met or not."""
+    if cfg["voxel_mm"] != 25 or cfg["artifacts"] or cfg["cameras"] not in (0, 8):
+        return ""
+    tg = TARGETS["direct" if cfg["cameras"] == 0 else "carved"]
+    out = []
+    for k, v in tg.items():
+        got = s.get(k)
+        ok = got is not None and (got >= v if k in ("topology_success_separable", "posture_coverage") else got <= v)
+        out.append(f"{k} {'ok' if ok else 'MISSED'}")
+    return "; ".join(out)
+
+
+def config_table(results: list[dict]) -> str:
+    lines = [
+        "| body | voxel mm | volumes | artifacts | " + _HEAD + " targets |",
+        "|---" * (5 + _HEAD.count("|")) + "|",
+    ]
+    for r in results:
+        cfg, s = r["config"], r["summary"]
+        lines.append("| " + " | ".join(config_label(cfg)) + " | " + _cells(s) + f" {target_check(cfg, s)} |")
+    return "\n".join(lines) + "\n"
+
+
+def markdown(result: dict) -> str:
+    m = result["meta"]
+    return (
+        f"# Accuracy: {' / '.join(config_label(result['config']))}\n\n`{m['command']}` "
+        f"({m['machine']}, jax {m['jax']}, {m['wall_seconds']:.0f} s)\n\n"
+        "MPJPE target = mean over frames with a pose of the position error of head, elbows, wrists, "
+        "knees and ankles; MPJPE all = over the model's 17 joints.\n\n" + clip_table(result)
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# command line
+
+
+def clips(args):
+    """(name, JointMotion or None, skip reason) of each requested clip."""
+    for name in args.motions or ():
+        make = S.PROCEDURAL_MOTIONS.get(name)
+        if make is None:
+            yield name, None, f"no procedural motion {name!r}; known: {sorted(S.PROCEDURAL_MOTIONS)}"
+            continue
+        m = make(n_frames=args.max_frames, fps=args.fps)
+        yield name, m.subset(range(0, m.n_frames, args.every)), None
+    for path in args.bvh or ():
+        try:
+            m = bvh_motion(path, fps=args.fps, max_frames=args.max_frames)
+        except (NssjaxError, OSError) as exc:
+            yield Path(path).stem, None, f"{type(exc).__name__}: {exc}"
+            continue
+        yield Path(path).stem, m.subset(range(0, m.n_frames, args.every)), None
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--bvh", nargs="*", default=[], metavar="FILE", help="BVH clips")
+    ap.add_argument("--motions", nargs="*", default=[], help="procedural motions: waving walking jumping_jacks")
+    ap.add_argument("--voxel-mm", type=float, default=25.0)
+    ap.add_argument("--body", choices=["capsules", "makehuman"], default="capsules")
+    ap.add_argument("--cameras", type=int, default=0, help="0: direct voxelization; N: carve from an N-camera rig")
+    ap.add_argument("--fps", type=float, default=10.0, help="clips are resampled to this rate")
+    ap.add_argument("--max-frames", type=int, default=60, help="frames of each clip at --fps")
+    ap.add_argument("--every", type=int, default=1, help="then keep every k-th frame (the sequence runs at fps/k)")
+    ap.add_argument("--artifacts", action="store_true", help="perturb volumes with synth.ArtifactModel()")
+    ap.add_argument("--makehuman", type=Path, default=SHARED / "bodymodel" / "makehuman", help="MakeHuman assets")
+    ap.add_argument("--json", type=Path, help="results (required unless --collect)")
+    ap.add_argument("--md", type=Path, help="Markdown table (default: beside --json)")
+    ap.add_argument("--collect", nargs="+", type=Path, help="only tabulate the summaries of these result files")
+    ap.add_argument("--quiet", action="store_true")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> dict:
+    args = parser().parse_args(argv)
+    if args.collect:
+        results = [json.loads(p.read_text()) for p in args.collect]
+        text = config_table(results)
+        if args.md:
+            args.md.write_text(text)
+        else:
+            print(text)
+        return {"results": results}
+    if args.json is None:
+        parser().error("--json is required")
+    if args.cameras < 0 or args.every < 1 or args.max_frames < 1 or not args.fps > 0:
+        parser().error("--cameras >= 0, --every >= 1, --max-frames >= 1 and --fps > 0")
+    log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
+    mh_body = None
+    if args.body == "makehuman":
+        from nssjax.synth.makehuman import load_makehuman
+
+        mh_body = load_makehuman(args.makehuman)
+    t0 = time.perf_counter()
+    rows, skipped = [], []
+    for name, motion, reason in clips(args):
+        if motion is None:
+            skipped.append({"bvh": name, "reason": reason})
+            log(f"{name}: skipped ({reason})")
+            continue
+        log(f"{name}: {motion.n_frames} frames ...")
+        try:
+            row = evaluate(name, motion, args, mh_body, log)
+        except NssjaxError as exc:  # a clip the body or the rig cannot take
+            skipped.append({"bvh": name, "reason": f"{type(exc).__name__}: {exc}"})
+            log(f"{name}: skipped ({exc})")
+            continue
+        rows.append(row)
+        log(f"| {name} | " + _cells(row) + f"  [{time.perf_counter() - t0:.0f} s]")
+    cfg = {k: getattr(args, k) for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts")}
+    argv_s = " ".join(argv if argv is not None else sys.argv[1:])
+    meta = {
+        "command": f"python experiments/eval_accuracy.py {argv_s}",
+        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
+        "jax": __import__("jax").__version__,
+        "wall_seconds": time.perf_counter() - t0,
+    }
+    summary = summarize(rows) if rows else {}
+    result = {"meta": meta, "config": cfg, "clips": rows, "skipped": skipped, "summary": summary}
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=1))
+    (args.md or args.json.with_suffix(".md")).write_text(markdown(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()

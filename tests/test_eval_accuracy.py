@@ -1,0 +1,91 @@
+"""experiments/eval_accuracy.py end to end on a short procedural clip at 50 mm: direct
+voxelization and a 4-camera rig, the JSON's keys and ranges, an unmappable BVH skipped."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parent.parent / "experiments" / "eval_accuracy.py"
+REQUIRED = (
+    "bvh", "frames", "separable_fraction", "topology_success", "topology_success_separable", "posture_coverage",
+    "mpjpe_mm", "bone_dir_err_deg_median", "bone_length_cv", "jitter_ratio", "sec_per_frame",
+)  # fmt: skip
+
+UNMAPPABLE = """HIERARCHY
+ROOT Foo
+{
+ OFFSET 0 0 0
+ CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+ JOINT Bar
+ {
+  OFFSET 0 10 0
+  CHANNELS 3 Zrotation Xrotation Yrotation
+  End Site
+  {
+   OFFSET 0 10 0
+  }
+ }
+}
+MOTION
+Frames: 2
+Frame Time: 0.1
+0 0 0 0 0 0 0 0 0
+0 0 0 0 0 0 0 0 0
+"""
+
+
+@pytest.fixture(scope="module")
+def harness():
+    spec = importlib.util.spec_from_file_location("eval_accuracy", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("cameras", [0, 4])
+def test_harness_on_waving(harness, tmp_path, cameras):
+    bad = tmp_path / "unmappable.bvh"
+    bad.write_text(UNMAPPABLE)
+    out = tmp_path / "acc.json"
+    argv = ["--bvh", str(bad), "--motions", "waving", "--voxel-mm", "50", "--body", "capsules",
+            "--cameras", str(cameras), "--fps", "10", "--max-frames", "8", "--json", str(out), "--quiet"]  # fmt: skip
+    harness.main(argv)
+    res = json.loads(out.read_text())
+    assert out.with_suffix(".md").is_file()
+    assert [s["bvh"] for s in res["skipped"]] == ["unmappable"]
+    assert "cannot map joints" in res["skipped"][0]["reason"]
+    (clip,) = res["clips"]
+    for key in REQUIRED:
+        assert key in clip and key in res["summary"] or key == "bvh", key
+    assert clip["bvh"] == "waving" and clip["frames"] == 8
+    for key in ("separable_fraction", "topology_success", "topology_success_separable", "posture_coverage"):
+        assert 0.0 <= clip[key] <= 1.0
+    # waving keeps its arms off the body: separable, and NSS finds the five limbs
+    assert clip["separable_fraction"] == 1.0 and clip["posture_coverage"] == 1.0
+    assert clip["topology_success_separable"] >= 0.75
+    assert 0.0 < clip["mpjpe_mm"] < (100.0 if cameras == 0 else 150.0)  # a few voxels at 50 mm
+    assert 0.0 <= clip["bone_dir_err_deg_median"] < 20.0
+    assert 0.0 <= clip["bone_length_cv"] < 0.05  # one rigid model
+    assert clip["jitter_ratio"] > 0 and clip["sec_per_frame"] > 0
+    assert len(clip["frames_detail"]) == 8
+    assert len(clip["frames_detail"][0]["joint_error_mm"]) == 17
+    # the summary of one clip is that clip
+    for key in ("topology_success", "posture_coverage", "mpjpe_mm"):
+        assert math.isclose(res["summary"][key], clip[key])
+    assert res["config"]["cameras"] == cameras
+
+
+def test_collect_tabulates_runs(harness, tmp_path):
+    bad = tmp_path / "unmappable.bvh"
+    bad.write_text(UNMAPPABLE)
+    out = tmp_path / "only_skipped.json"
+    res = harness.main(["--bvh", str(bad), "--voxel-mm", "50", "--json", str(out), "--quiet"])
+    assert res["clips"] == [] and len(res["skipped"]) == 1
+    md = tmp_path / "table.md"
+    harness.main(["--collect", str(out), "--md", str(md)])
+    assert "capsules | 50 | direct | no" in md.read_text()

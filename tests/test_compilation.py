@@ -25,3 +25,13 @@ def test_a_sequence_compiles_a_few_times():
     # the first frame compiles the kernels; a few more buckets appear; then nothing new
     assert sum(per_frame[1:]) <= 10, per_frame
     assert sum(per_frame[10:]) == 0, per_frame
+
+
+def test_run_sequence_compiles_a_few_times():
+    seq = S.synthesize(S.walking(), 50.0, frames=range(1, 60, 3))  # 20 frames, other sizes than above
+    nssjax.run_sequence(seq.volumes[:2], fps=seq.fps / 3)  # warm: the kernels and forward kinematics
+    before = _COUNTS[_KEY]
+    motion = nssjax.run_sequence(seq.volumes, fps=seq.fps / 3)
+    assert motion.n_frames == 20
+    # a handful of new size buckets and one forward kinematics for T=20, never one per frame
+    assert _COUNTS[_KEY] - before <= 4, _COUNTS[_KEY] - before

@@ -13,7 +13,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Float
 
 from ..errors import InvalidInputError
 from ..manifold._padding import bucket_size
@@ -43,7 +43,7 @@ def shepard(
     power: float = 2.0,
     k: int = 16,
     dtype=jnp.float32,
-) -> Float[Array, "M e"]:
+) -> Float[np.ndarray, "M e"]:
     """Interpolate ``data_out`` at ``queries`` from values given at ``data_in``.
 
     Queries and data are padded to size buckets so that frames of one sequence share a
@@ -60,7 +60,7 @@ def shepard(
         raise InvalidInputError(f"Shepard power must be positive, got {power}")
     m, n = len(q), len(xin)
     if m == 0:
-        return jnp.zeros((0, xout.shape[1]), dtype)
+        return np.zeros((0, xout.shape[1]), np.dtype(dtype))
     kk = int(min(max(int(k), 1), n))
     M, N = bucket_size(m, multiple=16), bucket_size(n)
     qp = np.zeros((M, q.shape[1]))
@@ -74,7 +74,7 @@ def shepard(
         jnp.asarray(qp, dtype), jnp.asarray(xp, dtype), jnp.asarray(op, dtype), jnp.asarray(mask),
         jnp.asarray(power, dtype), kk,
     )  # fmt: skip
-    return out[:m]
+    return np.asarray(out)[:m]  # host-side: slicing the device array would compile per node count
 
 
 def shepard_reference(queries, data_in, data_out, *, power: float = 2.0, k: int = 16) -> np.ndarray:

@@ -45,7 +45,10 @@ from .normalize import normalized_model, outliers
 
 __all__ = ["SequenceConfig", "run_sequence"]
 
+# one compilation per sequence length each (eager jnp ops would compile op by op)
 _fk = jax.jit(forward_kinematics)
+_locals = jax.jit(locals_from_globals, static_argnums=1)
+_globals = jax.jit(globals_from_locals, static_argnums=1)
 
 
 @dataclass(frozen=True)
@@ -196,7 +199,7 @@ def run_sequence(
     # 6. filter joint angles and the root
     t = time.perf_counter()
     cutoff = seq_cfg.cutoff_for(fps)
-    L = np.asarray(locals_from_globals(G, model.parents))
+    L = np.asarray(_locals(G, model.parents))
     used_cutoff: float | None = None
     if cutoff > 0:
         if T < min_frames(seq_cfg.order):
@@ -217,7 +220,7 @@ def run_sequence(
 
     # 7. forward kinematics, all frames at once
     t = time.perf_counter()
-    G = np.asarray(globals_from_locals(L, model.parents))
+    G = np.asarray(_globals(L, model.parents))
     segments = np.asarray(_fk(model, root, G))
     timings["forward_kinematics"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t0

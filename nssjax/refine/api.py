@@ -1,0 +1,243 @@
+"""The refinement's entry points: checked inputs in, poses and a ``RefineReport`` out.
+
+``refine_frame`` polishes one pose of a ``KinematicModel`` against one frame's voxels;
+``refine_posture`` does it for ``nssjax.run``'s single-frame ``Posture`` (on a model built from
+that posture alone); ``refine_motion`` for every frame of a ``Motion`` (each frame on its own,
+batched, or all jointly with the smoothness term when ``smoothness_mm > 0``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Float
+
+from ..errors import EmptyVolumeError, InvalidInputError
+from ..kinematics.model import KinematicModel, joint_positions, locals_from_globals
+from ..kinematics.posture import Posture
+from .config import RefineConfig
+from .model import pose_from_increment
+from .solve import fit_frame, fit_frames, fit_sequence
+
+__all__ = ["RefineReport", "RefinedPose", "refine_frame", "refine_motion", "refine_motion_with_report", "refine_posture"]
+
+
+@dataclass(frozen=True, eq=False)
+class RefinedPose:
+    """A pose of the model after refinement (mm; ``segments`` by forward kinematics)."""
+
+    root_position: Float[np.ndarray, " 3"]
+    global_rotations: Float[np.ndarray, "B 3 3"]
+    local_rotations: Float[np.ndarray, "B 3 3"]
+    segments: Float[np.ndarray, "B 2 3"]
+
+    @property
+    def joints(self) -> Float[np.ndarray, "J 3"]:
+        return np.asarray(joint_positions(self.segments))
+
+
+@dataclass(frozen=True, eq=False)
+class RefineReport:
+    """What the refinement did, per frame: solver iterations (the joint solve's for every frame),
+    cost ``0.5 |r|^2`` (mm^2) before and after, convergence; wall time (s, compilation included
+    on a first call) and per frame."""
+
+    solver: str
+    iterations: np.ndarray
+    cost_before: np.ndarray
+    cost_after: np.ndarray
+    converged: np.ndarray
+    seconds: float
+    refined: np.ndarray  # frames that had voxels to fit (the others kept their pose)
+
+    @property
+    def seconds_per_frame(self) -> float:
+        return self.seconds / max(len(self.iterations), 1)
+
+    def summary(self) -> str:
+        return (
+            f"{self.solver}: {len(self.iterations)} frame(s), {float(np.mean(self.iterations)):.1f} iterations, "
+            f"cost {float(np.sum(self.cost_before)):.3g} -> {float(np.sum(self.cost_after)):.3g} mm^2, "
+            f"{self.seconds_per_frame:.3f} s/frame, {int(np.count_nonzero(self.converged))} converged"
+        )
+
+
+def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
+    """Fixed-size (n_points, 3) points, their mask and spacing (the median distance to the nearest
+    other point, mm); NaN or too few points are errors."""
+    P = np.asarray(points, dtype=np.float64) if points is not None else np.zeros((0, 3))
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise InvalidInputError(f"{what}: points must have shape (N, 3), got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise InvalidInputError(f"{what}: points contain NaN or infinite coordinates; pass the volume's voxel centres")
+    n, k = len(P), cfg.n_points
+    if n < cfg.min_points:
+        if allow_empty:
+            return np.zeros((k, 3)), np.zeros(k), 0.0
+        raise EmptyVolumeError(
+            f"{what}: {n} voxel point(s), the refinement needs at least {cfg.min_points} (RefineConfig.min_points)"
+        )
+    if n > k:
+        P = P[np.sort(np.random.default_rng(cfg.seed).choice(n, k, replace=False))]
+        return P, np.ones(k), _spacing(P)
+    mask = np.zeros(k)
+    mask[:n] = 1.0
+    return np.concatenate([P, np.broadcast_to(P[0], (k - n, 3))]), mask, _spacing(P)
+
+
+def _spacing(P: np.ndarray) -> float:
+    D = np.linalg.norm(P[:, None] - P[None], axis=-1)
+    np.fill_diagonal(D, np.inf)
+    return float(np.median(D.min(1)))
+
+
+def _check_pose(model: KinematicModel, root, G, what: str) -> tuple[np.ndarray, np.ndarray]:
+    B = len(model.bodies)
+    root, G = np.asarray(root, dtype=np.float64), np.asarray(G, dtype=np.float64)
+    if root.shape[-1:] != (3,) or G.shape[-3:] != (B, 3, 3):
+        raise InvalidInputError(f"{what}: the pose needs a root (3,) and global rotations ({B}, 3, 3)")
+    if not (np.all(np.isfinite(root)) and np.all(np.isfinite(G))):
+        raise InvalidInputError(f"{what}: the initial pose is not finite")
+    return root, G
+
+
+def _dtype():
+    return jnp.float64 if jax.config.jax_enable_x64 else jnp.float32
+
+
+def refine_frame(
+    model: KinematicModel, pose, points: Float[np.ndarray, "N 3"], config: RefineConfig | None = None
+) -> tuple[RefinedPose, RefineReport]:
+    """Polish one pose of ``model`` against one frame's voxel points (mm).
+
+    ``pose`` is a ``Posture`` (its pelvis and body frames) or a pair ``(root (3,), global
+    rotations (B, 3, 3))``. Raises ``EmptyVolumeError`` for fewer than ``config.min_points``
+    points and ``InvalidInputError`` for non-finite ones.
+    """
+    cfg = config or RefineConfig()
+    if cfg.smoothness_mm > 0:
+        cfg = dataclasses.replace(cfg, smoothness_mm=0.0)  # one frame: nothing to be smooth with
+    root, G = (pose.pelvis, pose.global_rotations) if isinstance(pose, Posture) else pose
+    root, G = _check_pose(model, root, G, "refine_frame")
+    P, mask, margin = _points(points, cfg, "refine_frame")
+    dt = _dtype()
+    L0 = np.asarray(locals_from_globals(G, model.parents))
+    frame = tuple(jnp.asarray(a, dtype=dt) for a in (root, L0, P, mask, margin))
+    t = time.perf_counter()
+    y, steps, ok, c0, c1 = jax.block_until_ready(fit_frame(model, frame, cfg))
+    seconds = time.perf_counter() - t
+    r, Gr, seg = (np.asarray(a, dtype=np.float64) for a in pose_from_increment(model, frame[0], frame[1], y))
+    out = RefinedPose(r, Gr, np.asarray(locals_from_globals(Gr, model.parents)), seg)
+    rep = RefineReport(
+        cfg.solver, np.array([int(steps)]), np.array([float(c0)]), np.array([float(c1)]),
+        np.array([bool(ok)]), seconds, np.array([True]),
+    )  # fmt: skip
+    return out, rep
+
+
+def refine_posture(
+    posture: Posture, points: Float[np.ndarray, "N 3"], config: RefineConfig | None = None
+) -> tuple[Posture, RefineReport]:
+    """``nssjax.run``'s posture refined on a model built from it alone (``normalized_model``):
+    the returned posture has the refined joints, segments, frames and the model's radii."""
+    from ..sequence.normalize import normalized_model
+
+    model, _ = normalized_model([posture])
+    pose, rep = refine_frame(model, posture, points, config)
+    S = pose.segments
+    ends = {
+        "head": (S[1, 0], S[1, 1], S[1, 1]),
+        "arm1": (S[2, 0], S[2, 1], S[3, 1]), "arm2": (S[4, 0], S[4, 1], S[5, 1]),
+        "leg1": (S[6, 0], S[6, 1], S[7, 1]), "leg2": (S[8, 0], S[8, 1], S[9, 1]),
+    }  # fmt: skip
+    limbs = tuple(
+        dataclasses.replace(lp, root=_ro(ends[lp.label][0]), bend=_ro(ends[lp.label][1]), tip=_ro(ends[lp.label][2]))
+        for lp in posture.limbs
+    )
+    new = dataclasses.replace(
+        posture,
+        segments=_ro(S), global_rotations=_ro(pose.global_rotations), local_rotations=_ro(pose.local_rotations),
+        radii=_ro(model.radii), limbs=limbs, pelvis=_ro(S[0, 0]), chest=_ro(S[0, 1]), head_centre=_ro(S[1, 1]),
+    )  # fmt: skip
+    return new, rep
+
+
+def refine_motion_with_report(
+    motion, config: RefineConfig | None = None, *, points: Sequence | None = None
+):
+    """``refine_motion`` and its ``RefineReport``."""
+    from ..sequence.motion import Fill
+
+    cfg = config or RefineConfig()
+    T = motion.n_frames
+    if points is None:
+        if motion.results is None:
+            raise InvalidInputError(
+                "refine_motion needs each frame's voxels: run_sequence(..., keep_results=True) or pass points="
+            )
+        points = [r.volume.points() for r in motion.results]
+    points = list(points)
+    if len(points) != T:
+        raise InvalidInputError(f"refine_motion: {len(points)} point sets for {T} frames")
+    PM = [_points(p, cfg, f"refine_motion frame {t}", allow_empty=True) for t, p in enumerate(points)]
+    has = np.array([m.any() for _, m, _ in PM])
+    if not has.any():
+        raise EmptyVolumeError(f"refine_motion: no frame has {cfg.min_points} or more voxel points to fit")
+    dt = _dtype()
+    frames = (
+        jnp.asarray(motion.root_positions, dtype=dt),
+        jnp.asarray(motion.local_rotations, dtype=dt),
+        jnp.asarray(np.stack([p for p, _, _ in PM]), dtype=dt),
+        jnp.asarray(np.stack([m for _, m, _ in PM]), dtype=dt),
+        jnp.asarray([s for _, _, s in PM], dtype=dt),
+    )
+    model = motion.model
+    t = time.perf_counter()
+    if cfg.smoothness_mm > 0 and T >= 3:
+        Y, steps, ok, c0, c1 = jax.block_until_ready(fit_sequence(model, frames, cfg))
+        steps, ok = np.full(T, int(steps)), np.full(T, bool(ok))
+    else:
+        Y, steps, ok, c0, c1 = jax.block_until_ready(fit_frames(model, frames, cfg))
+    seconds = time.perf_counter() - t
+    pose = jax.vmap(pose_from_increment, in_axes=(None, 0, 0, 0))(model, frames[0], frames[1], Y)
+    root, G, seg = (np.asarray(a, dtype=np.float64) for a in pose)
+    fill = tuple(
+        Fill.FITTED if (h and f in (Fill.INTERPOLATED, Fill.HELD)) else f for f, h in zip(motion.fill, has, strict=True)
+    )
+    timings = dict(motion.timings)
+    timings["refine"] = seconds
+    warnings = list(motion.warnings)
+    if not has.all():
+        warnings.append(
+            f"refinement: {int(np.count_nonzero(~has))} frame(s) had fewer than {cfg.min_points} voxel points "
+            "and kept their pose"
+        )
+    out = dataclasses.replace(
+        motion,
+        root_positions=_ro(root), global_rotations=_ro(G), local_rotations=_ro(locals_from_globals(G, model.parents)),
+        segments=_ro(seg), fill=fill, warnings=tuple(warnings), timings=MappingProxyType(timings),
+    )  # fmt: skip
+    rep = RefineReport(
+        cfg.solver, np.asarray(steps, dtype=int).reshape(T), np.asarray(c0, dtype=np.float64),
+        np.asarray(c1, dtype=np.float64), np.asarray(ok, dtype=bool).reshape(T), seconds, has,
+    )  # fmt: skip
+    return out, rep
+
+
+def refine_motion(motion, config: RefineConfig | None = None, *, points: Sequence | None = None):
+    """A ``Motion`` with every frame's pose polished against its voxels (``Motion.timings['refine']``
+    the seconds; frames that were filled and then fitted become ``Fill.FITTED``)."""
+    return refine_motion_with_report(motion, config, points=points)[0]
+
+
+def _ro(a) -> np.ndarray:
+    out = np.array(a, dtype=np.float64)
+    out.flags.writeable = False
+    return out

@@ -1,0 +1,82 @@
+"""``RefineConfig``: the settings of the model-based refinement, validated in one place."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InvalidInputError
+
+__all__ = ["SOLVERS", "RefineConfig"]
+
+SOLVERS = ("lm", "gauss_newton", "dogleg", "lbfgsb")
+"""``lm``, ``gauss_newton``, ``dogleg``: ``optimistix.least_squares`` (unbounded);
+``lbfgsb``: jaxopt's bounded L-BFGS-B on the sum of squares, with the box of
+``max_rotation_deg`` / ``max_shift_mm`` around the model-free pose (optimistix has no bounds)."""
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """Settings of the refinement (hashable: one compilation per setting and shape).
+
+    Args:
+        solver: one of ``SOLVERS``.
+        max_steps: iterations at most (per frame, or for the whole sequence when solved jointly).
+        rtol, atol: the solver's convergence tolerances (optimistix's meaning; for ``lbfgsb`` the
+            gradient tolerance is ``atol``).
+        n_points: voxels used per frame: more are subsampled (fixed seed), fewer padded and masked,
+            so one compilation serves every frame.
+        min_points: fewer voxels than this in a frame is an ``EmptyVolumeError``.
+        tau_mm: softness of the minimum over bodies (and over voxels in the coverage term).
+        hinge_mm: softness of the outside-only data term ``h softplus(d / h)``: a voxel inside the
+            model costs (almost) nothing, one outside costs its distance to the surface.
+        robust_mm: scale ``c`` of the Cauchy loss on the data term, ``c sqrt(log(1 + (r / c)^2))``:
+            voxels much farther than ``c`` from the model (a foot cut off the leg, carving
+            artefacts) stop pulling on it; 0 is plain least squares.
+        coverage_weight: weight of the term that asks points along every body's axis to lie near
+            a voxel (limbs cannot shrink into the torso or leave the volume); 0 switches it off.
+        samples_per_body: points per body axis of that term.
+        prior_mm: weight (mm per radian, per 100 mm of root shift) of the closeness to the
+            model-free pose; keeps directions the surface does not see (a limb's twist) in place.
+        smoothness_mm: weight (mm per radian per frame^2) of the second difference over frames of
+            the increments; > 0 solves a sequence's frames jointly, 0 frame by frame (batched).
+        max_rotation_deg, max_shift_mm: the box of ``lbfgsb`` (per rotation-vector component of each
+            joint's increment, per root coordinate).
+        seed: subsampling seed.
+    """
+
+    solver: str = "lm"
+    max_steps: int = 60
+    rtol: float = 1e-6
+    atol: float = 1e-6
+    n_points: int = 1024
+    min_points: int = 20
+    tau_mm: float = 5.0
+    hinge_mm: float = 3.0
+    robust_mm: float = 20.0
+    coverage_weight: float = 0.0
+    samples_per_body: int = 6
+    prior_mm: float = 1.0
+    smoothness_mm: float = 0.0
+    max_rotation_deg: float = 30.0
+    max_shift_mm: float = 100.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.solver not in SOLVERS:
+            raise InvalidInputError(f"RefineConfig.solver must be one of {SOLVERS}, got {self.solver!r}")
+        for name in ("max_steps", "n_points", "min_points", "samples_per_body"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InvalidInputError(f"RefineConfig.{name} must be a positive integer, got {v!r}")
+        for name in ("rtol", "atol", "tau_mm", "hinge_mm", "max_rotation_deg", "max_shift_mm"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
+                raise InvalidInputError(f"RefineConfig.{name} must be a positive number, got {v!r}")
+        for name in ("robust_mm", "coverage_weight", "prior_mm", "smoothness_mm"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (np.isfinite(v) and v >= 0):
+                raise InvalidInputError(f"RefineConfig.{name} must be a non-negative number, got {v!r}")
+        if self.prior_mm == 0 and self.smoothness_mm == 0:
+            pass  # allowed: the solver's damping still regularizes unseen directions

@@ -1,0 +1,122 @@
+"""Solvers of the refinement: ``optimistix.least_squares`` (LM, Gauss-Newton, dogleg) and
+jaxopt's bounded L-BFGS-B, for one frame, a batch of frames (``vmap``) or a whole sequence at
+once (with the smoothness term). Everything here is pure JAX under one ``jit`` per setting and
+shape; the solution is differentiable with respect to the data by implicit differentiation
+(``optimistix.ImplicitAdjoint``; jaxopt's ``implicit_diff``).
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int
+
+from ..kinematics.model import KinematicModel
+from .config import RefineConfig
+from .residuals import Frame, frame_residuals, sequence_residuals
+
+__all__ = ["fit_frame", "fit_frames", "fit_sequence", "solve_frame", "n_params"]
+
+
+def n_params(n_bodies: int) -> int:
+    return 3 + 3 * n_bodies
+
+
+@functools.cache
+def _jaxopt():
+    # jaxopt announces its deprecation on import; it is the bounded solver optimistix lacks, so
+    # the warning is expected here and only here (not silenced for anyone else).
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"jaxopt(\.|$)")
+        warnings.filterwarnings("ignore", message=r".*jaxopt.*", category=DeprecationWarning)
+        import jaxopt
+    return jaxopt
+
+
+def _optx_solver(cfg: RefineConfig):
+    if cfg.solver == "lm":
+        return optx.LevenbergMarquardt(rtol=cfg.rtol, atol=cfg.atol)
+    if cfg.solver == "gauss_newton":
+        return optx.GaussNewton(rtol=cfg.rtol, atol=cfg.atol)
+    return optx.Dogleg(rtol=cfg.rtol, atol=cfg.atol)
+
+
+def _bounds(y0: Array, n_frames: int | None, cfg: RefineConfig) -> tuple[Array, Array]:
+    B = (y0.shape[-1] - 3) // 3
+    one = jnp.concatenate(
+        [jnp.full(3, cfg.max_shift_mm / 100.0), jnp.full(3 * B, np.deg2rad(cfg.max_rotation_deg))]
+    ).astype(y0.dtype)
+    hi = one if n_frames is None else jnp.broadcast_to(one, y0.shape)
+    return -hi, hi
+
+
+def _minimize(fn, y0, args, cfg: RefineConfig, n_frames: int | None):
+    """(solution, steps, converged) of ``min 0.5 |fn(y, args)|^2`` from ``y0``."""
+    if cfg.solver == "lbfgsb":
+        jaxopt = _jaxopt()
+        solver = jaxopt.LBFGSB(
+            fun=lambda y, a: 0.5 * jnp.sum(fn(y, a) ** 2), maxiter=cfg.max_steps, tol=cfg.atol, implicit_diff=True
+        )
+        res = solver.run(y0, _bounds(y0, n_frames, cfg), a=args)
+        return res.params, res.state.iter_num, res.state.error <= cfg.atol
+    sol = optx.least_squares(
+        fn, _optx_solver(cfg), y0, args=args, max_steps=cfg.max_steps, throw=False, adjoint=optx.ImplicitAdjoint()
+    )
+    return sol.value, sol.stats["num_steps"], sol.result == optx.RESULTS.successful
+
+
+def _frame_fn(y, args):
+    model, frame, cfg = args
+    return frame_residuals(y, model, frame, cfg)
+
+
+def _cost(r):
+    return 0.5 * jnp.sum(r**2)
+
+
+def solve_frame(model: KinematicModel, frame: Frame, cfg: RefineConfig) -> Float[Array, " P"]:
+    """The refined increment of one frame: pure and differentiable in ``frame`` (no checks)."""
+    dtype = frame[2].dtype
+    y0 = jnp.zeros(n_params(len(model.parents)), dtype=dtype)
+    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg))  # noqa: E731
+    y, _, _ = _minimize(fn, y0, (model, frame), cfg, None)
+    return y
+
+
+def _fit_one(model, frame, cfg):
+    dtype = frame[2].dtype
+    y0 = jnp.zeros(n_params(len(model.parents)), dtype=dtype)
+    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg))  # noqa: E731
+    y, steps, ok = _minimize(fn, y0, (model, frame), cfg, None)
+    return y, steps, ok, _cost(fn(y0, (model, frame))), _cost(fn(y, (model, frame)))
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def fit_frame(
+    model: KinematicModel, frame: Frame, cfg: RefineConfig
+) -> tuple[Float[Array, " P"], Int[Array, ""], Bool[Array, ""], Float[Array, ""], Float[Array, ""]]:
+    """One frame: (increment, steps, converged, cost before, cost after)."""
+    return _fit_one(model, frame, cfg)
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def fit_frames(model: KinematicModel, frames: Frame, cfg: RefineConfig):
+    """``fit_frame`` batched over the leading axis of ``frames`` (each frame on its own)."""
+    return jax.vmap(_fit_one, in_axes=(None, 0, None))(model, frames, cfg)
+
+
+@functools.partial(jax.jit, static_argnames=("cfg",))
+def fit_sequence(model: KinematicModel, frames: Frame, cfg: RefineConfig):
+    """All frames in one least squares with the smoothness term: (increments (T, P), steps,
+    converged, per-frame cost before (T,), per-frame cost after (T,))."""
+    T = frames[2].shape[0]
+    Y0 = jnp.zeros((T, n_params(len(model.parents))), dtype=frames[2].dtype)
+    fn = lambda Y, a: sequence_residuals(Y, a[0], a[1], cfg)  # noqa: E731
+    Y, steps, ok = _minimize(fn, Y0, (model, frames), cfg, T)
+    per = jax.vmap(lambda y, f: _cost(frame_residuals(y, model, f, cfg)), in_axes=(0, 0))
+    return Y, steps, ok, per(Y0, frames), per(Y, frames)

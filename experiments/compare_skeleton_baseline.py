@@ -89,7 +89,7 @@ def split_distance(nodes, edges, frame) -> tuple[float, float]:
 
 
 def _nss_graph(res):
-    return res.skeleton.euclidean, res.skeleton.edges()
+    return res.skeleton.polyline()  # limbs leave their branching node through the voxel junction
 
 
 def _as_graph(out):

@@ -113,6 +113,23 @@ def test_star_with_k_arms_gives_k_limbs(k):
     assert len(res.skeleton.branching) == 1
 
 
+def test_limbs_leave_the_hub_through_the_voxel_junction():
+    k, voxel = 5, 50.0
+    res = nssjax.run(_star(k, voxel))
+    sk = res.skeleton
+    hub = sk.euclidean[sk.branching[0]]
+    P, E = sk.polyline()
+    assert len(P) == sk.n_nodes + k and len(E) == len(sk.parent) - 1 + k  # one via point per limb
+    for limb in sk.limbs:
+        first = sk.euclidean[limb.nodes[0]]
+        (j,) = sk.via[limb.nodes[0]]
+        axis = (first - hub) / np.linalg.norm(first - hub)
+        off = (j - hub) - ((j - hub) @ axis) * axis
+        assert np.linalg.norm(off) <= 1.5 * voxel  # on the arm, where it leaves the hub sphere
+        assert 0.0 < (j - hub) @ axis < np.linalg.norm(first - hub)
+        assert 100.0 <= np.linalg.norm(j - hub) <= 320.0  # the hub's radius is 160 mm
+
+
 def test_straight_capsule_is_one_curve():
     caps = S.Capsules(np.array([[0.0, 0, 0]]), np.array([[900.0, 300, 0]]), [70.0], [0], ("rod",))
     res = nssjax.run(S.voxelize_capsules(caps, 25.0)[0])

@@ -15,6 +15,7 @@ from jaxtyping import Float, Int
 from scipy.sparse.csgraph import dijkstra
 
 from ..errors import InvalidInputError
+from ..types import frozen
 from .clustering import graph_pairs, sweep_and_prune_pairs
 from .refine import LimbCurve, SkeletonCurve, refine_tree
 from .shells import ShellRule, shell_partition
@@ -97,6 +98,19 @@ class NSSConfig:
             raise InvalidInputError(f"shepard_power must be positive, got {self.shepard_power}")
         if int(self.shepard_k) < 1:
             raise InvalidInputError(f"shepard_k must be at least 1, got {self.shepard_k}")
+
+
+def _junction(a: int, c: int, point_node, X, neighbours, mask) -> np.ndarray | None:
+    """Where limb node ``c`` meets its branching node ``a``: the mean of ``a``'s points that are
+    graph neighbours of ``c``'s points (the limb's root on the torso: shoulder, hip)."""
+    nb = np.asarray(neighbours)
+    ok = np.asarray(mask)
+    in_a = np.flatnonzero(point_node == a)
+    if len(in_a) == 0:
+        return None
+    nbr = nb[in_a]
+    touch = np.any(ok[in_a] & (point_node[np.clip(nbr, 0, len(point_node) - 1)] == c), axis=1)
+    return X[in_a[touch]].mean(axis=0) if np.any(touch) else None
 
 
 def _tip(limb, point_node, X, Y, E, neighbours, mask, weights, tol, back):
@@ -207,6 +221,12 @@ def nss_skeleton(
     limb_nodes = [[int(new_id[i]) for i in limb] for limb in limbs]
     kw = {} if dtype is None else {"dtype": dtype}
     E = np.asarray(shepard(Yn, Y, X, power=cfg.shepard_power, k=cfg.shepard_k, **kw), dtype=np.float64)
+    via = [np.zeros((0, 3)) for _ in range(len(E))]
+    if neighbours is not None and mask is not None:
+        for limb in limb_nodes:
+            j = _junction(limb[0], limb[1], point_node, X, neighbours, mask)
+            if j is not None:
+                via[limb[1]] = j[None]
     if cfg.extend_tips:
         tol = 0.5 * float(neighbourhood_mm) / np.sqrt(3.0)
         new_nodes = [
@@ -224,6 +244,7 @@ def nss_skeleton(
             parent = np.append(parent, limb[-1])
             shell = np.append(shell, node[2])
             tips = np.append(tips, True)
+            via.append(np.zeros((0, 3)))
             limb.append(len(parent) - 1)
     branch = np.full(len(parent), -1, dtype=np.int64)
     limb_curves = []
@@ -244,5 +265,6 @@ def nss_skeleton(
         limbs=tuple(limb_curves),
         tips=tips,
         warnings=tuple(extra + t.warnings),
+        via=tuple(frozen(v, np.float64) for v in via),
     )
     return tree, curve

@@ -56,6 +56,24 @@ class SkeletonCurve:
     limbs: tuple[LimbCurve, ...]
     tips: Int[np.ndarray, " M"]  # True where a node is an added tip (the limb's farthest point)
     warnings: tuple[str, ...] = ()
+    via: tuple = ()  # per node: (K, 3) points (mm) the curve passes between its parent and it
+
+    def polyline(self) -> tuple[Float[np.ndarray, "K 3"], Int[np.ndarray, "E 2"]]:
+        """The curve as a graph whose edges pass through the via points: a limb leaves its
+        branching node through the junction of their voxels (the shoulder, the hip), not in a
+        straight line across the torso. Nodes first, then the via points."""
+        pts = [np.asarray(self.euclidean, dtype=np.float64)]
+        edges = []
+        k = self.n_nodes
+        for i, p in enumerate(self.parent):
+            if p < 0:
+                continue
+            v = np.asarray(self.via[i], dtype=np.float64).reshape(-1, 3) if len(self.via) > i else np.zeros((0, 3))
+            chain = [int(p), *range(k, k + len(v)), i]
+            pts.append(v)
+            k += len(v)
+            edges.extend(zip(chain[:-1], chain[1:], strict=True))
+        return np.concatenate(pts), np.asarray(edges, dtype=np.int64).reshape(-1, 2)
 
     @property
     def n_nodes(self) -> int:

@@ -56,6 +56,7 @@ class Result:
     timings: MappingProxyType
     error: str | None = None
     posture: object | None = None  # kinematics.Posture when the curve has a human's five limbs, else None
+    refinement: object | None = None  # refine.RefineReport when run(..., refine=) refined the posture
 
     @property
     def ok(self) -> bool:
@@ -91,12 +92,14 @@ def _status(curve: SkeletonCurve) -> Status:
     return Status.NO_LIMBS
 
 
-def run(volume: Volume, config: Config | None = None, *, throw: bool = True) -> Result:
+def run(volume: Volume, config: Config | None = None, *, throw: bool = True, refine=None) -> Result:
     """Skeleton curve of one voxel volume by Isomap and nonlinear spherical shells.
 
     Assumes nothing about the body: a volume with k limbs gives a curve with k limbs. With
     ``throw=False`` a volume that cannot be processed gives a Result with status FAILED and
-    the error's message instead of raising (for batch use).
+    the error's message instead of raising (for batch use). ``refine`` (a
+    ``nssjax.refine.RefineConfig``) polishes the posture, when there is one, against the
+    voxels (``nssjax.refine.refine_posture``; ``Result.refinement`` its report).
 
     Example:
         >>> import nssjax, nssjax.synth
@@ -108,6 +111,7 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True) -> 
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     warnings: list[str] = []
+    report = None
     try:
         if not isinstance(volume, Volume):
             raise InvalidInputError(f"run needs an nssjax.Volume, got {type(volume).__name__}")
@@ -150,13 +154,21 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True) -> 
             except TopologyNotFoundError:
                 body = None  # not five limbs at a chest and a pelvis: the sequence pass fills the frame
             timings["posture"] = time.perf_counter() - t
+        if refine is not None and body is not None:
+            from .refine import refine_posture
+
+            t = time.perf_counter()
+            body, report = refine_posture(body, volume.points(), refine)
+            timings["refine"] = time.perf_counter() - t
     except (DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError) as exc:
         if throw:
             raise
         timings["total"] = time.perf_counter() - t0
         return Result(volume, Status.FAILED, None, None, None, tuple(warnings), MappingProxyType(timings), str(exc))
     timings["total"] = time.perf_counter() - t0
-    return Result(volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings), posture=body)
+    return Result(
+        volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings), posture=body, refinement=report
+    )
 
 
 @dataclass(frozen=True)

@@ -47,14 +47,14 @@ class RefineConfig:
     """
 
     solver: str = "lm"
-    max_steps: int = 60
+    max_steps: int = 40
     rtol: float = 1e-6
     atol: float = 1e-6
-    n_points: int = 1024
+    n_points: int = 384
     min_points: int = 20
     tau_mm: float = 5.0
     hinge_mm: float = 3.0
-    robust_mm: float = 20.0
+    robust_mm: float = 10.0
     coverage_weight: float = 0.0
     samples_per_body: int = 6
     prior_mm: float = 1.0

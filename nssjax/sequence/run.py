@@ -5,9 +5,9 @@
 2. labels corresponded between frames (``correspondence.track_labels``), postures rebuilt
    with the tracked labels, the side of arm1 told from the knees and feet;
 3. frames whose lengths disagree with the sequence rejected (``normalize.outliers``);
-4. one normalized model (``normalize.normalized_model``), posed in each frame by the frame's
-   body frames (an unbent limb's two segments share the line fitted to it, the model's
-   lengths decide where it bends);
+4. one normalized model (``normalize.normalized_model``), posed in each frame from the
+   frame's posture (``pose.pose_model``: torso and head frames as measured, each limb
+   reaching for its measured tip with the model's lengths, by two-link inverse kinematics);
 5. frames without a posture filled from their neighbours (``fill.fill_gaps``) and flagged;
 6. joint angles (rotations relative to the parent) and the root low-pass filtered with a
    zero-phase Butterworth filter, on quaternions without sign flips;
@@ -42,6 +42,7 @@ from .fill import fill_gaps
 from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
 from .motion import Fill, Motion
 from .normalize import normalized_model, outliers
+from .pose import pose_model
 
 __all__ = ["SequenceConfig", "run_sequence"]
 
@@ -129,12 +130,15 @@ def run_sequence(
     sequence: SequenceConfig | None = None,
     keep_results: bool = True,
     progress: bool = False,
+    refine=None,
 ) -> Motion:
     """One kinematic motion for a sequence of voxel volumes captured at ``fps`` Hz.
 
     Every frame gets a pose: its own posture where NSS found the five limbs, else one filled
     from its neighbours (``Motion.fill`` says which). Raises TopologyNotFoundError when no
-    frame has a posture.
+    frame has a posture. ``refine`` (a ``nssjax.refine.RefineConfig``) polishes every frame's
+    pose against its voxels afterwards (``nssjax.refine.refine_motion``; filled frames that
+    get fitted become ``Fill.FITTED``, ``timings["refine"]`` the seconds).
 
     Example:
         >>> import nssjax, nssjax.synth as S
@@ -189,7 +193,7 @@ def run_sequence(
     measured_joints = np.full((T, len(JOINT_NAMES), 3), np.nan)
     for k, P in enumerate(postures):
         if P is not None:
-            G[k], root[k] = P.global_rotations, P.pelvis
+            root[k], G[k] = pose_model(model, P)
             measured_joints[k] = joint_positions(P.segments)
     # 5. fill
     root, G, how = fill_gaps(root, G, measured)
@@ -227,7 +231,7 @@ def run_sequence(
     n_filled = int(np.count_nonzero(~measured))
     if n_filled:
         warnings.append(f"{n_filled} of {T} frames had no posture of their own and were filled (see Motion.fill)")
-    return Motion(
+    motion = Motion(
         model=model,
         fps=fps,
         root_positions=_ro(root),
@@ -243,6 +247,11 @@ def run_sequence(
         timings=MappingProxyType(timings),
         cutoff_hz=used_cutoff,
     )
+    if refine is None:
+        return motion
+    from ..refine import refine_motion
+
+    return refine_motion(motion, refine, points=[r.volume.points() for r in fr.results])
 
 
 def _ro(a) -> np.ndarray:

@@ -1,0 +1,180 @@
+"""Model-based refinement (nssjax.refine): the capsule distance against a NumPy reference, a
+perturbed pose fitted back, implicit derivatives against finite differences, degenerate input,
+and the sequence pass's motion improved on synthetic frames with ground truth."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import nssjax
+import nssjax.synth as S
+from nssjax.accuracy import TARGET_JOINTS, score_motion
+from nssjax.errors import EmptyVolumeError, InvalidInputError
+from nssjax.kinematics.model import JOINT_NAMES, KinematicModel, forward_kinematics, locals_from_globals
+from nssjax.kinematics.rotations import rotvec_to_matrix
+from nssjax.refine import (
+    RefineConfig,
+    body_distances,
+    body_distances_reference,
+    exp_so3,
+    pose_from_increment,
+    refine_frame,
+    refine_motion_with_report,
+    solve_frame,
+)
+
+_DOWN = np.diag([1.0, -1.0, -1.0])
+
+
+def _model() -> KinematicModel:
+    L = np.array([480.0, 180.0, 300.0, 450.0, 300.0, 450.0, 470.0, 420.0, 470.0, 420.0])
+    R = np.array([150.0, 100.0, 45.0, 35.0, 45.0, 35.0, 70.0, 55.0, 70.0, 55.0])
+    off = np.zeros((10, 3))
+    off[1] = off[2] = off[4] = (0.0, 0.0, L[0])
+    off[2, 0], off[4, 0] = -230.0, 230.0
+    off[3] = off[5] = (0.0, 0.0, 300.0)
+    off[6, 0], off[8, 0] = -100.0, 100.0
+    off[7] = off[9] = (0.0, 0.0, 470.0)
+    return KinematicModel(L, R, off)
+
+
+def _pose(rng) -> tuple[np.ndarray, np.ndarray]:
+    """A standing pose: torso upright, arms hanging 30 degrees out with bent elbows, legs apart."""
+    G = np.stack([np.eye(3)] * 2 + [_DOWN] * 8)
+    for b, w in ((2, (0, -0.5, 0)), (3, (0.6, -0.3, 0)), (4, (0, 0.5, 0)), (5, (0.5, 0.3, 0)),
+                 (6, (0.2, -0.1, 0)), (7, (-0.4, -0.1, 0)), (8, (-0.15, 0.1, 0)), (9, (-0.3, 0.1, 0))):  # fmt: skip
+        G[b] = rotvec_to_matrix(np.array(w, dtype=float)) @ G[b]
+    return np.array([0.0, 0.0, 950.0]), G
+
+
+def _voxels(model, root, G, voxel_mm: float) -> np.ndarray:
+    """Centres of the voxels inside the model's surface (a solid volume of the pose)."""
+    seg = np.asarray(forward_kinematics(model, root, G))
+    lo, hi = seg.reshape(-1, 3).min(0) - 200, seg.reshape(-1, 3).max(0) + 200
+    axes = [np.arange(a, b, voxel_mm) for a, b in zip(lo, hi, strict=True)]
+    P = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+    return P[body_distances_reference(seg, model.radii, P).min(1) < 0]
+
+
+def _angles_deg(seg_a, seg_b) -> np.ndarray:
+    u, v = seg_a[:, 1] - seg_a[:, 0], seg_b[:, 1] - seg_b[:, 0]
+    c = np.sum(u * v, -1) / (np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1))
+    return np.degrees(np.arccos(np.clip(c, -1, 1)))
+
+
+def test_distance_matches_numpy_reference():
+    rng = np.random.default_rng(0)
+    model = _model()
+    root, G = _pose(rng)
+    seg = np.asarray(forward_kinematics(model, root, G))
+    P = rng.uniform([-600, -300, 0], [600, 300, 1800], size=(500, 3))
+    got = np.asarray(body_distances(jnp.asarray(seg), jnp.asarray(model.radii), jnp.asarray(P)))
+    np.testing.assert_allclose(got, body_distances_reference(seg, model.radii, P), atol=1e-3)  # eps of the smooth norm
+
+
+def test_exp_so3_matches_rodrigues_and_is_smooth_at_zero():
+    w = np.random.default_rng(1).normal(size=(20, 3))
+    np.testing.assert_allclose(np.asarray(exp_so3(jnp.asarray(w))), rotvec_to_matrix(w), atol=1e-12)
+    J = jax.jacfwd(exp_so3)(jnp.zeros(3))  # d/dw of I + [w]x at 0: the cross-product generators
+    np.testing.assert_allclose(np.asarray(J[0, 1, 2]), -1.0)
+    np.testing.assert_allclose(np.asarray(J[1, 0, 2]), 1.0)
+
+
+@pytest.mark.parametrize("solver", ["lm", "gauss_newton", "lbfgsb"])
+def test_perturbed_pose_converges_back(solver):
+    rng = np.random.default_rng(2)
+    model = _model()
+    root, G = _pose(rng)
+    P = _voxels(model, root, G, 40.0)
+    phi = rng.uniform(0, 2 * np.pi, size=10)  # axes across each body, so it turns by the full angle
+    axes = np.einsum("bij,bj->bi", G, np.stack([np.cos(phi), np.sin(phi), np.zeros(10)], -1))
+    angles = np.deg2rad(rng.uniform(10, 20, size=10))
+    angles[1] = 0.0  # the head is a sphere around its centre: its tilt is seen only through the centre
+    G_pert = rotvec_to_matrix(axes * angles[:, None]) @ G  # every body's frame 10-20 degrees off
+    # the coverage term keeps a limb from sinking into the torso (where the data term is blind)
+    cfg = RefineConfig(solver=solver, n_points=512, max_steps=100, prior_mm=0.1, coverage_weight=1.0, robust_mm=0.0)
+    pose, rep = refine_frame(model, (root + rng.normal(scale=15, size=3), G_pert), P, cfg)
+    truth = np.asarray(forward_kinematics(model, root, G))
+    before = _angles_deg(np.asarray(forward_kinematics(model, root, G_pert)), truth)
+    after = _angles_deg(pose.segments, truth)
+    assert before[np.arange(10) != 1].min() > 9.0
+    assert np.all(after < 5.0), (before.round(1), after.round(1))
+    assert rep.cost_after[0] < rep.cost_before[0]
+
+
+def test_implicit_gradient_matches_finite_differences():
+    # float64 (conftest enables x64); the solve is tight so that the implicit derivative (which
+    # assumes an exact optimum) and central differences of the solve agree to 1e-4
+    rng = np.random.default_rng(3)
+    model = _model()
+    root, G = _pose(rng)
+    P = _voxels(model, root, G, 60.0)
+    P = P[rng.choice(len(P), 150, replace=False)]
+    cfg = RefineConfig(n_points=150, max_steps=200, rtol=1e-12, atol=1e-12, prior_mm=1.0)
+    L = jnp.asarray(locals_from_globals(G, model.parents) @ rotvec_to_matrix(np.full((10, 3), 0.05)))
+    root0, w = jnp.asarray(root + 10.0), jnp.asarray(rng.normal(size=(10, 2, 3)))
+    margin = jnp.asarray(60.0)
+
+    def scalar(points):
+        y = solve_frame(model, (root0, L, points, jnp.ones(len(points)), margin), cfg)
+        return jnp.sum(w * pose_from_increment(model, root0, L, y)[2]) / 100.0
+
+    X = jnp.asarray(P)
+    g = np.asarray(jax.grad(scalar)(X))
+    assert np.all(np.isfinite(g)) and np.abs(g).max() > 0
+    for k in range(3):
+        d = rng.normal(size=P.shape)
+        h = 1e-3
+        fd = (float(scalar(X + h * d)) - float(scalar(X - h * d))) / (2 * h)
+        np.testing.assert_allclose(np.sum(g * d), fd, rtol=1e-4)
+
+
+@pytest.mark.parametrize(
+    "points, error",
+    [(np.zeros((0, 3)), EmptyVolumeError), (np.ones((5, 3)), EmptyVolumeError),
+     (np.full((100, 3), np.nan), InvalidInputError), (np.ones((100, 2)), InvalidInputError)],
+)  # fmt: skip
+def test_degenerate_input_raises_nssjax_errors(points, error):
+    model = _model()
+    with pytest.raises(error):
+        refine_frame(model, _pose(None), points)
+
+
+def test_config_is_validated():
+    with pytest.raises(InvalidInputError, match="solver"):
+        RefineConfig(solver="newton")
+    with pytest.raises(InvalidInputError, match="n_points"):
+        RefineConfig(n_points=0)
+    with pytest.raises(InvalidInputError, match="prior_mm"):
+        RefineConfig(prior_mm=-1.0)
+
+
+@pytest.fixture(scope="module")
+def walking_25mm():
+    seq = S.synthesize(S.walking(n_frames=10), 25.0)
+    motion = nssjax.run_sequence([f.volume for f in seq.frames], fps=seq.fps)
+    return motion, np.stack([f.joints for f in seq.frames])
+
+
+def test_refinement_lowers_joint_error_on_synthetic_frames(walking_25mm):
+    motion, gt = walking_25mm
+    refined, rep = refine_motion_with_report(motion, RefineConfig(n_points=384, max_steps=40))
+    cols = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
+    before = np.nanmean(score_motion(motion.joints, gt).joint_error_mm[:, cols], axis=1)
+    after = np.nanmean(score_motion(refined.joints, gt).joint_error_mm[:, cols], axis=1)
+    assert np.mean(after < before) >= 0.9, (before.round(1), after.round(1))
+    assert after.mean() < before.mean()
+    assert np.all(rep.cost_after <= rep.cost_before) and rep.refined.all()
+    assert refined.timings["refine"] > 0 and refined.n_frames == motion.n_frames
+
+
+def test_run_refines_the_single_frame_posture():
+    cfg = RefineConfig(n_points=256, max_steps=10)
+    res = nssjax.run(S.demo_volume(50.0), refine=cfg)
+    if res.posture is None:
+        pytest.skip("the demo volume gave no posture at 50 mm")
+    assert res.refinement is not None and res.refinement.cost_after[0] <= res.refinement.cost_before[0]
+    assert np.all(np.isfinite(res.posture.segments)) and res.timings["refine"] > 0

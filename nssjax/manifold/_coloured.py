@@ -40,50 +40,58 @@ class ColouredLayout:
     def __init__(self, graph: Graph, reach: int):
         g = np.asarray(graph.grid_indices)
         n = graph.n
-        colour = (g[:, 0] % 2) + 2 * (g[:, 1] % 2) + 4 * (g[:, 2] % 2)
+        colour = ((g[:, 0] % 2) + 2 * (g[:, 1] % 2) + 4 * (g[:, 2] % 2)).astype(np.int8)
         members = [np.flatnonzero(colour == c) for c in range(N_COLOURS)]
         # +1: every class keeps at least one padding row (row M - 1 of class 0 is all +inf)
         self.M = bucket_size(max(len(m) for m in members) + 1, 16)
-        local = np.empty(n, dtype=np.int64)
+        local = np.empty(n, dtype=np.int32)
         for m in members:
             local[m] = np.arange(len(m))
-        self.pos = colour * self.M + local  # node -> row of the stacked (8 M, S) state
-        nb_colour = colour[graph.neighbours]
+        self.pos = colour.astype(np.int64) * self.M + local  # node -> row of the (8 M, S) state
+        # the neighbour in slot k of node i has colour colour[i] ^ par[i, k]; vectorized over
+        # all nodes per parity pattern, then split by the node's colour
+        par = np.where(graph.mask, colour[:, None] ^ colour[graph.neighbours], 0)
+        nbr_local = local[graph.neighbours]
         self.tables: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-        for c, m in enumerate(members):
-            for c2 in range(N_COLOURS):
-                bits = bin(c ^ c2).count("1")
-                if bits == 0 or bits > reach:
-                    continue
-                width = 2**bits
-                sel = graph.mask[m] & (nb_colour[m] == c2)  # (n_c, K)
-                order = np.argsort(~sel, axis=1, kind="stable")[:, :width]
-                ok = np.take_along_axis(sel, order, axis=1)
-                idx = local[np.take_along_axis(graph.neighbours[m], order, axis=1)]
-                wt = np.take_along_axis(graph.weights[m], order, axis=1)
+        for d in range(1, N_COLOURS):
+            bits = bin(d).count("1")
+            if bits > reach:
+                continue
+            width = 2**bits
+            sel = par == d
+            slot = np.cumsum(sel, axis=1, dtype=np.int32) - 1  # rank among the row's d-slots
+            rows, cols = np.nonzero(sel)  # row-major: slots in increasing order within a row
+            nbr_d = np.zeros((n, width), dtype=np.int32)
+            w_d = np.full((n, width), np.inf)
+            nbr_d[rows, slot[rows, cols]] = nbr_local[rows, cols]
+            w_d[rows, slot[rows, cols]] = graph.weights[rows, cols]
+            for c, m in enumerate(members):
                 nbr = np.zeros((self.M, width), dtype=np.int32)
                 w = np.full((self.M, width), np.inf)
-                kk = order.shape[1]  # the graph may be narrower than the table
-                nbr[: len(m), :kk] = np.where(ok, idx, 0)
-                w[: len(m), :kk] = np.where(ok, wt, np.inf)
-                self.tables[(c, c2)] = (nbr, w)
+                nbr[: len(m)] = nbr_d[m]
+                w[: len(m)] = w_d[m]
+                self.tables[(c, c ^ d)] = (nbr, w)
 
     def device_tables(self, dtype):
+        """``(keys, widths, nbr_all, w_all)``: the tables in key order packed side by side
+        into two ``(M, sum(widths))`` device arrays (two transfers instead of 2 x 56, ~15 ms
+        a call at small N); :func:`relax_coloured` splits them by static column ranges."""
         keys = tuple(sorted(self.tables))
-        nbrs = tuple(jnp.asarray(self.tables[k][0]) for k in keys)
-        ws = tuple(jnp.asarray(self.tables[k][1], dtype=dtype) for k in keys)
-        return keys, nbrs, ws
+        widths = tuple(int(self.tables[k][0].shape[1]) for k in keys)
+        nbr_all = jnp.asarray(np.concatenate([self.tables[k][0] for k in keys], axis=1))
+        w_all = jnp.asarray(np.concatenate([self.tables[k][1] for k in keys], axis=1), dtype)
+        return keys, widths, nbr_all, w_all
 
 
 def coloured_layout(graph: Graph) -> ColouredLayout | None:
     """The layout for a voxel graph with edges inside the 3x3x3 cube, else None (Jacobi)."""
     if graph.grid_indices is None:
         return None
-    g = np.asarray(graph.grid_indices)
-    off = np.abs(g[graph.neighbours] - g[:, None, :])[graph.mask]  # (E, 3)
-    if off.size == 0 or off.max() > 1:
+    g = np.asarray(graph.grid_indices, dtype=np.int32)
+    off = np.abs(g[graph.neighbours] - g[:, None, :]) * graph.mask[:, :, None]  # (N, K, 3)
+    if not graph.mask.any() or off.max() > 1:
         return None  # radius beyond one voxel: same-colour neighbours; plain relaxation
-    return ColouredLayout(graph, int(off.sum(axis=1).max()))
+    return ColouredLayout(graph, int(off.sum(axis=2).max()))
 
 
 def _sweep(blocks, keys, nbrs, ws):
@@ -102,14 +110,20 @@ def _sweep(blocks, keys, nbrs, ws):
     return tuple(blocks)
 
 
-@partial(jax.jit, static_argnames=("keys", "chunk", "check_every", "M"))
-def relax_coloured(nbrs, ws, pos, sources, keys, chunk: int, check_every: int, M: int):
+@partial(jax.jit, static_argnames=("keys", "widths", "chunk", "check_every", "M"))
+def relax_coloured(
+    nbr_all, w_all, pos, sources, keys, widths, chunk: int, check_every: int, M: int
+):
     """Node-major distances ``(len(pos), L)`` from ``sources`` (< 0: padding) and sweeps.
 
-    ``pos`` maps each output row (node) to its row in the stacked state (padding rows to an
-    all-+inf row).
+    ``nbr_all``/``w_all``: the packed tables of :meth:`ColouredLayout.device_tables`. ``pos``
+    maps each output row (node) to its row in the stacked state (padding rows to an all-+inf
+    row).
     """
-    dtype = ws[0].dtype
+    dtype = w_all.dtype
+    bounds = np.cumsum((0,) + widths)
+    nbrs = tuple(nbr_all[:, a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True))
+    ws = tuple(w_all[:, a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True))
     cols = jnp.arange(chunk)
     max_rounds = -(-N_COLOURS * M // check_every) + 1
 

@@ -134,12 +134,14 @@ def _run_relax(graph: Graph, n_pad: int, dt, sources, chunk: int, check_every: i
         nbr, w = padded_lists(graph, n_pad, dt)
         D, sweeps = _relax_sources(nbr, w, sources, chunk, check_every)
         return D, sweeps, nbr.shape[1] * n_pad
-    keys, nbrs, ws = layout.device_tables(dt)
+    keys, widths, nbr_all, w_all = layout.device_tables(dt)
     pos = np.full(n_pad, layout.M - 1, dtype=np.int32)
     pos[: graph.n] = layout.pos
     # one sweep per convergence test: the 8 unrolled phases already make a large body
-    D, sweeps = relax_coloured(nbrs, ws, jnp.asarray(pos), sources, keys, chunk, 1, layout.M)
-    slots = sum(int(layout.tables[k][0].shape[1]) * layout.M for k in keys)
+    D, sweeps = relax_coloured(
+        nbr_all, w_all, jnp.asarray(pos), sources, keys, widths, chunk, 1, layout.M
+    )
+    slots = sum(widths) * layout.M
     return D, sweeps, slots
 
 

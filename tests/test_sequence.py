@@ -227,3 +227,24 @@ def test_bad_input_gives_clear_errors(tmp_path):
         motion.to_bvh(tmp_path / "missing" / "x.bvh")
     with pytest.raises(InvalidInputError, match="units"):
         motion.as_bvh(units="inch")
+
+
+def test_two_link_reaches_the_tip_and_bends_to_the_hint():
+    from nssjax.sequence.pose import two_link
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        root, tip, hint = rng.normal(0, 300, (3, 3))
+        l1, l2 = rng.uniform(150, 400, 2)
+        bend, end = two_link(root, tip, l1, l2, hint)
+        assert np.linalg.norm(bend - root) == pytest.approx(l1, rel=1e-9)
+        assert np.linalg.norm(end - bend) == pytest.approx(l2, rel=1e-9)
+        d = np.linalg.norm(tip - root)
+        if abs(l1 - l2) < d < l1 + l2:
+            np.testing.assert_allclose(end, tip, atol=1e-6)
+            u = (tip - root) / d
+            sb, sh = (p - root - ((p - root) @ u) * u for p in (bend, hint))
+            assert sb @ sh > 0  # bends towards the hint's side
+        else:  # out of reach: straight towards the tip (or folded when too close)
+            u = (tip - root) / d
+            assert (end - root) @ u == pytest.approx(np.linalg.norm(end - root), rel=1e-6)

@@ -242,7 +242,9 @@ def summarize(clips: list[dict]) -> dict:
 
 
 def _pct(x):
-    return "—" if x is None else f"{100 * x:.0f}%"
+    if x is None:
+        return "—"
+    return f"{100 * x:.1f}%" if 0.995 <= x < 1.0 else f"{100 * x:.0f}%"  # 99.5% is not 100%
 
 
 def _num(x, fmt=".1f"):
@@ -278,7 +280,8 @@ def clip_table(result: dict) -> str:
 
 def config_label(cfg: dict) -> tuple[str, ...]:
     cams = "direct" if cfg["cameras"] == 0 else f"{cfg['cameras']} cameras"
-    return (cfg["body"], f"{cfg['voxel_mm']:g}", cams, "yes" if cfg["artifacts"] else "no")
+    fps = f"{cfg['fps'] / cfg['every']:g}"
+    return (cfg["body"], f"{cfg['voxel_mm']:g}", cams, "yes" if cfg["artifacts"] else "no", fps)
 
 
 def target_check(cfg: dict, s: dict) -> str:
@@ -296,8 +299,8 @@ def target_check(cfg: dict, s: dict) -> str:
 
 def config_table(results: list[dict]) -> str:
     lines = [
-        "| body | voxel mm | volumes | artifacts | " + _HEAD + " targets |",
-        "|---" * (5 + _HEAD.count("|")) + "|",
+        "| body | voxel mm | volumes | artifacts | Hz | " + _HEAD + " targets |",
+        "|---" * (6 + _HEAD.count("|")) + "|",
     ]
     for r in results:
         cfg, s = r["config"], r["summary"]

@@ -88,4 +88,4 @@ def test_collect_tabulates_runs(harness, tmp_path):
     assert res["clips"] == [] and len(res["skipped"]) == 1
     md = tmp_path / "table.md"
     harness.main(["--collect", str(out), "--md", str(md)])
-    assert "capsules | 50 | direct | no" in md.read_text()
+    assert "capsules | 50 | direct | no | 10 |" in md.read_text()

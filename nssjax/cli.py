@@ -133,6 +133,10 @@ def _run_parser(sub) -> None:
     p.add_argument("--up", choices=["z", "y"], default="z", help="up axis of the BVH world (volumes are Z up)")
     p.add_argument("--cutoff-hz", type=float, default=None, help="low-pass cutoff (default min(6, 0.3 fps); 0: off)")
     p.add_argument("--figures", type=Path, default=None, help="also write the paper's figures and an animation here")
+    p.add_argument(
+        "--refine", nargs="?", const="lm", default=None, choices=["lm", "gauss_newton", "dogleg", "lbfgsb"],
+        help="polish every frame's pose by fitting the model to its voxels (solver; default lm)",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_main)
 
@@ -148,8 +152,13 @@ def _run_main(args) -> int:
     fps = args.fps if args.fps is not None else (stored_fps or 10.0)
     if args.fps is None and stored_fps is None:
         print("nssjax run: the input stores no frame rate; using 10 Hz (pass --fps)", file=sys.stderr)
+    refine = None
+    if args.refine is not None:
+        from .refine import RefineConfig
+
+        refine = RefineConfig(solver=args.refine)
     motion = run_sequence(
-        vols, fps=fps, sequence=SequenceConfig(cutoff_hz=args.cutoff_hz), progress=not args.quiet
+        vols, fps=fps, sequence=SequenceConfig(cutoff_hz=args.cutoff_hz), progress=not args.quiet, refine=refine
     )
     path = motion.to_bvh(args.output, channel_order=args.channel_order, units=args.units, up=args.up)
     for t, (f, why) in enumerate(zip(motion.fill, motion.reasons, strict=True)):
@@ -158,6 +167,8 @@ def _run_main(args) -> int:
     for w in motion.warnings:
         print(f"  warning: {w}")
     print(f"{args.input}: {motion.summary()}")
+    if "refine" in motion.timings:
+        print(f"refined with {args.refine} in {motion.timings['refine']:.1f} s")
     print(f"wrote {path}")
     if args.figures is not None:
         from .demo import write_motion_figures

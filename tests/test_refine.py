@@ -20,6 +20,7 @@ from nssjax.refine import (
     body_distances,
     body_distances_reference,
     exp_so3,
+    make_frames,
     pose_from_increment,
     refine_frame,
     refine_motion_with_report,
@@ -94,8 +95,7 @@ def test_perturbed_pose_converges_back(solver):
     angles = np.deg2rad(rng.uniform(10, 20, size=10))
     angles[1] = 0.0  # the head is a sphere around its centre: its tilt is seen only through the centre
     G_pert = rotvec_to_matrix(axes * angles[:, None]) @ G  # every body's frame 10-20 degrees off
-    # the coverage term keeps a limb from sinking into the torso (where the data term is blind)
-    cfg = RefineConfig(solver=solver, n_points=512, max_steps=100, prior_mm=0.1, coverage_weight=1.0, robust_mm=0.0)
+    cfg = RefineConfig(solver=solver, n_points=512, max_steps=100, prior_mm=0.1)
     pose, rep = refine_frame(model, (root + rng.normal(scale=15, size=3), G_pert), P, cfg)
     truth = np.asarray(forward_kinematics(model, root, G))
     before = _angles_deg(np.asarray(forward_kinematics(model, root, G_pert)), truth)
@@ -124,18 +124,18 @@ def test_implicit_gradient_matches_finite_differences():
     P = _voxels(model, root, G, 60.0)
     P = P[rng.choice(len(P), 150, replace=False)]
     cfg = RefineConfig(n_points=150, max_steps=200, rtol=1e-12, atol=1e-12, prior_mm=1.0)
-    L = jnp.asarray(locals_from_globals(G, model.parents) @ rotvec_to_matrix(np.full((10, 3), 0.05)))
-    root0, w = jnp.asarray(root + 10.0), jnp.asarray(rng.normal(size=(10, 2, 3)))
-    margin = jnp.asarray(60.0)
+    L = locals_from_globals(G, model.parents) @ rotvec_to_matrix(np.full((10, 3), 0.05))
+    base = jax.tree.map(lambda a: a[0], make_frames((root + 10.0)[None], np.asarray(L)[None], [P], cfg, "test"))
+    root0, L, w = base.root0, base.local0, jnp.asarray(rng.normal(size=(10, 2, 3)))
 
-    def scalar(points):
-        y = solve_frame(model, (root0, L, points, jnp.ones(len(points)), margin), cfg)
+    def scalar(points):  # the volume's distance field stays that of P: a derivative in the points alone
+        y = solve_frame(model, base._replace(points=points), cfg)
         return jnp.sum(w * pose_from_increment(model, root0, L, y)[2]) / 100.0
 
     X = jnp.asarray(P)
     g = np.asarray(jax.grad(scalar)(X))
     assert np.all(np.isfinite(g)) and np.abs(g).max() > 0
-    for k in range(3):
+    for _ in range(3):
         d = rng.normal(size=P.shape)
         h = 1e-3
         fd = (float(scalar(X + h * d)) - float(scalar(X - h * d))) / (2 * h)

@@ -5,7 +5,15 @@ surface to the voxels (least squares with optimistix; bounded with jaxopt).
 >>> # motion = refine_motion(nssjax.run_sequence(volumes, fps=10), RefineConfig(solver="lm"))
 """
 
-from .api import RefinedPose, RefineReport, refine_frame, refine_motion, refine_motion_with_report, refine_posture
+from .api import (
+    RefinedPose,
+    RefineReport,
+    make_frames,
+    refine_frame,
+    refine_motion,
+    refine_motion_with_report,
+    refine_posture,
+)
 from .config import SOLVERS, RefineConfig
 from .model import body_distances, body_distances_reference, exp_so3, model_distance, pose_from_increment
 from .solve import fit_frame, fit_frames, fit_sequence, solve_frame
@@ -21,6 +29,7 @@ __all__ = [
     "fit_frame",
     "fit_frames",
     "fit_sequence",
+    "make_frames",
     "model_distance",
     "pose_from_increment",
     "refine_frame",

@@ -24,9 +24,19 @@ from ..kinematics.model import KinematicModel, joint_positions, locals_from_glob
 from ..kinematics.posture import Posture
 from .config import RefineConfig
 from .model import pose_from_increment
+from .residuals import Frame
+from .sdf import lattice_spacing, stack_sdfs
 from .solve import fit_frame, fit_frames, fit_sequence
 
-__all__ = ["RefineReport", "RefinedPose", "refine_frame", "refine_motion", "refine_motion_with_report", "refine_posture"]
+__all__ = [
+    "RefineReport",
+    "RefinedPose",
+    "make_frames",
+    "refine_frame",
+    "refine_motion",
+    "refine_motion_with_report",
+    "refine_posture",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,9 +79,9 @@ class RefineReport:
         )
 
 
-def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
-    """Fixed-size (n_points, 3) points, their mask and spacing (the median distance to the nearest
-    other point, mm); NaN or too few points are errors."""
+def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False):
+    """(all points or None, fixed-size (n_points, 3) points, their mask); NaN or too few points
+    are errors (or, with ``allow_empty``, an all-masked frame)."""
     P = np.asarray(points, dtype=np.float64) if points is not None else np.zeros((0, 3))
     if P.ndim != 2 or P.shape[1] != 3:
         raise InvalidInputError(f"{what}: points must have shape (N, 3), got {P.shape}")
@@ -80,22 +90,25 @@ def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False) 
     n, k = len(P), cfg.n_points
     if n < cfg.min_points:
         if allow_empty:
-            return np.zeros((k, 3)), np.zeros(k), 0.0
+            return None, np.zeros((k, 3)), np.zeros(k)
         raise EmptyVolumeError(
             f"{what}: {n} voxel point(s), the refinement needs at least {cfg.min_points} (RefineConfig.min_points)"
         )
     if n > k:
-        P = P[np.sort(np.random.default_rng(cfg.seed).choice(n, k, replace=False))]
-        return P, np.ones(k), _spacing(P)
+        return P, P[np.sort(np.random.default_rng(cfg.seed).choice(n, k, replace=False))], np.ones(k)
     mask = np.zeros(k)
     mask[:n] = 1.0
-    return np.concatenate([P, np.broadcast_to(P[0], (k - n, 3))]), mask, _spacing(P)
+    return P, np.concatenate([P, np.broadcast_to(P[0], (k - n, 3))]), mask
 
 
-def _spacing(P: np.ndarray) -> float:
-    D = np.linalg.norm(P[:, None] - P[None], axis=-1)
-    np.fill_diagonal(D, np.inf)
-    return float(np.median(D.min(1)))
+def make_frames(root0, local0, point_sets, cfg: RefineConfig, what: str, *, allow_empty: bool = False) -> Frame:
+    """Batched ``Frame`` (leading axis T) of initial poses and point sets, with their fields."""
+    PM = [_points(p, cfg, f"{what} frame {t}", allow_empty=allow_empty) for t, p in enumerate(point_sets)]
+    full = [f for f, _, _ in PM]
+    grid, origin, spacing = stack_sdfs(full, [lattice_spacing(f) if f is not None else 1.0 for f in full])
+    dt = _dtype()
+    arrays = (root0, local0, [p for _, p, _ in PM], [m for _, _, m in PM], grid, origin, spacing)
+    return Frame(*(jnp.asarray(np.asarray(a, dtype=np.float64), dtype=dt) for a in arrays))
 
 
 def _check_pose(model: KinematicModel, root, G, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -126,14 +139,12 @@ def refine_frame(
         cfg = dataclasses.replace(cfg, smoothness_mm=0.0)  # one frame: nothing to be smooth with
     root, G = (pose.pelvis, pose.global_rotations) if isinstance(pose, Posture) else pose
     root, G = _check_pose(model, root, G, "refine_frame")
-    P, mask, margin = _points(points, cfg, "refine_frame")
-    dt = _dtype()
     L0 = np.asarray(locals_from_globals(G, model.parents))
-    frame = tuple(jnp.asarray(a, dtype=dt) for a in (root, L0, P, mask, margin))
+    frame = jax.tree.map(lambda a: a[0], make_frames(root[None], L0[None], [points], cfg, "refine_frame"))
     t = time.perf_counter()
     y, steps, ok, c0, c1 = jax.block_until_ready(fit_frame(model, frame, cfg))
     seconds = time.perf_counter() - t
-    r, Gr, seg = (np.asarray(a, dtype=np.float64) for a in pose_from_increment(model, frame[0], frame[1], y))
+    r, Gr, seg = (np.asarray(a, dtype=np.float64) for a in pose_from_increment(model, frame.root0, frame.local0, y))
     out = RefinedPose(r, Gr, np.asarray(locals_from_globals(Gr, model.parents)), seg)
     rep = RefineReport(
         cfg.solver, np.array([int(steps)]), np.array([float(c0)]), np.array([float(c1)]),
@@ -169,9 +180,7 @@ def refine_posture(
     return new, rep
 
 
-def refine_motion_with_report(
-    motion, config: RefineConfig | None = None, *, points: Sequence | None = None
-):
+def refine_motion_with_report(motion, config: RefineConfig | None = None, *, points: Sequence | None = None):
     """``refine_motion`` and its ``RefineReport``."""
     from ..sequence.motion import Fill
 
@@ -186,18 +195,10 @@ def refine_motion_with_report(
     points = list(points)
     if len(points) != T:
         raise InvalidInputError(f"refine_motion: {len(points)} point sets for {T} frames")
-    PM = [_points(p, cfg, f"refine_motion frame {t}", allow_empty=True) for t, p in enumerate(points)]
-    has = np.array([m.any() for _, m, _ in PM])
+    has = np.array([p is not None and len(p) >= cfg.min_points for p in points])
     if not has.any():
         raise EmptyVolumeError(f"refine_motion: no frame has {cfg.min_points} or more voxel points to fit")
-    dt = _dtype()
-    frames = (
-        jnp.asarray(motion.root_positions, dtype=dt),
-        jnp.asarray(motion.local_rotations, dtype=dt),
-        jnp.asarray(np.stack([p for p, _, _ in PM]), dtype=dt),
-        jnp.asarray(np.stack([m for _, m, _ in PM]), dtype=dt),
-        jnp.asarray([s for _, _, s in PM], dtype=dt),
-    )
+    frames = make_frames(motion.root_positions, motion.local_rotations, points, cfg, "refine_motion", allow_empty=True)
     model = motion.model
     t = time.perf_counter()
     if cfg.smoothness_mm > 0 and T >= 3:
@@ -206,7 +207,7 @@ def refine_motion_with_report(
     else:
         Y, steps, ok, c0, c1 = jax.block_until_ready(fit_frames(model, frames, cfg))
     seconds = time.perf_counter() - t
-    pose = jax.vmap(pose_from_increment, in_axes=(None, 0, 0, 0))(model, frames[0], frames[1], Y)
+    pose = jax.vmap(pose_from_increment, in_axes=(None, 0, 0, 0))(model, frames.root0, frames.local0, Y)
     root, G, seg = (np.asarray(a, dtype=np.float64) for a in pose)
     fill = tuple(
         Fill.FITTED if (h and f in (Fill.INTERPOLATED, Fill.HELD)) else f for f, h in zip(motion.fill, has, strict=True)

@@ -31,14 +31,20 @@ class RefineConfig:
         tau_mm: softness of the minimum over bodies (and over voxels in the coverage term).
         hinge_mm: softness of the outside-only data term ``h softplus(d / h)``: a voxel inside the
             model costs (almost) nothing, one outside costs its distance to the surface.
+        slack_voxels: tolerance, in voxels, before a voxel outside the model or a model point
+            outside the volume costs (the carved surface is known to about half a voxel; without
+            it the softplus's ``h log 2`` at zero distance biases the model inwards).
         robust_mm: scale ``c`` of the Cauchy loss on the data term, ``c sqrt(log(1 + (r / c)^2))``:
             voxels much farther than ``c`` from the model (a foot cut off the leg, carving
             artefacts) stop pulling on it; 0 is plain least squares.
-        coverage_weight: weight of the term that asks points along every body's axis to lie near
-            a voxel (limbs cannot shrink into the torso or leave the volume); 0 switches it off.
-        samples_per_body: points per body axis of that term.
+        volume_weight: weight of the term that asks the model's points (``surface_samples``) to lie
+            inside the volume, read from its signed distance field (limbs cannot shrink into the
+            torso or leave the voxels); 0 switches it off.
+        samples_per_body, samples_around: stations per body axis of that term, and points around
+            the circumference at each station.
         prior_mm: weight (mm per radian, per 100 mm of root shift) of the closeness to the
             model-free pose; keeps directions the surface does not see (a limb's twist) in place.
+        trunk_prior_mm: the same for the root's shift and the torso's rotation (see ``residuals``).
         smoothness_mm: weight (mm per radian per frame^2) of the second difference over frames of
             the increments; > 0 solves a sequence's frames jointly, 0 frame by frame (batched).
         max_rotation_deg, max_shift_mm: the box of ``lbfgsb`` (per rotation-vector component of each
@@ -54,10 +60,13 @@ class RefineConfig:
     min_points: int = 20
     tau_mm: float = 5.0
     hinge_mm: float = 3.0
+    slack_voxels: float = 0.5
     robust_mm: float = 10.0
-    coverage_weight: float = 0.0
-    samples_per_body: int = 6
-    prior_mm: float = 1.0
+    volume_weight: float = 1.0
+    samples_per_body: int = 10
+    samples_around: int = 6
+    prior_mm: float = 10.0
+    trunk_prior_mm: float = 3000.0
     smoothness_mm: float = 0.0
     max_rotation_deg: float = 30.0
     max_shift_mm: float = 100.0
@@ -66,7 +75,7 @@ class RefineConfig:
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
             raise InvalidInputError(f"RefineConfig.solver must be one of {SOLVERS}, got {self.solver!r}")
-        for name in ("max_steps", "n_points", "min_points", "samples_per_body"):
+        for name in ("max_steps", "n_points", "min_points", "samples_per_body", "samples_around"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise InvalidInputError(f"RefineConfig.{name} must be a positive integer, got {v!r}")
@@ -74,7 +83,7 @@ class RefineConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
                 raise InvalidInputError(f"RefineConfig.{name} must be a positive number, got {v!r}")
-        for name in ("robust_mm", "coverage_weight", "prior_mm", "smoothness_mm"):
+        for name in ("slack_voxels", "robust_mm", "volume_weight", "prior_mm", "trunk_prior_mm", "smoothness_mm"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (np.isfinite(v) and v >= 0):
                 raise InvalidInputError(f"RefineConfig.{name} must be a non-negative number, got {v!r}")

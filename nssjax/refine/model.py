@@ -25,13 +25,13 @@ from ..kinematics.model import KinematicModel, forward_kinematics, globals_from_
 __all__ = [
     "HEAD",
     "ROOT_SCALE_MM",
-    "axis_samples",
     "body_distances",
     "body_distances_reference",
     "exp_so3",
     "model_distance",
     "pose_from_increment",
     "soft_min",
+    "surface_samples",
 ]
 
 HEAD = 1
@@ -74,7 +74,7 @@ def pose_from_increment(
     return root, G, forward_kinematics(model, root, G)
 
 
-def _safe_norm(v: Float[Array, "... 3"]) -> Float[Array, "..."]:
+def _safe_norm(v: Float[Array, "... 3"]) -> Float[Array, "..."]:  # noqa: UP037 (a jaxtyping shape)
     return jnp.sqrt(jnp.sum(v * v, axis=-1) + _EPS_MM**2)
 
 
@@ -105,7 +105,7 @@ def body_distances_reference(segments: np.ndarray, radii: np.ndarray, points: np
     return out
 
 
-def soft_min(d: Float[Array, "... K"], tau: float, axis: int = -1) -> Float[Array, "..."]:
+def soft_min(d: Float[Array, "... K"], tau: float, axis: int = -1) -> Float[Array, "..."]:  # noqa: UP037
     """``-tau log sum exp(-d / tau)`` along ``axis``: a smooth minimum, at most ``tau log K`` below it."""
     return -tau * jax.nn.logsumexp(-d / tau, axis=axis)
 
@@ -117,13 +117,36 @@ def model_distance(
     return soft_min(body_distances(segments, radii, points), tau)
 
 
-def axis_samples(segments: Float[Array, "B 2 3"], per_body: int) -> Float[Array, "S 3"]:
-    """Points along each body's axis (the head: its centre, repeated), ``S = B * per_body``.
+def surface_samples(
+    segments: Float[Array, "B 2 3"],
+    frames: Float[Array, "B 3 3"],
+    radii: Float[Array, " B"],
+    per_body: int,
+    around: int,
+) -> Float[Array, "S 3"]:
+    """Points on the model: per body ``per_body`` stations along the axis, each the axis point and
+    ``around`` points on the circumference (the body frame's X/Y plane); the head: its centre and
+    ``per_body * around`` points spread over its sphere. ``S = B * per_body * (around + 1)``.
 
-    The refinement asks each of them to lie in the volume (near a voxel), so a limb cannot slide
-    into the torso, where the data term alone would not miss it."""
-    f = (jnp.arange(per_body, dtype=segments.dtype) + 0.5) / per_body
+    The refinement asks each of them to lie inside the volume, so that a limb can neither leave
+    the voxels nor hide inside the torso's voxels while its own are left uncovered."""
+    dt = segments.dtype
+    f = (jnp.arange(per_body, dtype=dt) + 0.5) / per_body
+    th = 2.0 * jnp.pi * jnp.arange(around, dtype=dt) / around
     a, b = segments[:, 0], segments[:, 1]
-    s = a[:, None] + f[None, :, None] * (b - a)[:, None]  # (B, K, 3)
-    s = s.at[HEAD].set(jnp.broadcast_to(b[HEAD], s[HEAD].shape))
-    return s.reshape(-1, 3)
+    axis = a[:, None] + f[None, :, None] * (b - a)[:, None]  # (B, K, 3)
+    ring = jnp.cos(th)[:, None, None] * frames[None, :, :, 0] + jnp.sin(th)[:, None, None] * frames[None, :, :, 1]
+    ring = jnp.swapaxes(ring, 0, 1) * radii[:, None, None]  # (B, M, 3)
+    surf = axis[:, :, None] + ring[:, None]  # (B, K, M, 3)
+    pts = jnp.concatenate([axis[:, :, None], surf], axis=2)  # (B, K, M + 1, 3)
+    # the head: a Fibonacci sphere around its centre (in its frame), with the centre first
+    n = per_body * around
+    k = jnp.arange(n, dtype=dt) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = jnp.pi * (1.0 + jnp.sqrt(5.0)) * k
+    rr = jnp.sqrt(jnp.maximum(1.0 - z * z, 0.0))
+    dirs = jnp.stack([rr * jnp.cos(phi), rr * jnp.sin(phi), z], -1) @ frames[HEAD].T
+    head = jnp.concatenate([b[HEAD][None], b[HEAD] + radii[HEAD] * dirs])  # (n + 1, 3)
+    head = jnp.concatenate([head, jnp.broadcast_to(b[HEAD], (per_body * (around + 1) - n - 1, 3))])
+    pts = pts.at[HEAD].set(head.reshape(per_body, around + 1, 3))
+    return pts.reshape(-1, 3)

@@ -2,14 +2,19 @@
 
 Per frame, with ``y`` the pose increment (``refine.model``):
 
-* data: per voxel ``h softplus(d / h) / sqrt(n)`` with ``d`` the smooth signed distance to the
-  model surface (a solid volume's voxels are *inside* the model: only being outside costs);
-  (under a Cauchy loss of scale ``robust_mm``: far voxels, a foot the model has no body for,
-  stop pulling);
-* coverage: per axis sample ``sqrt(w / S) h softplus(c / h)`` with ``c`` the soft-minimum
-  distance to the voxels beyond the points' spacing ``margin`` (the model may not leave the
-  volume);
-* prior: ``prior_mm * y`` (closeness to the model-free pose).
+* data (voxels outside the model): per voxel ``h softplus((d - e) / h) / sqrt(n)`` with ``d``
+  the smooth signed distance to the model surface and ``e`` the slack (``slack_voxels`` voxels:
+  where the true surface lies within a boundary voxel is unknown, so neither term charges it);
+  a solid volume's voxels are *inside* the model: only being outside costs; under a Cauchy
+  loss of scale ``robust_mm`` (far voxels, a foot the model has no body for, stop pulling);
+* volume (model outside the voxels): per model sample (``surface_samples``)
+  ``sqrt(w / S) h softplus((v - e) / h)`` with ``v`` the volume's signed distance field there
+  (``refine.sdf``): the model may not leave the volume, so a limb cannot shrink into the torso
+  while its own voxels stay uncovered;
+* prior: ``prior_mm * y`` (closeness to the model-free pose), ``trunk_prior_mm`` for the root's
+  shift and the torso's rotation: one round capsule is a poor model of a flat torso, and fitted
+  freely it turns the torso (and with it the shoulders and the head) away from the model-free
+  pose, which measures it well.
 
 For a sequence the frames' residuals are stacked with ``smoothness_mm`` times the second
 difference of the increments over frames.
@@ -17,51 +22,59 @@ difference of the increments over frames.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..kinematics.model import KinematicModel
 from .config import RefineConfig
-from .model import axis_samples, model_distance, pose_from_increment, soft_min
+from .model import model_distance, pose_from_increment, surface_samples
+from .sdf import sample_sdf
 
 __all__ = ["Frame", "frame_residuals", "sequence_residuals"]
-
-_FAR_MM = 1e6
 
 
 def _hinge(d, h):
     return h * jax.nn.softplus(d / h)
 
 
-Frame = tuple
-"""One frame's data, a pytree: (root0 (3,), local0 (B, 3, 3), points (N, 3), mask (N,), margin ()),
-``margin`` the spacing of the (subsampled) points: an axis sample that near a voxel is in the volume."""
+class Frame(NamedTuple):
+    """One frame's data (a pytree; batched frames have a leading axis on every leaf)."""
+
+    root0: Float[Array, " 3"]  # the initial root position (mm)
+    local0: Float[Array, "B 3 3"]  # the initial local rotations
+    points: Float[Array, "N 3"]  # voxel points (mm), subsampled or padded
+    mask: Float[Array, " N"]  # 1 for a point, 0 for padding
+    sdf: Float[Array, "X Y Z"]  # the volume's signed distance field (mm; ``refine.sdf``)
+    sdf_origin: Float[Array, " 3"]  # world position (mm) of the field's voxel (0, 0, 0)
+    sdf_spacing: Float[Array, ""]  # the field's voxel size (mm)
 
 
 def frame_residuals(
     y: Float[Array, " P"], model: KinematicModel, frame: Frame, cfg: RefineConfig
 ) -> Float[Array, " R"]:
-    """All residuals of one frame (``R = N + S + P``)."""
-    root0, local0, points, mask, margin = frame
-    _, _, seg = pose_from_increment(model, root0, local0, y)
+    """All residuals of one frame (``R = N + S + P``, ``S`` the model samples when ``volume_weight > 0``)."""
+    _, G, seg = pose_from_increment(model, frame.root0, frame.local0, y)
     radii = jnp.asarray(model.radii, dtype=y.dtype)
+    mask = frame.mask
     n = jnp.maximum(jnp.sum(mask), 1.0)
-    d = model_distance(seg, radii, points, cfg.tau_mm)
-    r = _hinge(d, cfg.hinge_mm)
+    slack = cfg.slack_voxels * frame.sdf_spacing  # where, within a voxel, the surface is is unknown
+    d = model_distance(seg, radii, frame.points, cfg.tau_mm)
+    r = _hinge(d - slack, cfg.hinge_mm)
     if cfg.robust_mm > 0:
         c = cfg.robust_mm
         r = c * jnp.sqrt(jnp.log1p((r / c) ** 2) + 1e-12)
     r_data = jnp.where(mask > 0, r, 0.0) / jnp.sqrt(n)
     parts = [r_data]
-    if cfg.coverage_weight > 0:
-        s = axis_samples(seg, cfg.samples_per_body)
-        dist = jnp.sqrt(jnp.sum((s[:, None, :] - points[None]) ** 2, -1) + 1e-6)
-        dist = jnp.where(mask[None] > 0, dist, _FAR_MM)
-        c = soft_min(dist, cfg.tau_mm)
-        w = jnp.sqrt(cfg.coverage_weight / s.shape[0])
-        parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(c - margin, cfg.hinge_mm), 0.0))
-    parts.append(cfg.prior_mm * y)
+    if cfg.volume_weight > 0:
+        s = surface_samples(seg, G, radii, cfg.samples_per_body, cfg.samples_around)
+        v = sample_sdf((frame.sdf, frame.sdf_origin, frame.sdf_spacing), s)
+        w = jnp.sqrt(cfg.volume_weight / s.shape[0])
+        parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(v - slack, cfg.hinge_mm), 0.0))
+    trunk = jnp.arange(y.shape[0]) < 6  # the root's shift and the torso's rotation
+    parts.append(jnp.where(trunk, cfg.trunk_prior_mm, cfg.prior_mm) * y)
     return jnp.concatenate(parts)
 
 

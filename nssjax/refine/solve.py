@@ -81,7 +81,7 @@ def _cost(r):
 
 def solve_frame(model: KinematicModel, frame: Frame, cfg: RefineConfig) -> Float[Array, " P"]:
     """The refined increment of one frame: pure and differentiable in ``frame`` (no checks)."""
-    dtype = frame[2].dtype
+    dtype = frame.points.dtype
     y0 = jnp.zeros(n_params(len(model.parents)), dtype=dtype)
     fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg))  # noqa: E731
     y, _, _ = _minimize(fn, y0, (model, frame), cfg, None)
@@ -89,7 +89,7 @@ def solve_frame(model: KinematicModel, frame: Frame, cfg: RefineConfig) -> Float
 
 
 def _fit_one(model, frame, cfg):
-    dtype = frame[2].dtype
+    dtype = frame.points.dtype
     y0 = jnp.zeros(n_params(len(model.parents)), dtype=dtype)
     fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg))  # noqa: E731
     y, steps, ok = _minimize(fn, y0, (model, frame), cfg, None)
@@ -114,8 +114,8 @@ def fit_frames(model: KinematicModel, frames: Frame, cfg: RefineConfig):
 def fit_sequence(model: KinematicModel, frames: Frame, cfg: RefineConfig):
     """All frames in one least squares with the smoothness term: (increments (T, P), steps,
     converged, per-frame cost before (T,), per-frame cost after (T,))."""
-    T = frames[2].shape[0]
-    Y0 = jnp.zeros((T, n_params(len(model.parents))), dtype=frames[2].dtype)
+    T = frames.points.shape[0]
+    Y0 = jnp.zeros((T, n_params(len(model.parents))), dtype=frames.points.dtype)
     fn = lambda Y, a: sequence_residuals(Y, a[0], a[1], cfg)  # noqa: E731
     Y, steps, ok = _minimize(fn, Y0, (model, frames), cfg, T)
     per = jax.vmap(lambda y, f: _cost(frame_residuals(y, model, f, cfg)), in_axes=(0, 0))

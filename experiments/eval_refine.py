@@ -35,17 +35,21 @@ def clips(n: int):
     yield "jumping_jacks", S.jumping_jacks(n_frames=n)
     from nssjax.synth.bvh_body import bvh_motion
 
-    for name in ("10_01.bvh",):
+    for name in ("10_01.bvh", "fair1_wave_hello.bvh"):
         if (BVH / name).exists():
             yield f"bvh:{name}", bvh_motion(BVH / name, fps=10, max_frames=n)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--frames", type=int, default=12)
+    ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--voxel", type=float, default=25.0)
     ap.add_argument("--solvers", default="lm,gauss_newton,lbfgsb")
+    ap.add_argument("--render", action="store_true", help="only rewrite refine.md from refine.json")
     a = ap.parse_args()
+    if a.render:
+        render(json.loads((OUT / "refine.json").read_text()))
+        return
     cols = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
     rows = []
     warm: set[str] = set()
@@ -59,10 +63,11 @@ def main() -> None:
         e0 = np.nanmean(s0.joint_error_mm[:, cols], axis=1)
         for solver in a.solvers.split(","):
             cfg = RefineConfig(solver=solver)
-            if solver not in warm:  # compile once: every clip has the same shapes
-                refine_motion_with_report(m0, cfg)
-                warm.add(solver)
             m1, rep = refine_motion_with_report(m0, cfg)
+            compiled = solver in warm  # the first clip's call compiles; later clips may reuse it
+            if not compiled:
+                m1, rep = refine_motion_with_report(m0, cfg)
+                warm.add(solver)
             s1 = score_motion(m1.joints, gt)
             e1 = np.nanmean(s1.joint_error_mm[:, cols], axis=1)
             row = dict(
@@ -72,6 +77,7 @@ def main() -> None:
                 bone_dir_err_deg_median=s1.bone_dir_median_deg(),
                 frames_improved=float(np.mean(e1 < e0)), iterations_mean=float(np.mean(rep.iterations)),
                 converged=float(np.mean(rep.converged)), seconds_per_frame=rep.seconds_per_frame,
+                seconds_may_include_compilation=compiled,
                 sequence_pass_seconds_per_frame=t_seq / m0.n_frames,
             )  # fmt: skip
             rows.append(row)
@@ -82,15 +88,27 @@ def main() -> None:
         b, f = np.mean([x["mpjpe_mm_before_refine"] for x in r]), np.mean([x["mpjpe_mm"] for x in r])
         summary[solver] = dict(
             mpjpe_mm_before_refine=b, mpjpe_mm=f, reduction=1 - f / b,
-            bone_dir_err_deg_median_before_refine=float(np.mean([x["bone_dir_err_deg_median_before_refine"] for x in r])),
+            bone_dir_err_deg_median_before_refine=float(
+                np.mean([x["bone_dir_err_deg_median_before_refine"] for x in r])
+            ),
             bone_dir_err_deg_median=float(np.mean([x["bone_dir_err_deg_median"] for x in r])),
             seconds_per_frame=float(np.mean([x["seconds_per_frame"] for x in r])),
         )  # fmt: skip
     OUT.mkdir(exist_ok=True)
-    (OUT / "refine.json").write_text(json.dumps(dict(config=RefineConfig().__dict__, clips=rows, summary=summary), indent=1))
+    doc = dict(config=RefineConfig().__dict__, frames=a.frames, voxel_mm=a.voxel, clips=rows, summary=summary)
+    (OUT / "refine.json").write_text(json.dumps(doc, indent=1))
+    render(doc)
+
+
+def render(doc: dict) -> None:
+    """refine.md from refine.json's content."""
+    rows, summary = doc["clips"], doc["summary"]
     lines = [
-        f"# Model-based refinement at {a.voxel:g} mm ({a.frames} frames per clip)", "",
-        "Target-joint error (mm) and median bone-direction error (deg), before -> after; RefineConfig defaults.", "",
+        f"# Model-based refinement at {rows[0]['voxel_mm']:g} mm ({rows[0]['frames']} frames per clip)", "",
+        "Target-joint error (mm) and median bone-direction error (deg), before -> after; RefineConfig defaults.",
+        "Written by experiments/eval_refine.py. s/frame: the first clip's second (compiled) call; later clips",
+        "are timed on their one call, which compiles again when their grid shape is new (marked *).",
+        "2 shared, heavily loaded CPU cores: seconds are pessimistic.", "",
         "| clip | solver | joint err | bone dir | frames improved | iterations | converged | s/frame |",
         "|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
@@ -99,7 +117,7 @@ def main() -> None:
             f"| {x['clip']} | {x['solver']} | {x['mpjpe_mm_before_refine']:.1f} -> {x['mpjpe_mm']:.1f} | "
             f"{x['bone_dir_err_deg_median_before_refine']:.2f} -> {x['bone_dir_err_deg_median']:.2f} | "
             f"{100 * x['frames_improved']:.0f}% | {x['iterations_mean']:.1f} | {100 * x['converged']:.0f}% | "
-            f"{x['seconds_per_frame']:.2f} |"
+            f"{x['seconds_per_frame']:.2f}{'*' if x['seconds_may_include_compilation'] else ''} |"
         )
     lines += ["", "| solver | joint err (mean over clips) | reduction | bone dir | s/frame |", "|---|---|---|---|---|"]
     for s, x in summary.items():
@@ -108,6 +126,15 @@ def main() -> None:
             f"{x['bone_dir_err_deg_median_before_refine']:.2f} -> {x['bone_dir_err_deg_median']:.2f} | "
             f"{x['seconds_per_frame']:.2f} |"
         )
+    lines += ["", "Target of issue #8: refinement cuts the mean joint error by at least 30% at 25 mm."]
+    for s, x in summary.items():
+        met = "met" if x["reduction"] >= 0.30 else "NOT met"
+        per = ", ".join(
+            f"{r['clip']} {100 * (1 - r['mpjpe_mm'] / r['mpjpe_mm_before_refine']):.0f}%"
+            for r in rows
+            if r["solver"] == s
+        )
+        lines.append(f"- {s}: {100 * x['reduction']:.0f}% over the clips ({met}); per clip {per}.")
     (OUT / "refine.md").write_text("\n".join(lines) + "\n")
 
 

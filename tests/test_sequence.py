@@ -102,6 +102,12 @@ def test_track_labels_undoes_swapped_labels(walking):
     assert {(t, i) for t, sw in enumerate(found) for i in range(2) if sw[i]} == swapped
 
 
+def test_track_labels_keeps_striding_legs_at_5_hz(walking):
+    _, motion = walking
+    every_other = list(motion.postures[::2])  # consistent labels, feet passing each other between frames
+    assert all(sw == (False, False) for sw in track_labels(every_other))
+
+
 def _fuse_arm(frame) -> nssjax.Volume:
     """The frame's volume with a bridge of voxels from the left wrist to the left hip (arm fused)."""
     v = frame.volume

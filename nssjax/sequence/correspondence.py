@@ -36,10 +36,15 @@ def limb_features(P: Posture) -> np.ndarray:
     return out
 
 
-def track_labels(postures: Sequence[Posture | None], *, window: int = 3) -> list[tuple[bool, bool] | None]:
+def track_labels(
+    postures: Sequence[Posture | None], *, window: int = 3, tip_weight: float = 0.25
+) -> list[tuple[bool, bool] | None]:
     """For each frame with a posture: whether to swap (arms, legs) so that labels follow the sequence.
 
-    The first frame with a posture keeps its labels; frames without a posture give None.
+    The first frame with a posture keeps its labels; frames without a posture give None. The
+    roots (shoulders, hips) count fully and the tips by ``tip_weight``: roots cannot trade
+    places without the body turning, while in a stride the feet pass each other within a
+    frame at 5 Hz (equal weights swapped the legs every half stride there).
     """
     history: list[np.ndarray] = []  # tracked features of the last frames with a posture
     out: list[tuple[bool, bool] | None] = []
@@ -51,9 +56,10 @@ def track_labels(postures: Sequence[Posture | None], *, window: int = 3) -> list
         swaps = [False, False]
         if history:
             ref = np.stack(history[-window:])  # (W, 2, 2, 2, 3)
+            w = np.array([1.0, tip_weight])  # per point: root, tip
             for i in range(2):
-                keep = np.linalg.norm(ref[:, i] - F[i], axis=-1).sum()
-                swap = np.linalg.norm(ref[:, i] - F[i, ::-1], axis=-1).sum()
+                keep = (np.linalg.norm(ref[:, i] - F[i], axis=-1) * w).sum()
+                swap = (np.linalg.norm(ref[:, i] - F[i, ::-1], axis=-1) * w).sum()
                 swaps[i] = bool(swap < keep)
         G = F.copy()
         for i in range(2):

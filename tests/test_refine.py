@@ -95,7 +95,8 @@ def test_perturbed_pose_converges_back(solver):
     angles = np.deg2rad(rng.uniform(10, 20, size=10))
     angles[1] = 0.0  # the head is a sphere around its centre: its tilt is seen only through the centre
     G_pert = rotvec_to_matrix(axes * angles[:, None]) @ G  # every body's frame 10-20 degrees off
-    cfg = RefineConfig(solver=solver, n_points=512, max_steps=100, prior_mm=0.1)
+    # the trunk is perturbed too: its prior (strong by default, see residuals) as weak as the limbs'
+    cfg = RefineConfig(solver=solver, n_points=512, max_steps=100, prior_mm=0.1, trunk_prior_mm=0.1)
     pose, rep = refine_frame(model, (root + rng.normal(scale=15, size=3), G_pert), P, cfg)
     truth = np.asarray(forward_kinematics(model, root, G))
     before = _angles_deg(np.asarray(forward_kinematics(model, root, G_pert)), truth)

@@ -162,6 +162,20 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
             jitter_ratio=None, sec_per_frame=None, compile_s=t_warm, frames_detail=[],
         )  # fmt: skip
         return row
+    before = None
+    if args.refine:
+        from nssjax.refine import RefineConfig, refine_motion
+
+        J0 = np.array(motion_out.joints)
+        before = score_motion(J0, seq.joints)
+        posed0 = np.all(np.isfinite(J0), axis=(1, 2))
+        t = time.perf_counter()
+        motion_out = refine_motion(motion_out, RefineConfig(solver=args.refine))
+        row["refine_sec_per_frame"] = (time.perf_counter() - t) / T
+        row["mpjpe_mm_before_refine"] = (
+            _f(np.nanmean(before.joint_error_mm[posed0][:, _TARGET_COLS])) if posed0.any() else None
+        )
+        row["bone_dir_err_deg_median_before_refine"] = _f(before.bone_dir_median_deg())
     per_frame_s = np.array([r.timings["total"] for r in motion_out.results])
     topo = np.array([r.posture is not None for r in motion_out.results])
     J = np.array(motion_out.joints)
@@ -200,6 +214,11 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
             "seconds": float(per_frame_s[k]),
             "joint_error_mm": [_f(e) for e in err[k]],
             "bone_dir_err_deg": [_f(e) for e in score.bone_dir_error_deg[k]],
+            **(
+                {"bone_dir_err_deg_before_refine": [_f(e) for e in before.bone_dir_error_deg[k]]}
+                if before is not None
+                else {}
+            ),
         }
         for k, r in enumerate(motion_out.results)
     ]
@@ -236,8 +255,15 @@ def summarize(clips: list[dict]) -> dict:
     posed = lambda c: c["frames"] * c["posture_coverage"]  # noqa: E731
     for k in ("mpjpe_mm", "mpjpe_all_mm", "bone_length_cv", "jitter_ratio", "sec_per_frame", "compile_s"):
         out[k] = wmean(k, posed if k.startswith("mpjpe") else n)
-    ang = [e for c in clips for f in c.get("frames_detail", []) for e in f["bone_dir_err_deg"] if e is not None]
-    out["bone_dir_err_deg_median"] = float(np.median(ang)) if ang else None
+    for suffix in ("", "_before_refine"):
+        key = "bone_dir_err_deg" + suffix
+        ang = [e for c in clips for f in c.get("frames_detail", []) for e in f.get(key, []) if e is not None]
+        if suffix and not ang:
+            continue
+        out["bone_dir_err_deg_median" + suffix] = float(np.median(ang)) if ang else None
+    if any("mpjpe_mm_before_refine" in c for c in clips):
+        out["mpjpe_mm_before_refine"] = wmean("mpjpe_mm_before_refine", posed)
+        out["refine_sec_per_frame"] = wmean("refine_sec_per_frame", n)
     return out
 
 
@@ -355,6 +381,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--json", type=Path, help="results (required unless --collect)")
     ap.add_argument("--md", type=Path, help="Markdown table (default: beside --json)")
     ap.add_argument("--collect", nargs="+", type=Path, help="only tabulate the summaries of these result files")
+    ap.add_argument(
+        "--refine", nargs="?", const="lm", default=None, choices=["lm", "gauss_newton", "dogleg", "lbfgsb"],
+        help="refine the motion (nssjax.refine, this solver; default lm); the JSON then also carries the errors before",
+    )  # fmt: skip
     ap.add_argument("--quiet", action="store_true")
     return ap
 
@@ -395,7 +425,10 @@ def main(argv: list[str] | None = None) -> dict:
             continue
         rows.append(row)
         log(f"| {name} | " + _cells(row) + f"  [{time.perf_counter() - t0:.0f} s]")
-    cfg = {k: getattr(args, k) for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts")}
+    cfg = {
+        k: getattr(args, k)
+        for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts", "refine")
+    }
     argv_s = " ".join(argv if argv is not None else sys.argv[1:])
     meta = {
         "command": f"python experiments/eval_accuracy.py {argv_s}",

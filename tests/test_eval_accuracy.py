@@ -89,3 +89,15 @@ def test_collect_tabulates_runs(harness, tmp_path):
     md = tmp_path / "table.md"
     harness.main(["--collect", str(out), "--md", str(md)])
     assert "capsules | 50 | direct | no | 10 |" in md.read_text()
+
+
+def test_refine_reports_errors_before_and_after(harness, tmp_path):
+    out = tmp_path / "ref.json"
+    argv = ["--motions", "waving", "--voxel-mm", "50", "--max-frames", "4", "--refine", "lbfgsb",
+            "--json", str(out), "--quiet"]  # fmt: skip
+    res = harness.main(argv)
+    (clip,) = res["clips"]
+    for key in ("mpjpe_mm_before_refine", "bone_dir_err_deg_median_before_refine"):
+        assert clip[key] is not None and res["summary"][key] is not None, key
+    assert clip["mpjpe_mm"] != clip["mpjpe_mm_before_refine"]  # the refinement moved the joints
+    assert res["config"]["refine"] == "lbfgsb" and clip["refine_sec_per_frame"] > 0

@@ -23,28 +23,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from eval_skeleton import motions  # the same clips as experiments/eval_skeleton.py (its folder is on sys.path)
 
 import nssjax
 import nssjax.synth as S
 from nssjax.baselines import skeletonize_volume, teasar_volume
 from nssjax.evaluation import sample_segments, score_curve
-from nssjax.synth.bvh_body import bvh_motion
 from nssjax.synth.shapes import segment_distance
 from nssjax.synth.skeleton import JOINT_PARENTS, LIMBS
-
-ROOT = Path(__file__).resolve().parent.parent
-BVH_DIR = ROOT.parent / "shared" / "data" / "bvh"
-
-
-def motions(fps: float):
-    for name, make in S.PROCEDURAL_MOTIONS.items():
-        yield name, make(n_frames=1 if name == "standing" else 60, fps=fps)
-    if BVH_DIR.is_dir():
-        for path in sorted(BVH_DIR.glob("*.bvh")):
-            try:
-                yield path.stem, bvh_motion(path, fps=fps)
-            except nssjax.NssjaxError as exc:  # a clip whose skeleton does not map onto the body
-                print(f"skipping {path.name}: {exc}", flush=True)
 
 
 def frame_ids(n: int, every: int, most: int) -> list[int]:

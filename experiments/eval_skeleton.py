@@ -33,7 +33,10 @@ def motions(fps: float):
         yield name, make(n_frames=1 if name == "standing" else 60, fps=fps)
     if BVH_DIR.is_dir():
         for path in sorted(BVH_DIR.glob("*.bvh")):
-            yield path.stem, bvh_motion(path, fps=fps)
+            try:
+                yield path.stem, bvh_motion(path, fps=fps)
+            except nssjax.NssjaxError as exc:  # a clip whose skeleton does not map onto the body
+                print(f"skipping {path.name}: {exc}", flush=True)
 
 
 def variant_config(clustering: str, isomap: str) -> nssjax.Config:

@@ -165,7 +165,6 @@ def test_real_frame_with_wrong_topology_raises():
     # arms 5 degrees from the torso: NSS finds six limbs on this frame (an arm splits)
     seq = S.synthesize(S.standing(arm_abduction_deg=5.0), VOXEL)
     res = nssjax.run(seq.frames[0].volume)
-    if res.n_limbs == 5 and len(res.skeleton.branching) == 2:
-        pytest.skip("NSS found the five limbs on this frame after all")
+    assert not (res.n_limbs == 5 and len(res.skeleton.branching) == 2), "NSS found the five limbs after all"
     with pytest.raises(TopologyNotFoundError, match=f"has {res.n_limbs} limb"):
         posture(res)

@@ -64,28 +64,57 @@ def test_walking_accuracy_and_model(walking):
     gt = np.stack([f.joints for f in seq.frames])
     sc = score_motion(motion.joints, gt)
     assert sc.arm1_side == motion.model.arm1_side[0]
-    assert sc.target_error_mm() <= 40.0  # measured 28.9 mm
-    assert sc.bone_dir_median_deg() <= 5.0  # measured 1.9 degrees
-    rel = sc.bone_length_mm / sc.gt_bone_length_mm - 1.0
-    names = [b[0] for b in BONES]
-    # the legs part below the hips and the thigh/shin split comes from bent frames: measured +9 / -3 %
-    tol = {n: (0.10 if n.endswith("leg1_upper") or n.endswith("leg2_upper") else 0.05) for n in names}
-    tol["head"] = 0.10  # chest node (between the shoulders) to head centre vs neck to head centre: -6 %
-    for n, r in zip(names, rel, strict=True):
-        assert abs(r) <= tol[n], (n, round(100 * float(r), 1))
+    assert sc.target_error_mm() <= 40.0  # measured 26.3 mm
+    assert sc.bone_dir_median_deg() <= 5.0  # measured 3.2 degrees
     # one model: the recovered bones keep their lengths in every frame
     assert np.all(sc.bone_length_cv < 1e-9)
     assert motion.cutoff_hz == pytest.approx(3.0)
 
 
+@pytest.fixture(scope="module")
+def scores(walking):
+    """Each motion's recovered joints scored against the truth: walking (60 frames), waving and
+    jumping jacks (every 2nd of 30 frames)."""
+    seq, motion = walking
+    out = {"walking": score_motion(motion.joints, seq.joints)}
+    for name in ("waving", "jumping_jacks"):
+        seq = S.synthesize(getattr(S, name)(n_frames=30), 25.0, frames=range(0, 30, 2))
+        motion = nssjax.run_sequence(seq.volumes, fps=seq.fps / 2)
+        out[name] = score_motion(motion.joints, seq.joints)
+    return out
+
+
+# bones whose model length is known to miss 5 % of the truth (measured at 25 mm)
+_LENGTH_KNOWN = {
+    ("walking", "leg1_upper"): "+8.8 %: the hips sit at the pelvis level, the true hips 26 mm below it, "
+    "and the thigh/shin split comes from bent frames",
+    ("walking", "leg2_upper"): "+8.8 %, as leg1_upper",
+    ("walking", "head"): "-6.1 %: the model's head runs from the chest node (between the shoulders), not the neck",
+    ("waving", "head"): "-13 %: chest node to head centre, not neck to head centre",
+    ("jumping_jacks", "head"): "-6.7 %: chest node to head centre, not neck to head centre",
+}
+
+
+@pytest.mark.parametrize(
+    ("name", "bone"),
+    [
+        pytest.param(n, b[0], marks=pytest.mark.xfail(strict=True, reason=_LENGTH_KNOWN[(n, b[0])]))
+        if (n, b[0]) in _LENGTH_KNOWN
+        else (n, b[0])
+        for n in ("walking", "waving", "jumping_jacks")
+        for b in BONES
+    ],
+)
+def test_model_bone_lengths_within_5_percent(scores, name, bone):
+    sc = scores[name]
+    i = [b[0] for b in BONES].index(bone)
+    rel = float(sc.bone_length_mm[i] / sc.gt_bone_length_mm[i] - 1.0)
+    assert abs(rel) <= 0.05, round(100 * rel, 1)
+
+
 @pytest.mark.parametrize("name", ["waving", "jumping_jacks"])
-def test_model_bone_lengths_within_5_percent(name):
-    seq = S.synthesize(getattr(S, name)(n_frames=30), 25.0, frames=range(0, 30, 2))
-    motion = nssjax.run_sequence([f.volume for f in seq.frames], fps=seq.fps / 2)
-    sc = score_motion(motion.joints, np.stack([f.joints for f in seq.frames]))
-    for (n, _, _), r in zip(BONES, sc.bone_length_mm / sc.gt_bone_length_mm - 1.0, strict=True):
-        assert abs(r) <= (0.15 if n == "head" else 0.05), (n, round(100 * float(r), 1))
-    assert sc.target_error_mm() <= 40.0
+def test_short_sequences_meet_the_joint_error_target(scores, name):
+    assert scores[name].target_error_mm() <= 40.0  # measured 19 and 14 mm over 60 frames
 
 
 def test_track_labels_undoes_swapped_labels(walking):

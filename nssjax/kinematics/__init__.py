@@ -1,25 +1,8 @@
 """kinematics stage: rotation representations (``rotations``) and volume to posture (``posture``)."""
 
+from . import rotations as _rotations
 from .posture import BODIES, BODY_PARENTS, LIMB_LABELS, LimbPosture, Posture, posture
-from .rotations import (
-    EULER_ORDERS,
-    euler_to_matrix,
-    frame_from_z_axis,
-    local_rotations,
-    matrix_to_euler,
-    matrix_to_quaternion,
-    matrix_to_rotvec,
-    nearest_rotation,
-    quaternion_conjugate,
-    quaternion_continuity,
-    quaternion_multiply,
-    quaternion_to_matrix,
-    quaternion_to_rotvec,
-    rotation_between,
-    rotvec_to_matrix,
-    rotvec_to_quaternion,
-    unwrap_euler,
-)
+from .rotations import *  # noqa: F403 - every public name of rotations, as listed in its __all__
 
 __all__ = [
     "BODIES",
@@ -28,21 +11,5 @@ __all__ = [
     "LimbPosture",
     "Posture",
     "posture",
-    "EULER_ORDERS",
-    "euler_to_matrix",
-    "frame_from_z_axis",
-    "local_rotations",
-    "matrix_to_euler",
-    "matrix_to_quaternion",
-    "matrix_to_rotvec",
-    "nearest_rotation",
-    "quaternion_conjugate",
-    "quaternion_continuity",
-    "quaternion_multiply",
-    "quaternion_to_matrix",
-    "quaternion_to_rotvec",
-    "rotation_between",
-    "rotvec_to_matrix",
-    "rotvec_to_quaternion",
-    "unwrap_euler",
+    *_rotations.__all__,
 ]

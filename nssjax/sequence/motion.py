@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from enum import Enum
+from functools import cached_property
 from pathlib import Path
 from types import MappingProxyType
 
@@ -74,10 +75,12 @@ class Motion:
     def joint_names(self) -> tuple[str, ...]:
         return JOINT_NAMES
 
-    @property
+    @cached_property
     def joints(self) -> Float[np.ndarray, "T J 3"]:
         """The model's joints over time (mm), ``JOINT_NAMES`` order."""
-        return np.asarray(joint_positions(self.segments))
+        out = np.asarray(joint_positions(self.segments))
+        out.flags.writeable = False
+        return out
 
     def joint(self, name: str) -> Float[np.ndarray, "T 3"]:
         return self.joints[:, JOINT_NAMES.index(name)]

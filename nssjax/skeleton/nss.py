@@ -100,11 +100,10 @@ class NSSConfig:
             raise InvalidInputError(f"shepard_k must be at least 1, got {self.shepard_k}")
 
 
-def _junction(a: int, c: int, point_node, X, neighbours, mask) -> np.ndarray | None:
+def _junction(a: int, c: int, point_node, X, neighbours: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
     """Where limb node ``c`` meets its branching node ``a``: the mean of ``a``'s points that are
     graph neighbours of ``c``'s points (the limb's root on the torso: shoulder, hip)."""
-    nb = np.asarray(neighbours)
-    ok = np.asarray(mask)
+    nb, ok = neighbours, mask
     in_a = np.flatnonzero(point_node == a)
     if len(in_a) == 0:
         return None
@@ -223,8 +222,9 @@ def nss_skeleton(
     E = np.asarray(shepard(Yn, Y, X, power=cfg.shepard_power, k=cfg.shepard_k, **kw), dtype=np.float64)
     via = [np.zeros((0, 3)) for _ in range(len(E))]
     if neighbours is not None and mask is not None:
+        nb, ok = np.asarray(neighbours), np.asarray(mask)  # to the host once, not once per limb
         for limb in limb_nodes:
-            j = _junction(limb[0], limb[1], point_node, X, neighbours, mask)
+            j = _junction(limb[0], limb[1], point_node, X, nb, ok)
             if j is not None:
                 via[limb[1]] = j[None]
     if cfg.extend_tips:

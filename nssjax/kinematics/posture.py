@@ -25,7 +25,10 @@ curve before it; the limb's tip becomes the node where it turns.
 
 Chest and pelvis are the median of their branching node's voxels (the node position itself is
 pulled off the midline by the limbs merged into it); the head centre is the mean of the head
-limb's voxels.
+limb's voxels. The legs part at the crotch, below the hip joints, so (``hip_from_crotch``)
+the pelvis is raised a thigh radius along the torso axis and each hip is where its thigh line
+meets that level. The torso cylinder, extended from the pelvis to the head sphere, takes back
+the limb-root voxels inside it (shoulders, tops of the thighs) before the radii are measured.
 
 Body frames (columns X, Y, Z): torso Z = pelvis -> chest, X = Z x (arm1 root - arm2 root);
 head Z = head centre - chest; every other body Z along its segment and X = parent X x own Z.

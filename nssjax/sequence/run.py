@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import MappingProxyType
 
 import jax
@@ -87,13 +87,6 @@ class SequenceConfig:
         return min(6.0, 0.3 * fps) if self.cutoff_hz is None else float(self.cutoff_hz)
 
 
-@dataclass(frozen=True)
-class _Frames:
-    results: list = field(default_factory=list)
-    postures: list = field(default_factory=list)
-    reasons: list = field(default_factory=list)
-
-
 def _check_fps(fps) -> float:
     if isinstance(fps, bool) or not isinstance(fps, (int, float, np.floating, np.integer)):
         raise InvalidInputError(f"fps must be the capture rate in Hz (a positive number), got {fps!r}")
@@ -102,24 +95,25 @@ def _check_fps(fps) -> float:
     return float(fps)
 
 
-def _frames(volumes, cfg: Config, show: bool) -> _Frames:
-    out = _Frames()
+def _why_filled(res) -> str | None:
+    """Why a frame has no posture of its own (None: it has one)."""
+    if res.posture is not None:
+        return None
+    if res.error is not None:
+        return f"NSS failed: {res.error}"
+    return (
+        f"{res.status.name}: {res.n_limbs} limb(s) at {len(res.skeleton.branching)} branching node(s), "
+        "not five (limbs touching each other or the torso)"
+    )
+
+
+def _frames(volumes, cfg: Config, show: bool) -> list:
+    results = []
     for t, v in enumerate(_progress(volumes, label="nssjax run", enabled=show)):
         if not isinstance(v, Volume):
             raise InvalidInputError(f"frame {t} is a {type(v).__name__}, not an nssjax.Volume")
-        res = run(v, cfg, throw=False)
-        out.results.append(res)
-        out.postures.append(res.posture)
-        if res.posture is not None:
-            out.reasons.append(None)
-        elif res.error is not None:
-            out.reasons.append(f"NSS failed: {res.error}")
-        else:
-            out.reasons.append(
-                f"{res.status.name}: {res.n_limbs} limb(s) at {len(res.skeleton.branching)} branching node(s), "
-                "not five (limbs touching each other or the torso)"
-            )
-    return out
+        results.append(run(v, cfg, throw=False))
+    return results
 
 
 def run_sequence(
@@ -157,27 +151,27 @@ def run_sequence(
         raise InvalidInputError("run_sequence needs at least one volume")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    fr = _frames(vols, cfg, progress)
+    results = _frames(vols, cfg, progress)
     timings["frames"] = time.perf_counter() - t0
     T = len(vols)
     warnings: list[str] = []
 
     # 2. labels corresponded between frames
     t = time.perf_counter()
-    swaps = track_labels(fr.postures, window=int(seq_cfg.track_window))
-    postures: list = list(fr.postures)
-    for k, (P, sw) in enumerate(zip(fr.postures, swaps, strict=True)):
+    postures: list = [r.posture for r in results]
+    swaps = track_labels(postures, window=int(seq_cfg.track_window))
+    for k, (P, sw) in enumerate(zip(list(postures), swaps, strict=True)):
         if P is None or sw == (False, False):
             continue
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
         order = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
-        postures[k] = posture(fr.results[k], limb_order=order)
+        postures[k] = posture(results[k], limb_order=order)
     # 3. outliers
-    reasons = list(fr.reasons)
+    reasons = [_why_filled(r) for r in results]
     for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance):
         postures[k] = None
         reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"
-    side = arm1_side(postures, fr.results)
+    side = arm1_side(postures, results)
     timings["correspondence"] = time.perf_counter() - t
 
     # 4. the model, posed in each measured frame
@@ -242,7 +236,7 @@ def run_sequence(
         reasons=tuple(reasons),
         postures=tuple(postures),
         measured_joints=_ro(measured_joints),
-        results=tuple(fr.results) if keep_results else None,
+        results=tuple(results) if keep_results else None,
         warnings=tuple(warnings),
         timings=MappingProxyType(timings),
         cutoff_hz=used_cutoff,
@@ -251,7 +245,7 @@ def run_sequence(
         return motion
     from ..refine import refine_motion
 
-    return refine_motion(motion, refine, points=[r.volume.points() for r in fr.results])
+    return refine_motion(motion, refine, points=[r.volume.points() for r in results])
 
 
 def _ro(a) -> np.ndarray:

@@ -10,6 +10,8 @@ from functools import cache
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from sklearn.manifold import Isomap
 
 import nssjax
@@ -70,6 +72,54 @@ def test_landmark_mds_of_euclidean_distances_is_exact():
     DLn = pairwise(X)[:, lm]
     Y, _ = landmark_mds(jnp.asarray(DLn), lm, 3)
     assert procrustes_residual(X, np.asarray(Y)) < 1e-8
+
+
+mds_module = sys.modules["nssjax.manifold.mds"]
+
+
+@given(seed=st.integers(0, 2**31 - 1), n_negative=st.integers(0, 6))
+@settings(max_examples=15, deadline=None)
+def test_top_eigh_equals_lapack(seed, n_negative):
+    # a spectrum like a landmark Gram matrix's: a few large positive eigenvalues, a fast
+    # decay, and some negative ones (non-Euclidean geodesics) larger than the tail
+    rng = np.random.default_rng(seed)
+    L = 96
+    lam = 1e6 * 0.5 ** np.arange(L) * rng.uniform(0.8, 1.2, L)
+    lam[L - n_negative:] = -rng.uniform(1e3, 1e5, n_negative)
+    Q, _ = np.linalg.qr(rng.normal(size=(L, L)))
+    G = (Q * lam) @ Q.T
+    G = 0.5 * (G + G.T)
+    top, V, ok = mds_module._top_eigh(jnp.asarray(G), 3)
+    assert bool(ok)
+    ref_lam, ref_V = np.linalg.eigh(G)
+    np.testing.assert_allclose(np.asarray(top), ref_lam[::-1][:3], rtol=1e-9)
+    # the same eigenvectors up to sign
+    overlap = np.abs(np.sum(np.asarray(V) * ref_V[:, ::-1][:, :3], axis=0))
+    np.testing.assert_allclose(overlap, 1.0, atol=1e-9)
+
+
+def test_top_eigh_reports_a_flat_spectrum_it_cannot_resolve():
+    # eigenvalues 1, 0.99999, ...: subspace iteration cannot separate them in its step budget;
+    # it says so (landmark_mds then decomposes on the host) instead of returning a wrong basis
+    G = np.diag(np.linspace(1.0, 0.999, 64))
+    *_, ok = mds_module._top_eigh(jnp.asarray(G), 3)
+    assert not bool(ok)
+
+
+def test_landmark_mds_does_not_depend_on_the_order_of_columns():
+    # on a voxel body many points are equidistant from two landmarks; their Voronoi weight is
+    # shared, so permuting the landmark columns gives the same embedding (float64)
+    g = volume_graph(vol())
+    lm = nssjax.manifold.maxmin_landmarks(g.points, 48)
+    DLn, _ = geodesic.padded_from_sources(g, lm, method="relax", dtype="float64")
+    DLn = np.asarray(DLn)[:, :48]
+    valid = jnp.arange(DLn.shape[0]) < g.n
+    perm = np.random.default_rng(3).permutation(48)
+    Y, lam = landmark_mds(jnp.asarray(DLn), lm, 3, valid=valid)
+    Yp, lamp = landmark_mds(jnp.asarray(DLn[:, perm]), lm[perm], 3, valid=valid)
+    scale = np.abs(np.asarray(Y)).max()
+    np.testing.assert_allclose(np.asarray(Yp), np.asarray(Y), rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(np.asarray(lamp), np.asarray(lam), rtol=1e-9)
 
 
 @pytest.mark.parametrize("dtype", ["float64", "float32"])

@@ -200,17 +200,19 @@ def gauss_seidel_all_pairs_padded(nbr, w, W, near, n, group: int, chunk: int):
 
 
 @partial(jax.jit, static_argnames=("group", "chunk"))
-def gauss_seidel_sources_padded(nbr, w, W, near, sources, columns, group: int, chunk: int):
-    """Node-major distances ``(n_pad, L_pad)`` in sweep order (``D[v, columns[s]]``: from the
-    node at position ``sources[s]`` to the node at position ``v``; a source < 0 is padding,
-    its column +inf), the passes each chunk needed and the group updates it computed (both
-    ``(L_pad / chunk,)``). ``columns`` (a permutation of ``0 .. L_pad - 1``) lets the caller
-    relax the sources in one order (sorted along the sweep order: more skipped groups) and
-    get the columns in another, with the chunks scattered into place instead of a copy.
+def gauss_seidel_sources_padded(nbr, w, W, near, sources, group: int, chunk: int):
+    """Node-major distances ``(n_pad, L_pad)`` in sweep order (``D[v, s]``: from the node at
+    position ``sources[s]`` to the node at position ``v``; a source < 0 is padding, its column
+    +inf), the passes each chunk needed and the group updates it computed (both
+    ``(L_pad / chunk,)``).
 
     The same passes as the all-pairs kernel, over all groups and without symmetric seeding;
     only the groups holding a source start out changed, so the first pass skips the groups
-    that no distance has reached yet. ``L_pad`` must be a multiple of ``chunk``.
+    that no distance has reached yet. Each chunk's columns are written in place at their own
+    offset: scattering them to other columns made XLA transpose the chunk into a second
+    ``(n_pad, chunk)`` buffer (11 MB at 15 mm), so callers that want another column order
+    permute afterwards, or, like Landmark MDS, do not need to. ``L_pad`` must be a multiple of
+    ``chunk``.
     """
     n_pad = nbr.shape[0]
     G, S = group, chunk
@@ -227,8 +229,7 @@ def gauss_seidel_sources_padded(nbr, w, W, near, sources, columns, group: int, c
         D = jnp.full((n_pad, S), jnp.inf, dt).at[at, cols].set(0, mode="drop")
         seeded = jnp.zeros(ng, jnp.int32).at[at // G].set(1, mode="drop") - 1
         D, p, u = _converge(D, nbr, w, W, near, 0, seeded, G, max_passes)
-        dst = lax.dynamic_slice(columns, (c * S,), (S,))
-        out = out.at[:, dst].set(D, unique_indices=True)
+        out = lax.dynamic_update_slice(out, D, (0, c * S))
         return out, passes.at[c].set(p), updates.at[c].set(u)
 
     out0 = jnp.full((n_pad, sources.shape[0]), jnp.inf, dt)

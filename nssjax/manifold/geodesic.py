@@ -373,13 +373,18 @@ def padded_from_sources(
     """Node-major distances ``(n_pad, L_pad)`` from ``sources`` in graph order (padding:
     +inf) and stats (``method``; ``sweeps``: the most sweeps or passes any chunk needed;
     ``minplus_ops``: (min,+) pairs evaluated)."""
-    D, pos, stats = _padded_from_sources_any_order(graph, sources, method, dtype)
-    return (D if pos is None else _take_rows(D, pos)), stats
+    D, pos, col_src, stats = _padded_from_sources_any_order(graph, sources, method, dtype)
+    if pos is None:
+        return D, stats
+    # column j holds source col_src[j] (padding last): back to the caller's order
+    cols = np.argsort(np.asarray(col_src), kind="stable").astype(np.int32)
+    return _take_rows_cols(D, pos, jnp.asarray(cols)), stats
 
 
 def _padded_from_sources_any_order(graph: Graph, sources, method: SourceMethod, dtype):
-    """``(D, pos, stats)``: node-major distances whose row ``pos[v]`` is graph point ``v``
-    (``pos`` ``None``: graph order), as ``_padded_all_pairs_any_order``."""
+    """``(D, pos, col_src, stats)``: node-major distances whose row ``pos[v]`` is graph point
+    ``v`` (``pos`` ``None``: graph order) and whose column ``j`` is from ``sources[col_src[j]]``
+    (``(L_pad,)``, padding columns last; ``None``: the caller's order)."""
     dt = resolve_dtype(dtype)
     src = _check_sources(graph, sources)
     if method == "auto":
@@ -393,19 +398,16 @@ def _padded_from_sources_any_order(graph: Graph, sources, method: SourceMethod, 
         tables, pos, k_pad = _gauss_seidel_tables(graph, n_pad, group, dt)
         # sources in sweep order, so a chunk's sources lie close together and more groups
         # are skipped (demo bodies, 256 MaxMin landmarks: 10-25% fewer (min,+) pairs); the
-        # kernel scatters each chunk's columns back into the caller's order
+        # columns stay in that order (col_src says which source each one is)
         at = pos[src]
-        by_pos = np.argsort(at, kind="stable")
         l_pad = -(-len(src) // chunk) * chunk
+        col_src = np.arange(l_pad, dtype=np.int32)
+        col_src[: len(src)] = np.argsort(at, kind="stable")
         padded = np.full(l_pad, -1, dtype=np.int32)
-        padded[: len(src)] = at[by_pos]
-        dest = np.arange(l_pad, dtype=np.int32)  # the column each relaxed source lands in
-        dest[: len(src)] = by_pos
-        D, passes, updates = gauss_seidel_sources_padded(
-            *tables, jnp.asarray(padded), jnp.asarray(dest), group, chunk
-        )
+        padded[: len(src)] = at[col_src[: len(src)]]
+        D, passes, updates = gauss_seidel_sources_padded(*tables, jnp.asarray(padded), group, chunk)
         stats = _gauss_seidel_stats(passes, updates, n_pad, group, chunk, k_pad)
-        return D, jnp.asarray(pos), {"method": "gauss_seidel", **stats}
+        return D, jnp.asarray(pos), col_src, {"method": "gauss_seidel", **stats}
     if method != "relax":
         raise InvalidInputError(f"method must be 'auto', 'gauss_seidel' or 'relax', got {method!r}")
     n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
@@ -415,12 +417,12 @@ def _padded_from_sources_any_order(graph: Graph, sources, method: SourceMethod, 
     D, sweeps, slots = _run_relax(graph, n_pad, dt, jnp.asarray(padded), chunk, 4)
     sweeps = np.asarray(sweeps)
     ops = int(sweeps.sum()) * chunk * slots
-    return D, None, {"method": "relax", "sweeps": int(sweeps.max()), "minplus_ops": ops}
+    return D, None, None, {"method": "relax", "sweeps": int(sweeps.max()), "minplus_ops": ops}
 
 
 @jax.jit
-def _take_rows(D, pos):
-    return jnp.take(D, pos, axis=0)
+def _take_rows_cols(D, pos, cols):
+    return jnp.take(jnp.take(D, pos, axis=0), cols, axis=1)
 
 
 def from_sources(

@@ -193,14 +193,17 @@ def isomap(
         lm_idx = maxmin_landmarks(graph.points, n_lm)
         timings["landmarks"] = time.perf_counter() - t
         t = time.perf_counter()
-        # rows in the kernel's sweep order (row pos[point]); coordinates permuted back after
-        DLn, pos, gstats = _padded_from_sources_any_order(graph, lm_idx, "auto", dt)
+        # rows in the kernel's sweep order (row pos[point]), coordinates permuted back after;
+        # columns in the kernel's order too (Landmark MDS does not care which is which)
+        DLn, pos, col_src, gstats = _padded_from_sources_any_order(graph, lm_idx, "auto", dt)
         DLn = jax.block_until_ready(DLn if DLn.shape[1] == n_lm else DLn[:, :n_lm])
+        col_src = np.arange(n_lm) if col_src is None else np.asarray(col_src)[:n_lm]
         timings["geodesics"] = time.perf_counter() - t
         gmethod = gstats.pop("method")
         info.update({"method": f"{gmethod}_landmarks", "n_landmarks": n_lm, **gstats})
         valid = jnp.arange(DLn.shape[0]) < n
-        lm_rows = jnp.asarray(lm_idx if pos is None else np.asarray(pos)[lm_idx], jnp.int32)
+        lm_cols = lm_idx[col_src]  # the landmark of each column
+        lm_rows = jnp.asarray(lm_cols if pos is None else np.asarray(pos)[lm_cols], jnp.int32)
         t = time.perf_counter()
         Yk, lam = landmark_mds(DLn, lm_rows, k, valid=valid)
         Y = jax.block_until_ready(Yk if pos is None else _take_rows(Yk, pos))  # graph order

@@ -97,10 +97,12 @@ def _landmark_gram(DLn, landmark_nodes, valid, weighted: bool):
     Delta = jnp.where(valid[landmark_nodes][:, None], DLn[landmark_nodes] ** 2, 0)  # (L, L)
     Delta = 0.5 * (Delta + Delta.T)
     if weighted:
-        # m_l: points in landmark l's geodesic Voronoi cell (each landmark counts itself)
-        nearest = jnp.argmin(jnp.where(valid[:, None], DLn, jnp.inf), axis=1)
-        m = jnp.zeros(L, dt).at[nearest].add(valid.astype(dt))
-        m = jnp.maximum(m, 1)
+        # m_l: points in landmark l's geodesic Voronoi cell (each landmark counts itself); a
+        # point equidistant from several landmarks (common on a voxel grid) is shared equally
+        # among them, so the weights do not depend on the order of rows or columns
+        tie = (DLn == jnp.min(DLn, axis=1, keepdims=True)) & valid[:, None]
+        share = tie / jnp.maximum(jnp.sum(tie, axis=1, keepdims=True), 1).astype(dt)
+        m = jnp.maximum(jnp.sum(share, axis=0), 1)
     else:
         m = jnp.ones(L, dt)
     p = m / jnp.sum(m)
@@ -110,13 +112,36 @@ def _landmark_gram(DLn, landmark_nodes, valid, weighted: bool):
     return sq[:, None] * B * sq[None, :], sq, Delta @ p
 
 
-@partial(jax.jit, static_argnames=("k",))
-def _top_eigh(G, k: int):
+@partial(jax.jit, static_argnames=("k", "max_iters"))
+def _top_eigh(G, k: int, max_iters: int = 500):
+    """Top-``k`` eigenpairs (descending) of a small symmetric ``G`` by subspace iteration with
+    Rayleigh-Ritz on ``p = 4k + 4`` vectors, and whether it converged: every product is XLA's
+    own, and LAPACK only sees ``p x p`` problems (see ``landmark_mds``). The k-th pair
+    converges as ``(|lambda_(p+1)| / lambda_k)^t``; MDS spectra fall fast (4-10 steps on
+    bodies). Residual ``|G v - lambda v| <= tol |lambda_1|``."""
     dt = G.dtype
-    X0 = jax.random.normal(jax.random.PRNGKey(0), (G.shape[0], k), dtype=dt)
-    rel = 1e-6 if dt == jnp.float32 else 1e-10
-    lam, V, _ = lobpcg_standard(G, X0, m=200, tol=rel / (20.0 * G.shape[0]))
-    return lam, V
+    L = G.shape[0]
+    p = min(L, 4 * k + 4)
+    tol = 1e-5 if dt == jnp.float32 else 1e-11
+
+    def ritz(Q):
+        GQ = G @ Q
+        lam, V = jnp.linalg.eigh(Q.T @ GQ)  # ascending
+        X, GX = Q @ V[:, ::-1], GQ @ V[:, ::-1]
+        lam = lam[::-1]
+        r = jnp.linalg.norm(GX[:, :k] - X[:, :k] * lam[None, :k], axis=0)
+        return X, GX, lam, jnp.max(r) / jnp.maximum(jnp.abs(lam[0]), jnp.finfo(dt).tiny)
+
+    def body(state):
+        _, GX, _, _, i = state
+        Q, _ = jnp.linalg.qr(GX)
+        return (*ritz(Q), i + 1)
+
+    Q0, _ = jnp.linalg.qr(jax.random.normal(jax.random.PRNGKey(0), (L, p), dtype=dt))
+    X, _, lam, res, i = lax.while_loop(
+        lambda s: (s[3] > tol) & (s[4] < max_iters), body, (*ritz(Q0), jnp.int32(0))
+    )
+    return lam[:k], X[:, :k], res <= tol
 
 
 @jax.jit
@@ -146,20 +171,23 @@ def landmark_mds(
     with 256 landmarks, against under 1% weighted). ``weighted=False`` is de Silva and
     Tenenbaum's original formula.
 
-    The top-k eigenpairs of the ``L x L`` landmark matrix come from LOBPCG, not LAPACK: right
-    after an XLA computation, LAPACK's ``eigh`` (NumPy's or XLA's, both on OpenBLAS threads)
-    took 0.1-1.6 s at L = 256 against XLA's spinning thread pool on 2 cores; LOBPCG 1-6 ms.
+    The top-k eigenpairs of the ``L x L`` landmark matrix come from a small subspace
+    iteration in XLA (``_top_eigh``), not from LAPACK on the whole matrix: right after an XLA
+    computation, LAPACK's ``eigh`` at L = 256 (NumPy's or XLA's, both on OpenBLAS threads)
+    took 0.1-1.6 s against XLA's spinning thread pool on 2 cores, the subspace iteration 1-2
+    ms. LOBPCG, used here before, was as fast but compiled for 1.4 s and held ~60 MB of the
+    process's peak (a third of the 15 mm landmark Isomap's). If the iteration does not
+    converge (a flat spectrum), LAPACK decomposes the matrix on the host.
     """
     DLn = jnp.asarray(DLn)
     dt = DLn.dtype
     k = int(n_components)
     valid = jnp.ones(DLn.shape[0], bool) if valid is None else jnp.asarray(valid, bool)
     G, sq, mu = _landmark_gram(DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, bool(weighted))
-    if 5 * k < G.shape[0]:
-        lam, V = (np.asarray(a, np.float64) for a in _top_eigh(G, k))
-        order = np.argsort(-lam)
-        lam, V = lam[order], V[:, order]
-    else:  # too few landmarks for LOBPCG: a tiny dense problem
+    lam, V, ok = _top_eigh(G, k) if 2 * (4 * k + 4) <= G.shape[0] else (None, None, False)
+    if ok:
+        lam, V = np.asarray(lam, np.float64), np.asarray(V, np.float64)
+    else:  # few landmarks, or no convergence: the whole small matrix on the host
         lam, V = np.linalg.eigh(np.asarray(G, dtype=np.float64))
         lam, V = lam[::-1][:k], V[:, ::-1][:, :k]
     pos = lam > max(lam[0], 0) * np.finfo(np.dtype(dt)).eps * len(lam)

@@ -55,6 +55,13 @@ KERNELS = ["kernel_gauss_seidel", "kernel_relax", "kernel_floyd_warshall"]
 VECTOR_FLAG = "--xla_cpu_prefer_vector_width=512"
 
 
+def _write(path: Path, text: str) -> None:
+    from nssjax.io.atomic import atomic_open
+
+    with atomic_open(path) as f:  # a killed run never leaves a half-written table
+        f.write(text)
+
+
 def _rss_mb() -> float:
     import resource
 
@@ -398,16 +405,16 @@ def main(argv=None) -> int:
             knew = {(r["method"], r["voxel_mm"]) for r in kernel_rows}
             kernel_rows = [r for r in json.loads(kpath.read_text())
                            if (r["method"], r["voxel_mm"]) not in knew] + kernel_rows
-    a.json.write_text(json.dumps(rows, indent=1) + "\n")
+    _write(a.json, json.dumps(rows, indent=1) + "\n")
     if kernel_rows:
-        kpath.write_text(json.dumps(kernel_rows, indent=1) + "\n")
+        _write(kpath, json.dumps(kernel_rows, indent=1) + "\n")
     meta = {
         "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs",
         "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "command": "python experiments/bench_isomap.py " + " ".join(argv or sys.argv[1:]),
     }
     md = a.md or a.json.with_suffix(".md")
-    md.write_text(markdown(rows, kernel_rows, meta))
+    _write(md, markdown(rows, kernel_rows, meta))
     print(md.read_text())
     return 0
 

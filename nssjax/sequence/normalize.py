@@ -126,6 +126,7 @@ def normalized_model(
     min_bend_deg: float = 15.0,
     arm1_side: str | None = None,
     functional_roots: bool = True,
+    min_segment_fraction: float = 0.3,
 ) -> tuple[KinematicModel, tuple[str, ...]]:
     """The sequence's model from its label-consistent postures, and warnings.
 
@@ -133,6 +134,14 @@ def normalized_model(
     upper-segment lines over the sequence, in the torso frame (``_pivot``), with a weak prior
     on where each frame's upper-arm line meets the torso (``_shoulder_guess``) or, for the
     hips, on the measured roots; else the median of those priors.
+
+    ``min_segment_fraction``: a frame's bend tells where its limb splits only when both of
+    the curve's segments (from the curve's own root) are at least this fraction of it (the
+    human upper segment is 0.42 of an arm to the hand's end and 0.5 of a leg,
+    ``DEFAULT_UPPER_FRACTION``): a nearly straight limb's largest angle is often a kink of the
+    curve a few voxels from its root (jumping jacks at 20 mm: 16-17 deg at 90-96 mm of a
+    640 mm arm curve; walking: 139-144 mm of 630), and those frames put the elbow there
+    (upper arm 205 mm, true 326).
     """
     good = [P for P in postures if P is not None]
     if not good:
@@ -185,7 +194,10 @@ def normalized_model(
             up, lo = np.linalg.norm(lp.bend - r), np.linalg.norm(lp.tip - lp.bend)
             total[lab].append(float(up + lo) if lp.bent else float(np.linalg.norm(lp.tip - r)))
             if lp.bent and lp.bend_angle_deg >= min_bend_deg and up + lo > 0:
-                frac[lab].append(float(up / (up + lo)))
+                # the segments along the curve itself (its root, not the functional one)
+                cu = float(np.linalg.norm(lp.bend - lp.root))
+                if min_segment_fraction <= cu / (cu + lo) <= 1.0 - min_segment_fraction:
+                    frac[lab].append(float(up / (up + lo)))
     pairs = (("arm1", "arm2"), ("leg1", "leg2"))
     totals = {k: v for pr in pairs for k, v in _pooled(total, pr, symmetric).items()}
     fracs = {k: v for pr in pairs for k, v in _pooled(frac, pr, symmetric).items()}
@@ -193,8 +205,8 @@ def normalized_model(
         if not np.isfinite(fracs[lab]):
             fracs[lab] = DEFAULT_UPPER_FRACTION[lab[:3]]
             warnings.append(
-                f"{lab} is never bent by {min_bend_deg:g} degrees or more in this sequence, so where it bends "
-                f"is unknown: split at the human proportion {fracs[lab]:g}"
+                f"{lab} is never bent by {min_bend_deg:g} degrees or more (away from its ends) in this sequence, "
+                f"so where it bends is unknown: split at the human proportion {fracs[lab]:g}"
             )
         lengths[2 + 2 * i] = fracs[lab] * totals[lab]
         lengths[3 + 2 * i] = (1.0 - fracs[lab]) * totals[lab]

@@ -354,3 +354,34 @@ def test_shoulder_guess_meets_the_torso():
     np.testing.assert_allclose(q[0], [0.0, -230.0, 480.0])  # up to the chest level
     np.testing.assert_allclose(q[1], [0.0, -150.0, 450.0])  # in to the cylinder
     np.testing.assert_allclose(q[2], p[2])  # already at the torso: kept
+
+
+def test_kinks_near_a_limb_root_do_not_set_where_it_splits(walking):
+    """A bend within 0.3 of the curve's root (a kink of a straight limb's curve) does not tell
+    where the limb splits; a bend mid-limb does."""
+    from nssjax.kinematics.model import BODIES
+    from nssjax.sequence.normalize import DEFAULT_UPPER_FRACTION, normalized_model
+
+    _, motion = walking
+    up, lo = BODIES.index("arm1_upper"), BODIES.index("arm1_lower")
+
+    def bent_at(P, at):
+        limbs = tuple(
+            dataclasses.replace(lp, bend=lp.root + at * (lp.tip - lp.root), bend_angle_deg=20.0, bent=True)
+            if lp.label.startswith("arm") else lp
+            for lp in P.limbs
+        )
+        return dataclasses.replace(P, limbs=limbs)
+
+    def arm_fraction(at, **kw):
+        model, warnings = normalized_model([bent_at(P, at) for P in motion.postures], **kw)
+        return model.lengths[up] / (model.lengths[up] + model.lengths[lo]), warnings
+
+    frac, warnings = arm_fraction(0.1)
+    assert frac == pytest.approx(DEFAULT_UPPER_FRACTION["arm"])
+    assert any("arm1 is never bent" in w for w in warnings)
+    frac, _ = arm_fraction(0.1, min_segment_fraction=0.0)  # without the test the kinks decide
+    assert frac < 0.3
+    frac, warnings = arm_fraction(0.5)
+    assert not any("arm1 is never bent" in w for w in warnings)
+    assert 0.5 <= frac < 0.7  # from the functional root, a little above the curve's root

@@ -1,7 +1,10 @@
 """``run_sequence``: the sequence pass (Chu et al., steps 7-8) over ``nssjax.run`` on every frame.
 
 1. every frame through ``nssjax.run`` (one compilation per size bucket, not per frame) and
-   ``kinematics.posture`` where the curve has the five limbs;
+   ``kinematics.posture`` where the curve has the five limbs. Frames run one at a time: under
+   ``jax.vmap`` the geodesic kernels gave the same distances 9-29x slower a frame
+   (``experiments/results/batching_cpu.md``); the batched stages are forward kinematics (all
+   frames in one call, step 7) and the refinement (``nssjax.refine``, frames under ``vmap``);
 2. labels corresponded between frames (``correspondence.track_labels``), postures rebuilt
    with the tracked labels, the side of arm1 told from the knees and feet;
 3. frames whose lengths disagree with the sequence rejected (``normalize.outliers``);

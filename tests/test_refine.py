@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 import nssjax
 import nssjax.synth as S
@@ -26,6 +27,8 @@ from nssjax.refine import (
     refine_motion_with_report,
     solve_frame,
 )
+from nssjax.refine.model import HEAD, cap_samples, free_ends
+from nssjax.refine.residuals import frame_residuals
 from nssjax.refine.shape import N_SHAPE, apply_shape
 
 _DOWN = np.diag([1.0, -1.0, -1.0])
@@ -179,6 +182,8 @@ def test_config_is_validated():
         RefineConfig(n_points=0)
     with pytest.raises(InvalidInputError, match="prior_mm"):
         RefineConfig(prior_mm=-1.0)
+    with pytest.raises(InvalidInputError, match="caps"):
+        RefineConfig(caps="ends")
 
 
 @pytest.fixture(scope="module")
@@ -206,3 +211,56 @@ def test_run_refines_the_single_frame_posture():
     assert res.posture is not None  # the demo body's five limbs at a chest and a pelvis
     assert res.refinement is not None and res.refinement.cost_after[0] <= res.refinement.cost_before[0]
     assert np.all(np.isfinite(res.posture.segments)) and res.timings["refine"] > 0
+
+
+def test_cap_samples_lie_on_the_capsule_caps():
+    model = _model()
+    root, G = _pose(None)
+    seg = np.asarray(forward_kinematics(model, root, G))
+    caps = tuple((b, e) for b in range(10) if b != HEAD for e in (0, 1))
+    M = 5
+    P = np.asarray(cap_samples(jnp.asarray(seg), jnp.asarray(G), jnp.asarray(model.radii), caps, M))
+    P = P.reshape(len(caps), M + 1, 3)
+    for (b, e), p in zip(caps, P, strict=True):
+        d = body_distances_reference(seg, model.radii, p)[:, b]
+        np.testing.assert_allclose(d, 0.0, atol=1e-6)  # on the capsule's surface
+        axis = seg[b, 1] - seg[b, 0]
+        t = (p - seg[b, 0]) @ axis / (axis @ axis)
+        assert np.all(t >= 1.0 - 1e-9) if e == 1 else np.all(t <= 1e-9)  # on the cap, past the axis's end
+        u = (p - seg[b, e]) / model.radii[b]  # unit directions from the end: the pole, then 45 degrees off it
+        out = axis / np.linalg.norm(axis) * (1 if e == 1 else -1)
+        np.testing.assert_allclose(u @ out, [1.0] + [np.sqrt(0.5)] * M, atol=1e-9)
+    assert free_ends(model.parents) == (3, 5, 7, 9)  # the hands' and feet's ends
+
+
+def test_cap_term_charges_only_a_model_end_outside_the_volume():
+    # the volume of the model with its lower arms and legs 80 mm longer and every body 40 mm
+    # thicker holds the model: its cap residuals are (almost) zero; on the volume of the model with
+    # the lower limbs 80 mm short the distal caps stick out, and their residuals are the hinge of a
+    # brute-force distance to the voxels
+    model, (root, G) = _model(), _pose(None)
+    voxel, M = 20.0, 6
+    cfg = RefineConfig(caps="free", samples_around=M, n_points=256)
+    seg = jnp.asarray(forward_kinematics(model, root, G))
+    caps = tuple((b, 1) for b in free_ends(model.parents))
+    pts = np.asarray(cap_samples(seg, jnp.asarray(G), jnp.asarray(model.radii), caps, M))
+    n_surf = 10 * cfg.samples_per_body * (M + 1)
+    w = np.sqrt(cfg.volume_weight / (n_surf + len(pts)))
+    L0 = np.asarray(locals_from_globals(G, model.parents))
+    lower = np.isin(np.arange(10), [3, 5, 7, 9])
+    for grow in (80.0, -80.0):
+        other = KinematicModel(
+            model.lengths + np.where(lower, grow, 0.0), model.radii + max(grow, 0.0) / 2, model.offsets
+        )
+        V = _voxels(other, root, G, voxel)
+        frame = jax.tree.map(lambda a: a[0], make_frames(root[None], L0[None], [V], cfg, "test"))
+        r = np.asarray(frame_residuals(jnp.zeros(33), model, frame, cfg))
+        assert len(r) == cfg.n_points + n_surf + len(pts) + 33
+        r_caps = r[cfg.n_points + n_surf : cfg.n_points + n_surf + len(pts)] / w
+        if grow > 0:
+            assert r_caps.max() < 0.01  # every cap sample well inside the volume
+        else:
+            ref = cKDTree(V).query(pts)[0] - voxel / 2  # outside: the distance to the voxels' boundary
+            poles = np.arange(0, len(pts), M + 1)
+            assert np.all(ref[poles] > 60.0)
+            np.testing.assert_allclose(r_caps[poles], 3.0 * np.log1p(np.exp(ref[poles] / 3.0)), atol=voxel / 2)

@@ -8,7 +8,9 @@ import numpy as np
 
 from ..errors import InvalidInputError
 
-__all__ = ["SOLVERS", "RefineConfig"]
+__all__ = ["CAPS", "SOLVERS", "RefineConfig"]
+
+CAPS = ("none", "free", "all")
 
 SOLVERS = ("lm", "gauss_newton", "dogleg", "lbfgsb")
 """``lm``, ``gauss_newton``, ``dogleg``: ``optimistix.least_squares`` (unbounded);
@@ -43,6 +45,17 @@ class RefineConfig:
             torso or leave the voxels); 0 switches it off.
         samples_per_body, samples_around: stations per body axis of that term, and points around
             the circumference at each station.
+        caps: which capsule caps that term also samples (``model.cap_samples``: each cap's pole and
+            a ring of ``samples_around`` points 45 degrees off it): ``"none"``, ``"free"`` (the
+            distal caps of the bodies nothing continues, the hands' and feet's ends) or ``"all"``
+            (both caps of every capsule). Without them nothing in that term stops a limb's end
+            from reaching past the volume's. ``"none"`` by measurement
+            (experiments/results/refine.md, LM at 25 mm): the mean per-clip joint-error
+            reduction was 22% without caps, 20% with ``"free"``, 20% with ``"all"``. The
+            sequence pass's limb lengths are off by several percent (waving: upper arm -8%, lower
+            arm +4%), and a too-long limb's cap held inside the volume's end turns the pose to
+            absorb the length (the elbow moves off the arm's axis) instead of leaving the
+            length error where it is.
         prior_mm: weight (mm per radian, per 100 mm of root shift) of the closeness to the
             model-free pose; keeps directions the surface does not see (a limb's twist) in place.
         trunk_prior_mm: the same for the root's shift and the torso's rotation (see ``residuals``).
@@ -78,6 +91,7 @@ class RefineConfig:
     volume_weight: float = 1.0
     samples_per_body: int = 10
     samples_around: int = 6
+    caps: str = "none"
     prior_mm: float = 10.0
     trunk_prior_mm: float = 3000.0
     smoothness_mm: float = 0.0
@@ -92,6 +106,8 @@ class RefineConfig:
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
             raise InvalidInputError(f"RefineConfig.solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.caps not in CAPS:
+            raise InvalidInputError(f"RefineConfig.caps must be one of {CAPS}, got {self.caps!r}")
         for name in ("max_steps", "n_points", "min_points", "samples_per_body", "samples_around", "shape_steps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:

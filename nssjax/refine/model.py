@@ -31,6 +31,8 @@ __all__ = [
     "model_distance",
     "pose_from_increment",
     "soft_min",
+    "cap_samples",
+    "free_ends",
     "surface_samples",
 ]
 
@@ -150,3 +152,37 @@ def surface_samples(
     head = jnp.concatenate([head, jnp.broadcast_to(b[HEAD], (per_body * (around + 1) - n - 1, 3))])
     pts = pts.at[HEAD].set(head.reshape(per_body, around + 1, 3))
     return pts.reshape(-1, 3)
+
+
+def free_ends(parents: tuple[int, ...]) -> tuple[int, ...]:
+    """The capsule bodies whose distal end no other body continues (the lower arms and legs of
+    ``BODIES``: the hands' and feet's ends of the model), in body order; the head is a sphere."""
+    return tuple(b for b in range(len(parents)) if b != HEAD and b not in parents)
+
+
+def cap_samples(
+    segments: Float[Array, "B 2 3"],
+    frames: Float[Array, "B 3 3"],
+    radii: Float[Array, " B"],
+    caps: tuple[tuple[int, int], ...],
+    around: int,
+) -> Float[Array, "C 3"]:
+    """Points on the hemispherical caps ``caps`` (pairs (body, end), end 0 proximal, 1 distal):
+    per cap its pole (the axis's end point moved by the radius along the axis, outwards) and
+    ``around`` points on the ring halfway down the cap (45 degrees from the pole). ``C =
+    len(caps) * (around + 1)``; no caps, an empty (0, 3) array."""
+    dt = segments.dtype
+    if not caps:
+        return jnp.zeros((0, 3), dtype=dt)
+    b = jnp.asarray([c[0] for c in caps])
+    e = jnp.asarray([c[1] for c in caps])
+    sgn = jnp.where(e == 1, 1.0, -1.0).astype(dt)[:, None]  # outwards along the axis
+    end = segments[b, e]  # (C, 3)
+    F = frames[b]  # (C, 3, 3)
+    r = radii[b][:, None]
+    th = 2.0 * jnp.pi * jnp.arange(around, dtype=dt) / around
+    c45 = jnp.sqrt(jnp.asarray(0.5, dtype=dt))
+    side = jnp.cos(th)[None, :, None] * F[:, None, :, 0] + jnp.sin(th)[None, :, None] * F[:, None, :, 1]
+    ring = c45 * (sgn[:, None] * F[:, None, :, 2] + side)  # (C, M, 3), unit vectors
+    dirs = jnp.concatenate([sgn[:, None] * F[:, None, :, 2], ring], axis=1)  # (C, M + 1, 3)
+    return (end[:, None] + r[:, None] * dirs).reshape(-1, 3)

@@ -10,7 +10,7 @@ Per frame, with ``y`` the pose increment (``refine.model``):
 * volume (model outside the voxels): per model sample (``surface_samples``)
   ``sqrt(w / S) h softplus((v - e) / h)`` with ``v`` the volume's signed distance field there
   (``refine.sdf``): the model may not leave the volume, so a limb cannot shrink into the torso
-  while its own voxels stay uncovered;
+  while its own voxels stay uncovered; with ``caps``, the capsules' caps too (``cap_samples``);
 * prior: ``prior_mm * y`` (closeness to the model-free pose), ``trunk_prior_mm`` for the root's
   shift and the torso's rotation: one round capsule is a poor model of a flat torso, and fitted
   freely it turns the torso (and with it the shoulders and the head) away from the model-free
@@ -32,7 +32,7 @@ from jaxtyping import Array, Float
 
 from ..kinematics.model import KinematicModel
 from .config import RefineConfig
-from .model import model_distance, pose_from_increment, surface_samples
+from .model import HEAD, cap_samples, free_ends, model_distance, pose_from_increment, surface_samples
 from .sdf import sample_sdf
 from .shape import apply_shape
 
@@ -41,6 +41,15 @@ __all__ = ["Frame", "frame_residuals", "sequence_residuals", "shape_residuals"]
 
 def _hinge(d, h):
     return h * jax.nn.softplus(d / h)
+
+
+def _caps(parents: tuple[int, ...], which: str) -> tuple[tuple[int, int], ...]:
+    """(body, end) of the capsule caps the volume term samples (``RefineConfig.caps``)."""
+    if which == "free":
+        return tuple((b, 1) for b in free_ends(parents))
+    if which == "all":
+        return tuple((b, e) for b in range(len(parents)) if b != HEAD for e in (0, 1))
+    return ()
 
 
 class Frame(NamedTuple):
@@ -73,6 +82,9 @@ def frame_residuals(
     parts = [r_data]
     if cfg.volume_weight > 0:
         s = surface_samples(seg, G, radii, cfg.samples_per_body, cfg.samples_around)
+        caps = _caps(model.parents, cfg.caps)
+        if caps:
+            s = jnp.concatenate([s, cap_samples(seg, G, radii, caps, cfg.samples_around)])
         v = sample_sdf((frame.sdf, frame.sdf_origin, frame.sdf_spacing), s)
         w = jnp.sqrt(cfg.volume_weight / s.shape[0])
         parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(v - slack, cfg.hinge_mm), 0.0))

@@ -239,7 +239,7 @@ def test_cap_term_charges_only_a_model_end_outside_the_volume():
     # the lower limbs 80 mm short the distal caps stick out, and their residuals are the hinge of a
     # brute-force distance to the voxels
     model, (root, G) = _model(), _pose(None)
-    voxel, M = 20.0, 6
+    voxel, M = 25.0, 6
     cfg = RefineConfig(caps="free", samples_around=M, n_points=256)
     seg = jnp.asarray(forward_kinematics(model, root, G))
     caps = tuple((b, 1) for b in free_ends(model.parents))
@@ -254,7 +254,7 @@ def test_cap_term_charges_only_a_model_end_outside_the_volume():
         )
         V = _voxels(other, root, G, voxel)
         frame = jax.tree.map(lambda a: a[0], make_frames(root[None], L0[None], [V], cfg, "test"))
-        r = np.asarray(frame_residuals(jnp.zeros(33), model, frame, cfg))
+        r = np.asarray(jax.jit(frame_residuals, static_argnames="cfg")(jnp.zeros(33), model, frame, cfg))
         assert len(r) == cfg.n_points + n_surf + len(pts) + 33
         r_caps = r[cfg.n_points + n_surf : cfg.n_points + n_surf + len(pts)] / w
         if grow > 0:

@@ -107,8 +107,9 @@ def test_top_eigh_reports_a_flat_spectrum_it_cannot_resolve():
 
 
 def test_landmark_mds_does_not_depend_on_the_order_of_columns():
-    # on a voxel body many points are equidistant from two landmarks; their Voronoi weight is
-    # shared, so permuting the landmark columns gives the same embedding (float64)
+    # on a voxel body many points are equidistant from two landmarks; their Voronoi weight goes
+    # to the landmark of lowest rank, so permuting the columns (and their ranks) gives the same
+    # embedding (float64)
     g = volume_graph(vol())
     lm = nssjax.manifold.maxmin_landmarks(g.points, 48)
     DLn, _ = geodesic.padded_from_sources(g, lm, method="relax", dtype="float64")
@@ -116,7 +117,7 @@ def test_landmark_mds_does_not_depend_on_the_order_of_columns():
     valid = jnp.arange(DLn.shape[0]) < g.n
     perm = np.random.default_rng(3).permutation(48)
     Y, lam = landmark_mds(jnp.asarray(DLn), lm, 3, valid=valid)
-    Yp, lamp = landmark_mds(jnp.asarray(DLn[:, perm]), lm[perm], 3, valid=valid)
+    Yp, lamp = landmark_mds(jnp.asarray(DLn[:, perm]), lm[perm], 3, valid=valid, rank=perm)
     scale = np.abs(np.asarray(Y)).max()
     np.testing.assert_allclose(np.asarray(Yp), np.asarray(Y), rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(np.asarray(lamp), np.asarray(lam), rtol=1e-9)

@@ -205,7 +205,7 @@ def isomap(
         lm_cols = lm_idx[col_src]  # the landmark of each column
         lm_rows = jnp.asarray(lm_cols if pos is None else np.asarray(pos)[lm_cols], jnp.int32)
         t = time.perf_counter()
-        Yk, lam = landmark_mds(DLn, lm_rows, k, valid=valid)
+        Yk, lam = landmark_mds(DLn, lm_rows, k, valid=valid, rank=col_src)
         Y = jax.block_until_ready(Yk if pos is None else _take_rows(Yk, pos))  # graph order
         timings["mds"] = time.perf_counter() - t
         t = time.perf_counter()

@@ -89,7 +89,7 @@ def classical_mds(D, n_components: int = 3, *, valid=None, solver: str = "auto",
 
 
 @partial(jax.jit, static_argnames=("weighted",))
-def _landmark_gram(DLn, landmark_nodes, valid, weighted: bool):
+def _landmark_gram(DLn, landmark_nodes, valid, rank, weighted: bool):
     """The weighted landmark Gram matrix ``M^1/2 B M^1/2`` ``(L, L)``, ``sqrt(m)`` and the
     weighted mean squared distance to each landmark."""
     dt = DLn.dtype
@@ -98,11 +98,12 @@ def _landmark_gram(DLn, landmark_nodes, valid, weighted: bool):
     Delta = 0.5 * (Delta + Delta.T)
     if weighted:
         # m_l: points in landmark l's geodesic Voronoi cell (each landmark counts itself); a
-        # point equidistant from several landmarks (common on a voxel grid) is shared equally
-        # among them, so the weights do not depend on the order of rows or columns
-        tie = (DLn == jnp.min(DLn, axis=1, keepdims=True)) & valid[:, None]
-        share = tie / jnp.maximum(jnp.sum(tie, axis=1, keepdims=True), 1).astype(dt)
-        m = jnp.maximum(jnp.sum(share, axis=0), 1)
+        # point equidistant from several landmarks (common on a voxel grid) goes to the one of
+        # lowest ``rank`` (the MaxMin order), whatever the order of the columns
+        tie = DLn == jnp.min(DLn, axis=1, keepdims=True)
+        nearest = jnp.argmin(jnp.where(tie, rank[None, :], L), axis=1)
+        m = jnp.zeros(L, dt).at[nearest].add(valid.astype(dt))
+        m = jnp.maximum(m, 1)
     else:
         m = jnp.ones(L, dt)
     p = m / jnp.sum(m)
@@ -160,7 +161,7 @@ def _triangulate(DLn, valid, pinv, mu):
 
 
 def landmark_mds(
-    DLn, landmark_nodes, n_components: int = 3, *, valid=None, weighted: bool = True
+    DLn, landmark_nodes, n_components: int = 3, *, valid=None, weighted: bool = True, rank=None
 ):
     """Landmark MDS from node-major landmark distances ``(n, L)`` -> ``(Y, eigenvalues)``.
 
@@ -169,7 +170,11 @@ def landmark_mds(
     (MaxMin landmarks crowd the extremities; unweighted, the embedding of non-Euclidean
     geodesics drifts from the exact one: 3-4% Procrustes residual on a 639-point body even
     with 256 landmarks, against under 1% weighted). ``weighted=False`` is de Silva and
-    Tenenbaum's original formula.
+    Tenenbaum's original formula. ``rank`` ``(L,)`` orders the landmarks for ties (default:
+    the column order); Isomap passes each column's MaxMin index, so its kernel may return the
+    columns in any order. (Sharing a tied point among its landmarks instead moved NSS's head
+    tip by a shell on the waving body, 42.6 -> 60.7 mm from the true top: the embedding is that
+    sensitive to the weights, so the rule stays the one the pipeline was measured with.)
 
     The top-k eigenpairs of the ``L x L`` landmark matrix come from a small subspace
     iteration in XLA (``_top_eigh``), not from LAPACK on the whole matrix: right after an XLA
@@ -183,7 +188,8 @@ def landmark_mds(
     dt = DLn.dtype
     k = int(n_components)
     valid = jnp.ones(DLn.shape[0], bool) if valid is None else jnp.asarray(valid, bool)
-    G, sq, mu = _landmark_gram(DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, bool(weighted))
+    rank = jnp.arange(DLn.shape[1]) if rank is None else jnp.asarray(rank, jnp.int32)
+    G, sq, mu = _landmark_gram(DLn, jnp.asarray(landmark_nodes, jnp.int32), valid, rank, bool(weighted))
     lam, V, ok = _top_eigh(G, k) if 2 * (4 * k + 4) <= G.shape[0] else (None, None, False)
     if ok:
         lam, V = np.asarray(lam, np.float64), np.asarray(V, np.float64)

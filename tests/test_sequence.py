@@ -357,8 +357,8 @@ def test_shoulder_guess_meets_the_torso():
 
 
 def test_kinks_near_a_limb_root_do_not_set_where_it_splits(walking):
-    """A bend within 0.3 of the curve's root (a kink of a straight limb's curve) does not tell
-    where the limb splits; a bend mid-limb does."""
+    """A bend within 0.3 of the limb from its root (a kink of a straight limb's curve) does not
+    tell where the limb splits; a bend mid-limb does."""
     from nssjax.kinematics.model import BODIES
     from nssjax.sequence.normalize import DEFAULT_UPPER_FRACTION, normalized_model
 

@@ -135,13 +135,15 @@ def normalized_model(
     on where each frame's upper-arm line meets the torso (``_shoulder_guess``) or, for the
     hips, on the measured roots; else the median of those priors.
 
-    ``min_segment_fraction``: a frame's bend tells where its limb splits only when both of
-    the curve's segments (from the curve's own root) are at least this fraction of it (the
-    human upper segment is 0.42 of an arm to the hand's end and 0.5 of a leg,
-    ``DEFAULT_UPPER_FRACTION``): a nearly straight limb's largest angle is often a kink of the
-    curve a few voxels from its root (jumping jacks at 20 mm: 16-17 deg at 90-96 mm of a
-    640 mm arm curve; walking: 139-144 mm of 630), and those frames put the elbow there
-    (upper arm 205 mm, true 326).
+    ``min_segment_fraction``: a frame's bend tells where its limb splits only when both
+    segments, from the functional root, are at least this fraction of the limb (the human upper
+    segment is 0.42 of an arm to the hand's end and 0.5 of a leg, ``DEFAULT_UPPER_FRACTION``):
+    a nearly straight limb's largest angle is often a kink of the curve a few voxels from its
+    root (jumping jacks at 20 mm: 16-17 deg at 90-96 mm of a 640 mm arm curve, 0.28 of the arm
+    from its functional root), and those frames alone put the elbow there (upper arm 205 mm,
+    true 326). Measured from the curve's own root instead, the test also dropped real elbows
+    where the curve starts far down the arm (MakeHuman 10_01: elbows 50-150 mm past the
+    curve's root, 0.14-0.31 of it).
     """
     good = [P for P in postures if P is not None]
     if not good:
@@ -194,10 +196,9 @@ def normalized_model(
             up, lo = np.linalg.norm(lp.bend - r), np.linalg.norm(lp.tip - lp.bend)
             total[lab].append(float(up + lo) if lp.bent else float(np.linalg.norm(lp.tip - r)))
             if lp.bent and lp.bend_angle_deg >= min_bend_deg and up + lo > 0:
-                # the segments along the curve itself (its root, not the functional one)
-                cu = float(np.linalg.norm(lp.bend - lp.root))
-                if min_segment_fraction <= cu / (cu + lo) <= 1.0 - min_segment_fraction:
-                    frac[lab].append(float(up / (up + lo)))
+                f = float(up / (up + lo))
+                if min_segment_fraction <= f <= 1.0 - min_segment_fraction:
+                    frac[lab].append(f)
     pairs = (("arm1", "arm2"), ("leg1", "leg2"))
     totals = {k: v for pr in pairs for k, v in _pooled(total, pr, symmetric).items()}
     fracs = {k: v for pr in pairs for k, v in _pooled(frac, pr, symmetric).items()}

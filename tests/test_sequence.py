@@ -28,7 +28,7 @@ from nssjax.kinematics.model import (
 from nssjax.kinematics.posture import posture
 from nssjax.sequence import Fill, SequenceConfig
 from nssjax.sequence.correspondence import track_labels
-from nssjax.sequence.fill import slerp
+from nssjax.sequence.fill import fill_gaps, slerp
 from nssjax.synth.skeleton import LIMBS, PARTS
 
 
@@ -155,7 +155,7 @@ def test_fused_frames_are_filled_and_flagged():
     seq = S.synthesize(S.waving(n_frames=20), 50.0)
     vols = [f.volume for f in seq.frames]
     vols[0], vols[9] = _fuse_arm(seq.frames[0]), _fuse_arm(seq.frames[9])
-    motion = nssjax.run_sequence(vols, fps=seq.fps)
+    motion = nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(fit_filled=False))
     assert motion.fill[0] is Fill.HELD and motion.fill[9] is Fill.INTERPOLATED
     assert motion.reasons[9] is not None and "not five" in motion.reasons[9]
     assert sum(f is Fill.MEASURED for f in motion.fill) == 18 and motion.reasons[5] is None
@@ -164,6 +164,64 @@ def test_fused_frames_are_filled_and_flagged():
     near = float(np.nanmean(sc.joint_error_mm[[8, 10]]))
     assert float(np.mean(sc.joint_error_mm[9])) <= near + 30.0  # the filled frame is as good as its neighbours
     assert any("filled" in w for w in motion.warnings)
+
+
+def test_filled_frames_are_fitted_into_their_voxels():
+    """Walking with the left arm fused to the hip in a gap (8-11) and at the end (16-19): held
+    frames drift away from a body that walks on; fitted ones follow it (the root by the voxel
+    centroid, the limbs by the model fit), as close to the truth as the measured frames."""
+    seq = S.synthesize(S.walking(n_frames=20), 50.0)
+    vols = [f.volume for f in seq.frames]
+    filled = [8, 9, 10, 11, 16, 17, 18, 19]
+    for k in filled:
+        vols[k] = _fuse_arm(seq.frames[k])
+    truth = np.stack([f.joints for f in seq.frames])
+    unfiltered = SequenceConfig(cutoff_hz=0)  # so that the measured frames can be compared exactly
+    plain = nssjax.run_sequence(vols, fps=seq.fps, sequence=dataclasses.replace(unfiltered, fit_filled=False))
+    fitted = nssjax.run_sequence(vols, fps=seq.fps, sequence=unfiltered)
+    assert [k for k, f in enumerate(fitted.fill) if f is Fill.FITTED] == filled
+    assert all(fitted.fill[k] is Fill.MEASURED for k in range(20) if k not in filled)
+    assert "fit_filled" in fitted.timings and any("by fitting" in w for w in fitted.warnings)
+    e_plain = np.nanmean(score_motion(plain.joints, truth).joint_error_mm, axis=1)
+    e_fit = np.nanmean(score_motion(fitted.joints, truth).joint_error_mm, axis=1)
+    measured = [k for k in range(20) if k not in filled]
+    assert e_plain[19] > 150.0  # the held pose of frame 15, four strides' quarter-cycles on
+    assert np.max(e_fit[filled]) <= np.median(e_fit[measured]) + 25.0, e_fit.round()
+    assert np.mean(e_fit[filled]) < 0.5 * np.mean(e_plain[filled])
+    np.testing.assert_allclose(fitted.joints[measured], plain.joints[measured], atol=1e-6)  # they keep theirs
+
+
+def test_no_frame_with_five_limbs_fits_a_proportional_model():
+    """The left arm fused to the hip in every frame: no frame tells the body's lengths, so a
+    model of human proportions is fitted into every frame (flagged), close to the truth."""
+    seq = S.synthesize(S.walking(n_frames=10), 50.0)
+    vols = [_fuse_arm(f) for f in seq.frames]
+    motion = nssjax.run_sequence(vols, fps=seq.fps)
+    assert all(f is Fill.FITTED for f in motion.fill)
+    assert any("proportional" in w for w in motion.warnings)
+    assert all("proportional model" in r for r in motion.reasons)
+    err = score_motion(motion.joints, np.stack([f.joints for f in seq.frames])).target_error_mm()
+    assert err < 40.0, err  # measured 18.5 mm on 20 frames
+    with pytest.raises(TopologyNotFoundError, match="no frame"):  # without the fit there is no model
+        nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(fit_filled=False))
+
+
+def test_fill_gaps_roots_follow_the_anchors():
+    T = 6
+    measured = np.array([True, False, False, True, False, False])
+    anchors = np.c_[np.arange(T) * 100.0, np.zeros(T), np.zeros(T)]  # a body moving 100 mm a frame
+    root = anchors + [0.0, 0.0, 900.0]  # the root 900 mm above the centroid
+    root[~measured] = 0.0  # unknown
+    R = np.tile(np.eye(3), (T, 2, 1, 1))
+    pos, _, how = fill_gaps(root, R, measured, anchors=anchors)
+    np.testing.assert_allclose(pos, anchors + [0.0, 0.0, 900.0])
+    assert how.tolist() == [0, 1, 1, 0, 2, 2]
+    pos0, _, _ = fill_gaps(root, R, measured)  # without anchors the held frames stand still
+    np.testing.assert_allclose(pos0[4:], np.tile(root[3], (2, 1)))
+    anchors[4] = np.nan  # a frame without an anchor is filled the plain way
+    pos1, _, _ = fill_gaps(root, R, measured, anchors=anchors)
+    np.testing.assert_allclose(pos1[4], root[3])
+    np.testing.assert_allclose(pos1[5], anchors[5] + [0.0, 0.0, 900.0])
 
 
 def test_bvh_export_reproduces_the_joints(walking, tmp_path):
@@ -298,6 +356,8 @@ def test_limb_pose_aim_follows_the_measured_directions(walking):
         pose_model(model, motion.postures[0], "fk")
     with pytest.raises(InvalidInputError, match="limb_pose"):
         SequenceConfig(limb_pose="fk")
+    with pytest.raises(InvalidInputError, match="fit_filled"):
+        SequenceConfig(fit_filled="yes")
 
 
 def test_two_link_reaches_the_tip_and_bends_to_the_hint():

@@ -8,6 +8,7 @@ surface to the voxels (least squares with optimistix; bounded with jaxopt).
 from .api import (
     RefinedPose,
     RefineReport,
+    fit_poses,
     make_frames,
     refine_frame,
     refine_motion,
@@ -28,6 +29,7 @@ __all__ = [
     "exp_so3",
     "fit_frame",
     "fit_frames",
+    "fit_poses",
     "fit_sequence",
     "make_frames",
     "model_distance",

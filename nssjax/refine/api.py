@@ -24,6 +24,7 @@ from jaxtyping import Float
 from ..errors import EmptyVolumeError, InvalidInputError
 from ..kinematics.model import KinematicModel, joint_positions, locals_from_globals
 from ..kinematics.posture import Posture
+from ..kinematics.rotations import nearest_rotation
 from .config import RefineConfig
 from .model import pose_from_increment
 from .residuals import Frame
@@ -34,6 +35,7 @@ from .solve import fit_frame, fit_frames, fit_sequence, fit_shape
 __all__ = [
     "RefineReport",
     "RefinedPose",
+    "fit_poses",
     "make_frames",
     "refine_frame",
     "refine_motion",
@@ -109,11 +111,15 @@ def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False):
     return P, np.concatenate([P, np.broadcast_to(P[0], (k - n, 3))]), mask
 
 
-def make_frames(root0, local0, point_sets, cfg: RefineConfig, what: str, *, allow_empty: bool = False) -> Frame:
-    """Batched ``Frame`` (leading axis T) of initial poses and point sets, with their fields."""
+def make_frames(
+    root0, local0, point_sets, cfg: RefineConfig, what: str, *, allow_empty: bool = False, grid_at_least=None
+) -> Frame:
+    """Batched ``Frame`` (leading axis T) of initial poses and point sets, with their fields
+    (on a common grid of at least the shape ``grid_at_least``)."""
     PM = [_points(p, cfg, f"{what} frame {t}", allow_empty=allow_empty) for t, p in enumerate(point_sets)]
     full = [f for f, _, _ in PM]
-    grid, origin, spacing = stack_sdfs(full, [lattice_spacing(f) if f is not None else 1.0 for f in full])
+    spacings = [lattice_spacing(f) if f is not None else 1.0 for f in full]
+    grid, origin, spacing = stack_sdfs(full, spacings, at_least=grid_at_least)
     dt = _dtype()
     arrays = (root0, local0, [p for _, p, _ in PM], [m for _, _, m in PM], grid, origin, spacing)
     return Frame(*(jnp.asarray(np.asarray(a, dtype=np.float64), dtype=dt) for a in arrays))
@@ -261,6 +267,46 @@ def _concrete(model: KinematicModel, s) -> KinematicModel:
     return dataclasses.replace(
         model, lengths=np.asarray(m.lengths), radii=np.asarray(m.radii), offsets=np.asarray(m.offsets)
     )
+
+
+def fit_poses(
+    model: KinematicModel,
+    root0: Float[np.ndarray, "T 3"],
+    local0: Float[np.ndarray, "T B 3 3"],
+    point_sets: Sequence,
+    config: RefineConfig | None = None,
+    *,
+    grid_at_least=None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Poses of ``model`` fitted into frames' voxels, each frame on its own from ``(root0, local0)``:
+    (root (T, 3), global rotations (T, B, 3, 3), iterations (T,), converged (T,)).
+
+    The frames are padded to a power of two (copies of the first, dropped after), so that a
+    sequence pass fitting a varying number of frames compiles a few times, not once per count;
+    ``grid_at_least`` (``sdf.grid_shape``) gives calls on different frames one field shape.
+    Every point set needs ``config.min_points`` points (else ``EmptyVolumeError``).
+    """
+    cfg = config or RefineConfig()
+    T = len(point_sets)
+    if T == 0:
+        B = len(model.parents)
+        return np.zeros((0, 3)), np.zeros((0, B, 3, 3)), np.zeros(0, dtype=int), np.zeros(0, dtype=bool)
+    n = 1 << (T - 1).bit_length()
+    pad = [0] * (n - T)
+    root0 = np.asarray(root0, dtype=np.float64)
+    local0 = np.asarray(local0, dtype=np.float64)
+    pts = list(point_sets) + [point_sets[0]] * len(pad)
+    frames = make_frames(
+        np.concatenate([root0, root0[pad]]), np.concatenate([local0, local0[pad]]), pts, cfg, "fit",
+        grid_at_least=grid_at_least,
+    )  # fmt: skip
+    Y, steps, ok, _, _ = jax.block_until_ready(fit_frames(model, frames, cfg, None))
+    root, G, _ = jax.vmap(pose_from_increment, in_axes=(None, 0, 0, 0))(model, frames.root0, frames.local0, Y)
+    G = nearest_rotation(np.asarray(G, dtype=np.float64)[:T])  # float32 solves leave ~1e-4 off orthogonal
+    return (
+        np.asarray(root, dtype=np.float64)[:T], G,
+        np.asarray(steps, dtype=int)[:T], np.asarray(ok, dtype=bool)[:T],
+    )  # fmt: skip
 
 
 def refine_motion(motion, config: RefineConfig | None = None, *, points: Sequence | None = None):

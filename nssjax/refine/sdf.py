@@ -72,10 +72,13 @@ def grid_shape(points: Float[np.ndarray, "N 3"], spacing: float) -> tuple[int, i
     return tuple(_bucket(int(k) + 1 + 2 * PAD_VOXELS) for k in m)
 
 
-def stack_sdfs(point_sets, spacings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stack_sdfs(point_sets, spacings, at_least=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every frame's field on one common (largest) grid shape, stacked: (T, X, Y, Z), (T, 3), (T,).
-    A ``None`` point set gives an all-far field (a frame without voxels)."""
+    A ``None`` point set gives an all-far field (a frame without voxels). ``at_least``: a
+    smallest shape (so that calls on different frames share one compilation)."""
     shapes = [grid_shape(P, s) for P, s in zip(point_sets, spacings, strict=True) if P is not None]
+    if at_least is not None:
+        shapes.append(tuple(int(d) for d in at_least))
     shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))
     grids, origins, ss = [], [], []
     for P, s in zip(point_sets, spacings, strict=True):

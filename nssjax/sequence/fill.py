@@ -2,6 +2,11 @@
 
 Rotations are interpolated by slerp between the nearest frames with a posture on either
 side, positions linearly; frames before the first or after the last such frame hold it.
+Where each frame also has an *anchor* that is observed whether or not it has a posture (the
+centroid of its voxels), the root is filled relative to it: the offset root - anchor is
+interpolated (or held) and added to the frame's own anchor, so that a body that moves on
+through a run of frames without a posture is not left behind (a clip that jumps or walks
+off while its limbs touch).
 """
 
 from __future__ import annotations
@@ -34,8 +39,13 @@ def fill_gaps(
     positions: Float[np.ndarray, "T 3"],
     rotations: Float[np.ndarray, "T B 3 3"],
     measured: Bool[np.ndarray, " T"],
+    anchors: Float[np.ndarray, "T 3"] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fill unmeasured frames: (positions, rotations, how) with how 0 measured, 1 interpolated, 2 held."""
+    """Fill unmeasured frames: (positions, rotations, how) with how 0 measured, 1 interpolated, 2 held.
+
+    ``anchors`` (optional, NaN where unknown): per frame a point observed in every frame; the
+    positions of unmeasured frames with an anchor follow it (see the module docstring).
+    """
     measured = np.asarray(measured, dtype=bool)
     T = measured.shape[0]
     idx = np.flatnonzero(measured)
@@ -44,6 +54,13 @@ def fill_gaps(
     pos = np.array(positions, dtype=np.float64)
     rot = np.array(rotations, dtype=np.float64)
     how = np.zeros(T, dtype=np.int8)
+    if anchors is None:
+        anc = np.full((T, 3), np.nan)
+    else:
+        anc = np.array(anchors, dtype=np.float64).reshape(T, 3)
+    has = np.all(np.isfinite(anc), axis=1)
+    # positions relative to the anchors, where a frame and its source frames all have one
+    off = np.where(has[:, None], pos - np.where(has[:, None], anc, 0.0), np.nan)
     q = matrix_to_quaternion(np.where(measured[:, None, None, None], rot, np.eye(3)))
     t_all = np.arange(T)
     nxt = np.searchsorted(idx, t_all)  # first measured index >= t
@@ -51,11 +68,15 @@ def fill_gaps(
         k = nxt[t]
         if k == 0 or k == idx.size:  # before the first / after the last measured frame
             src = idx[0] if k == 0 else idx[-1]
-            pos[t], rot[t], how[t] = pos[src], rot[src], 2
+            pos[t] = anc[t] + off[src] if has[t] and has[src] else pos[src]
+            rot[t], how[t] = rot[src], 2
             continue
         a, b = idx[k - 1], idx[k]
         u = (t - a) / (b - a)
-        pos[t] = (1.0 - u) * pos[a] + u * pos[b]
+        if has[t] and has[a] and has[b]:
+            pos[t] = anc[t] + (1.0 - u) * off[a] + u * off[b]
+        else:
+            pos[t] = (1.0 - u) * pos[a] + u * pos[b]
         rot[t] = quaternion_to_matrix(slerp(q[a], q[b], np.full(q.shape[1], u)))
         how[t] = 1
     return pos, rot, how

@@ -11,7 +11,9 @@
 4. one normalized model (``normalize.normalized_model``), posed in each frame from the
    frame's posture (``pose.pose_model``: torso and head frames as measured, each limb's
    segments with the model's lengths along the measured bend and tip directions);
-5. frames without a posture filled from their neighbours (``fill.fill_gaps``) and flagged;
+5. frames without a posture filled from their neighbours (``fill.fill_gaps``; the root follows
+   the frame's own voxel centroid), then the model fitted into their voxels from there
+   (``refine.fit_poses``, Levenberg-Marquardt; ``SequenceConfig.fit_filled``), and flagged;
 6. joint angles (rotations relative to the parent) and the root low-pass filtered with a
    zero-phase Butterworth filter, on quaternions without sign flips;
 7. forward kinematics of the model (JAX, batched over all frames at once).
@@ -19,6 +21,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -29,7 +32,7 @@ import numpy as np
 
 from .._progress import progress as _progress
 from ..config import Config
-from ..errors import InvalidInputError, NssjaxError
+from ..errors import InvalidInputError, NssjaxError, TopologyNotFoundError
 from ..kinematics.model import (
     JOINT_NAMES,
     forward_kinematics,
@@ -46,6 +49,7 @@ from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
 from .motion import Fill, Motion
 from .normalize import normalized_model, outliers
 from .pose import LIMB_POSES, pose_model
+from .prior import proportional_model, standing_pose
 
 __all__ = ["SequenceConfig", "run_sequence"]
 
@@ -70,6 +74,10 @@ class SequenceConfig:
         track_window: earlier frames that each frame's labels are compared with.
         limb_pose: how the model's limbs are posed in a frame: ``"aim"`` (segments along the
             measured directions) or ``"ik"`` (two-link IK to the measured tip); see ``pose``.
+        fit_filled: fit the sequence's model into the voxels of frames without a posture
+            (``Fill.FITTED``), starting from their interpolated pose, with this
+            ``nssjax.refine.RefineConfig`` (True: its defaults); False or None leaves them
+            interpolated (``Fill.INTERPOLATED`` / ``Fill.HELD``).
     """
 
     cutoff_hz: float | None = None
@@ -79,6 +87,7 @@ class SequenceConfig:
     outlier_tolerance: float = 0.35
     track_window: int = 3
     limb_pose: str = "aim"
+    fit_filled: object = True
 
     def __post_init__(self) -> None:
         c = self.cutoff_hz
@@ -90,6 +99,20 @@ class SequenceConfig:
             raise InvalidInputError(f"track_window must be at least 1, got {self.track_window}")
         if self.limb_pose not in LIMB_POSES:
             raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {self.limb_pose!r}")
+        self.fill_fit_config()  # validates
+
+    def fill_fit_config(self):
+        """The ``RefineConfig`` that fits filled frames, or None when they stay interpolated."""
+        from ..refine import RefineConfig
+
+        f = self.fit_filled
+        if f is None or f is False:
+            return None
+        if f is True:
+            return RefineConfig(max_steps=100)  # from an interpolated pose the fit has further to go
+        if isinstance(f, RefineConfig):
+            return f
+        raise InvalidInputError(f"fit_filled must be True, False, None or a nssjax.refine.RefineConfig, got {f!r}")
 
     def cutoff_for(self, fps: float) -> float:
         return min(6.0, 0.3 * fps) if self.cutoff_hz is None else float(self.cutoff_hz)
@@ -136,9 +159,13 @@ def run_sequence(
 ) -> Motion:
     """One kinematic motion for a sequence of voxel volumes captured at ``fps`` Hz.
 
-    Every frame gets a pose: its own posture where NSS found the five limbs, else one filled
-    from its neighbours (``Motion.fill`` says which). Raises TopologyNotFoundError when no
-    frame has a posture. ``refine`` (a ``nssjax.refine.RefineConfig``) polishes every frame's
+    Every frame gets a pose: its own posture where NSS found the five limbs, else the
+    sequence's model fitted into its voxels from its neighbours' poses (or, with
+    ``SequenceConfig.fit_filled=False``, interpolated from them); ``Motion.fill`` and
+    ``Motion.reasons`` say which and why. When no frame has a posture, the model is a
+    proportional one fitted into every frame (``sequence.prior``, with a warning) if some
+    frame shows at least three limbs; otherwise (or without ``fit_filled``) it raises
+    TopologyNotFoundError. ``refine`` (a ``nssjax.refine.RefineConfig``) polishes every frame's
     pose against its voxels afterwards (``nssjax.refine.refine_motion``; filled frames that
     get fitted become ``Fill.FITTED``, ``timings["refine"]`` the seconds).
 
@@ -184,23 +211,61 @@ def run_sequence(
 
     # 4. the model, posed in each measured frame
     t = time.perf_counter()
-    model, model_warnings = normalized_model(
-        postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side
-    )
-    warnings.extend(model_warnings)
+    point_sets = [_points(r) for r in results]
+    fit_cfg = seq_cfg.fill_fit_config()
     measured = np.array([P is not None for P in postures])
-    B = len(model.bodies)
-    G = np.tile(np.eye(3), (T, B, 1, 1))
-    root = np.zeros((T, 3))
     measured_joints = np.full((T, len(JOINT_NAMES), 3), np.nan)
-    for k, P in enumerate(postures):
-        if P is not None:
-            root[k], G[k] = pose_model(model, P, seq_cfg.limb_pose)
-            measured_joints[k] = joint_positions(P.segments)
-    # 5. fill
-    root, G, how = fill_gaps(root, G, measured)
-    fill = tuple({0: Fill.MEASURED, 1: Fill.INTERPOLATED, 2: Fill.HELD}[int(h)] for h in how)
+    limbs_seen = max((r.n_limbs for r in results if r.skeleton is not None), default=0)
+    if not measured.any() and fit_cfg is not None and limbs_seen >= 3:
+        # no frame has five limbs, some show the head and legs (arms against the torso): a
+        # proportional model, fitted into every frame (``prior``); a volume without three limbs
+        # in any frame is not taken for a body (normalized_model raises)
+        voxel = float(np.max(vols[0].voxel_size))
+        model = proportional_model(point_sets, voxel)
+        first = next((k for k, p in enumerate(point_sets) if len(p) >= fit_cfg.min_points), None)
+        if first is None:
+            raise TopologyNotFoundError(
+                f"no frame has a posture or {fit_cfg.min_points} voxels to fit a body model into; check the volumes"
+            )
+        r0, g0 = standing_pose(model, point_sets[first])
+        root, G = np.tile(r0, (T, 1)), np.tile(g0, (T, 1, 1, 1))
+        how = np.full(T, 2, dtype=np.int8)
+        warnings.append(
+            "no frame has a posture (five limbs at a chest and a pelvis: the limbs touch the body throughout), so "
+            "the model is a proportional one (Drillis and Contini) of the volumes' height, fitted into every frame"
+        )
+        reasons = [
+            (r or "no posture") + "; no frame of the sequence has one: a proportional model was fitted" for r in reasons
+        ]
+    else:
+        model, model_warnings = normalized_model(
+            postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side
+        )
+        warnings.extend(model_warnings)
+        B = len(model.bodies)
+        G = np.tile(np.eye(3), (T, B, 1, 1))
+        root = np.zeros((T, 3))
+        for k, P in enumerate(postures):
+            if P is not None:
+                root[k], G[k] = pose_model(model, P, seq_cfg.limb_pose)
+                measured_joints[k] = joint_positions(P.segments)
+        # 5. fill
+        root, G, how = fill_gaps(
+            root, G, measured, anchors=[p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets]
+        )
+        how = np.asarray(how, dtype=np.int8).copy()
+    fill = [{0: Fill.MEASURED, 1: Fill.INTERPOLATED, 2: Fill.HELD}[int(h)] for h in how]
     timings["model"] = time.perf_counter() - t
+    if fit_cfg is not None:
+        t = time.perf_counter()
+        n_fit, n_stopped = _fit_filled(model, root, G, how, point_sets, fit_cfg)
+        for k in np.flatnonzero(how == 3):
+            fill[k] = Fill.FITTED
+        if n_fit:
+            timings["fit_filled"] = time.perf_counter() - t
+        if n_stopped:
+            warnings.append(f"{n_stopped} of {n_fit} filled frames' model fits stopped before converging")
+    fill = tuple(fill)
 
     # 6. filter joint angles and the root
     t = time.perf_counter()
@@ -232,7 +297,11 @@ def run_sequence(
     timings["total"] = time.perf_counter() - t0
     n_filled = int(np.count_nonzero(~measured))
     if n_filled:
-        warnings.append(f"{n_filled} of {T} frames had no posture of their own and were filled (see Motion.fill)")
+        n_fit = sum(f is Fill.FITTED for f in fill)
+        how_s = f", {n_fit} of them by fitting the model into their voxels" if n_fit else ""
+        warnings.append(
+            f"{n_filled} of {T} frames had no posture of their own and were filled{how_s} (see Motion.fill)"
+        )
     motion = Motion(
         model=model,
         fps=fps,
@@ -254,6 +323,68 @@ def run_sequence(
     from ..refine import refine_motion
 
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
+
+
+def _fit_filled(model, root, G, how, point_sets, cfg) -> tuple[int, int]:
+    """Fit the model into the voxels of filled frames, in place (``how`` set to 3 where fitted):
+    interpolated frames from their interpolated pose; held frames (before the first or after the
+    last posture) outwards, each from its fitted neighbour's pose with the root following the
+    voxel centroid (a held pose drifts from the motion). One frame a call, on one field shape:
+    one compilation per sequence (batches would compile once per batch size).
+    Returns (frames fitted, fits that stopped before converging)."""
+    from ..refine import fit_poses
+    from ..refine.sdf import grid_shape, lattice_spacing
+
+    T = len(point_sets)
+    enough = np.array([len(p) >= cfg.min_points for p in point_sets])
+    todo = np.flatnonzero((how != 0) & enough)
+    if todo.size == 0:
+        return 0, 0
+    shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in todo]
+    shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
+    anchor = [p.mean(axis=0) if len(p) else None for p in point_sets]
+    stopped, seed = 0, None
+    for k in np.flatnonzero((how == 1) & enough):  # one at a time: one compilation (batches compile per size)
+        L0 = np.asarray(_locals(G[k][None], model.parents))
+        r, g, _, ok = fit_poses(model, root[k][None], L0, [point_sets[k]], cfg, grid_at_least=shape)
+        root[k], G[k], how[k] = r[0], g[0], 3
+        stopped += int(not ok[0])
+    measured = np.flatnonzero(how == 0)
+    if measured.size == 0:  # nothing measured (``prior``): the first frame with voxels, from the given pose
+        k = int(todo[0])
+        # from a standing pose the limbs may be far from their voxels, beyond the reach of the
+        # robust loss: first plain least squares without priors, then the configured fit
+        coarse = dataclasses.replace(cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+        for c in (coarse, cfg):
+            L0 = np.asarray(_locals(G[k][None], model.parents))
+            r, g, _, ok = fit_poses(model, root[k][None], L0, [point_sets[k]], c, grid_at_least=shape)
+            root[k], G[k] = r[0], g[0]
+        how[k] = 0  # the seed the others start from (marked fitted below)
+        seed = k
+        stopped += int(not ok[0])
+        measured = np.array([k])
+    runs = [range(measured[-1] + 1, T, 1), range(measured[0] - 1, -1, -1)]
+    for run_ in runs:
+        for k in run_:
+            src = k - run_.step
+            if how[k] != 2 or not enough[k] or how[src] not in (0, 3):
+                break  # a held frame without voxels ends the propagation: the rest stay held
+            r0 = root[src] + (anchor[k] - anchor[src] if anchor[src] is not None else 0.0)
+            L0 = np.asarray(_locals(G[src][None], model.parents))
+            r, g, _, ok = fit_poses(model, r0[None], L0, [point_sets[k]], cfg, grid_at_least=shape)
+            root[k], G[k], how[k] = r[0], g[0], 3
+            stopped += int(not ok[0])
+    if seed is not None:
+        how[seed] = 3
+    return int(np.count_nonzero(how == 3)), stopped
+
+
+def _points(res) -> np.ndarray:
+    """The voxel centres (mm) NSS used (the largest component), else the volume's."""
+    p = res.volume.points()
+    if res.embedding is not None:
+        p = p[np.asarray(res.embedding.point_indices)]
+    return p
 
 
 def _ro(a) -> np.ndarray:

@@ -9,7 +9,12 @@ Per clip: each clip is resampled to ``--fps`` (then every ``--every``-th frame i
 sequence runs at fps / every), posed on the body and voxelized directly (``--cameras 0``) or
 rendered by an N-camera three-sided rig (``synth.three_sided_rig`` around the clip's floor
 area, at least the paper's 4 x 4 x 2.5 m) and carved (``capture.Carver``, every camera that
-sees a voxel must see it in its silhouette). ``--artifacts`` perturbs the volumes with
+sees a voxel must see it in its silhouette). A capsule body's silhouette marks the pixels
+whose centre ray hits it (``--silhouette-coverage center``, as the MakeHuman mesh is filled,
+and as a segmentation that thresholds at half a pixel's coverage), or every pixel its footprint
+touches (``any``: a segmentation that keeps all mixed pixels, grows each view by half a pixel's
+diagonal; 65% more voxels than direct at 25 mm with 8 cameras, against 11% for ``center``, on
+fair1_zombie). ``--artifacts`` perturbs the volumes with
 ``synth.ArtifactModel()`` (after carving, for carved volumes).
 
 Measures (per frame and joint in the JSON's ``frames``; per clip and frame-weighted over all
@@ -105,7 +110,7 @@ def rig_for(seq, n_cameras: int):
     return S.three_sided_rig(n_cameras, bounds=(box_lo, box_lo + size))
 
 
-def carved_volumes(seq, sources, n_cameras: int, voxel: float, artifacts, seed: int = 1):
+def carved_volumes(seq, sources, n_cameras: int, voxel: float, artifacts, seed: int = 1, coverage: str = "center"):
     """Silhouettes of each frame from the rig, carved on the direct frames' grid grown by 300 mm
     (down to the floor, z = 0)."""
     rig = rig_for(seq, n_cameras)
@@ -115,7 +120,7 @@ def carved_volumes(seq, sources, n_cameras: int, voxel: float, artifacts, seed: 
     k_floor = np.r_[k[:2], int(np.floor(v0.origin[2] / vs[2]))]  # down to the floor, z = 0
     shape = np.array(v0.shape) + k + k_floor
     grid = VoxelGrid(tuple(shape.tolist()), vs, v0.origin - k_floor * vs)  # aligned with the direct grid
-    sils = [S.render_silhouettes(rig, src, coverage="any") if isinstance(src, S.Capsules) else
+    sils = [S.render_silhouettes(rig, src, coverage=coverage) if isinstance(src, S.Capsules) else
             S.render_silhouettes(rig, src) for src in sources]  # fmt: skip
     masks = [np.stack([s[c] for s in sils]) for c in range(len(rig))]
     vols = Carver(rig, grid).carve(masks)
@@ -142,7 +147,9 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
     artifacts = S.ArtifactModel() if args.artifacts else None
     t = time.perf_counter()
     seq, sources = synthesize(motion, args.body, args.voxel_mm, artifacts, mh_body)
-    vols = seq.volumes if args.cameras == 0 else carved_volumes(seq, sources, args.cameras, args.voxel_mm, artifacts)
+    vols = seq.volumes if args.cameras == 0 else carved_volumes(
+        seq, sources, args.cameras, args.voxel_mm, artifacts, coverage=args.silhouette_coverage
+    )
     t_synth = time.perf_counter() - t
     T = len(vols)
     cfg = nssjax.Config()
@@ -418,6 +425,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--fps", type=float, default=10.0, help="clips are resampled to this rate")
     ap.add_argument("--max-frames", type=int, default=60, help="frames of each clip at --fps")
     ap.add_argument("--every", type=int, default=1, help="then keep every k-th frame (the sequence runs at fps/k)")
+    ap.add_argument(
+        "--silhouette-coverage", choices=["center", "any"], default="center",
+        help="capsule silhouettes: pixels whose centre ray hits the body, or every pixel it touches",
+    )  # fmt: skip
     ap.add_argument("--artifacts", action="store_true", help="perturb volumes with synth.ArtifactModel()")
     ap.add_argument("--makehuman", type=Path, default=SHARED / "bodymodel" / "makehuman", help="MakeHuman assets")
     ap.add_argument("--json", type=Path, help="results (required unless --collect)")
@@ -470,7 +481,8 @@ def main(argv: list[str] | None = None) -> dict:
         log(f"| {name} | " + _cells(row) + f"  [{time.perf_counter() - t0:.0f} s]")
     cfg = {
         k: getattr(args, k)
-        for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts", "refine")
+        for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts", "refine",
+                  "silhouette_coverage")
     }
     argv_s = " ".join(argv if argv is not None else sys.argv[1:])
     meta = {

@@ -191,6 +191,21 @@ def test_filled_frames_are_fitted_into_their_voxels():
     np.testing.assert_allclose(fitted.joints[measured], plain.joints[measured], atol=1e-6)  # they keep theirs
 
 
+def test_a_fit_that_does_not_match_the_voxels_is_not_kept():
+    """A frame that is a small ball (a failed segmentation): the body model fitted into it
+    leaves a third of its axis outside the voxels, so the frame keeps its interpolated pose."""
+    seq = S.synthesize(S.waving(n_frames=8), 50.0)
+    vols = list(seq.volumes)
+    v = vols[3]
+    idx = np.indices(v.shape).reshape(3, -1).T
+    ball = np.linalg.norm(idx - np.array(v.shape) // 2, axis=1) <= 4
+    vols[3] = nssjax.Volume(ball.reshape(v.shape), v.voxel_size, v.origin)
+    vols[5] = _fuse_arm(seq.frames[5])
+    motion = nssjax.run_sequence(vols, fps=seq.fps)
+    assert motion.fill[3] is Fill.INTERPOLATED and motion.fill[5] is Fill.FITTED
+    assert any("kept their interpolated pose" in w for w in motion.warnings)
+
+
 def test_no_frame_with_five_limbs_fits_a_proportional_model():
     """The left arm fused to the hip in every frame: no frame tells the body's lengths, so a
     model of human proportions is fitted into every frame (flagged), close to the truth."""

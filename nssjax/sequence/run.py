@@ -258,13 +258,19 @@ def run_sequence(
     timings["model"] = time.perf_counter() - t
     if fit_cfg is not None:
         t = time.perf_counter()
-        n_fit, n_stopped = _fit_filled(model, root, G, how, point_sets, fit_cfg)
+        voxel = float(np.max(vols[0].voxel_size))
+        n_fit, n_stopped, n_dropped = _fit_filled(model, root, G, how, point_sets, fit_cfg, voxel)
         for k in np.flatnonzero(how == 3):
             fill[k] = Fill.FITTED
         if n_fit:
             timings["fit_filled"] = time.perf_counter() - t
         if n_stopped:
             warnings.append(f"{n_stopped} of {n_fit} filled frames' model fits stopped before converging")
+        if n_dropped:
+            warnings.append(
+                f"{n_dropped} filled frame(s) kept their interpolated pose: the model fitted into them left more "
+                f"than {UNEXPLAINED_LIMIT:.0%} of their voxels, or of the model, unmatched (no body pose)"
+            )
     fill = tuple(fill)
 
     # 6. filter joint angles and the root
@@ -325,13 +331,38 @@ def run_sequence(
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
 
 
-def _fit_filled(model, root, G, how, point_sets, cfg) -> tuple[int, int]:
+UNEXPLAINED_LIMIT = 0.25
+"""A filled frame's fit is kept only if at most this fraction of its voxels lie more than two
+voxels outside the fitted model, and at most this fraction of the model's axis points more
+than two voxels from any voxel: a volume that is no body pose (a blob where the segmentation
+failed) keeps its interpolated pose instead."""
+
+
+def _misfit(model, root, G, points, voxel: float) -> float:
+    """The larger of: the fraction of ``points`` more than two voxels outside the model posed
+    at (root, G), and the fraction of the model's axis points (11 a body) more than two voxels
+    from every point."""
+    from scipy.spatial import cKDTree
+
+    from ..refine import body_distances_reference
+
+    seg = np.asarray(_fk(model, root, G), dtype=np.float64)
+    outside = float(np.mean(body_distances_reference(seg, model.radii, points).min(axis=1) > 2.0 * voxel))
+    s = np.linspace(0.0, 1.0, 11)[:, None, None]
+    axis = (seg[None, :, 0] + s * (seg[None, :, 1] - seg[None, :, 0])).reshape(-1, 3)
+    unsupported = float(np.mean(cKDTree(points).query(axis)[0] > 2.0 * voxel))
+    return max(outside, unsupported)
+
+
+def _fit_filled(model, root, G, how, point_sets, cfg, voxel: float) -> tuple[int, int, int]:
     """Fit the model into the voxels of filled frames, in place (``how`` set to 3 where fitted):
     interpolated frames from their interpolated pose; held frames (before the first or after the
     last posture) outwards, each from its fitted neighbour's pose with the root following the
     voxel centroid (a held pose drifts from the motion). One frame a call, on one field shape:
-    one compilation per sequence (batches would compile once per batch size).
-    Returns (frames fitted, fits that stopped before converging)."""
+    one compilation per sequence (batches would compile once per batch size). A fit that
+    that does not match its voxels (``UNEXPLAINED_LIMIT``) is not kept (and ends a held run's
+    propagation). Returns (frames fitted, fits that stopped before
+    converging, fits not kept)."""
     from ..refine import fit_poses
     from ..refine.sdf import grid_shape, lattice_spacing
 
@@ -339,16 +370,24 @@ def _fit_filled(model, root, G, how, point_sets, cfg) -> tuple[int, int]:
     enough = np.array([len(p) >= cfg.min_points for p in point_sets])
     todo = np.flatnonzero((how != 0) & enough)
     if todo.size == 0:
-        return 0, 0
+        return 0, 0, 0
     shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in todo]
     shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
     anchor = [p.mean(axis=0) if len(p) else None for p in point_sets]
-    stopped, seed = 0, None
+    stopped, dropped, seed = 0, 0, None
+    def fit(k, r0, g0) -> bool:
+        nonlocal stopped, dropped
+        L0 = np.asarray(_locals(g0[None], model.parents))
+        r, g, _, ok = fit_poses(model, r0[None], L0, [point_sets[k]], cfg, grid_at_least=shape)
+        if seed is not None or _misfit(model, r[0], g[0], point_sets[k], voxel) <= UNEXPLAINED_LIMIT:
+            root[k], G[k], how[k] = r[0], g[0], 3
+            stopped += int(not ok[0])
+            return True
+        dropped += 1
+        return False
+
     for k in np.flatnonzero((how == 1) & enough):  # one at a time: one compilation (batches compile per size)
-        L0 = np.asarray(_locals(G[k][None], model.parents))
-        r, g, _, ok = fit_poses(model, root[k][None], L0, [point_sets[k]], cfg, grid_at_least=shape)
-        root[k], G[k], how[k] = r[0], g[0], 3
-        stopped += int(not ok[0])
+        fit(k, root[k], G[k])
     measured = np.flatnonzero(how == 0)
     if measured.size == 0:  # nothing measured (``prior``): the first frame with voxels, from the given pose
         k = int(todo[0])
@@ -370,13 +409,11 @@ def _fit_filled(model, root, G, how, point_sets, cfg) -> tuple[int, int]:
             if how[k] != 2 or not enough[k] or how[src] not in (0, 3):
                 break  # a held frame without voxels ends the propagation: the rest stay held
             r0 = root[src] + (anchor[k] - anchor[src] if anchor[src] is not None else 0.0)
-            L0 = np.asarray(_locals(G[src][None], model.parents))
-            r, g, _, ok = fit_poses(model, r0[None], L0, [point_sets[k]], cfg, grid_at_least=shape)
-            root[k], G[k], how[k] = r[0], g[0], 3
-            stopped += int(not ok[0])
+            if not fit(k, r0, G[src]):
+                break
     if seed is not None:
         how[seed] = 3
-    return int(np.count_nonzero(how == 3)), stopped
+    return int(np.count_nonzero(how == 3)), stopped, dropped
 
 
 def _points(res) -> np.ndarray:

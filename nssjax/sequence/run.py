@@ -359,10 +359,10 @@ def _fit_filled(model, root, G, how, point_sets, cfg, voxel: float) -> tuple[int
     interpolated frames from their interpolated pose; held frames (before the first or after the
     last posture) outwards, each from its fitted neighbour's pose with the root following the
     voxel centroid (a held pose drifts from the motion). One frame a call, on one field shape:
-    one compilation per sequence (batches would compile once per batch size). A fit that
-    that does not match its voxels (``UNEXPLAINED_LIMIT``) is not kept (and ends a held run's
-    propagation). Returns (frames fitted, fits that stopped before
-    converging, fits not kept)."""
+    one compilation per sequence (batches would compile once per batch size). A fit that does
+    not match its voxels (``UNEXPLAINED_LIMIT``) is not kept (and ends a held run's
+    propagation); in the proportional-model case (no frame measured) every fit is kept.
+    Returns (frames fitted, fits that stopped before converging, fits not kept)."""
     from ..refine import fit_poses
     from ..refine.sdf import grid_shape, lattice_spacing
 
@@ -375,6 +375,7 @@ def _fit_filled(model, root, G, how, point_sets, cfg, voxel: float) -> tuple[int
     shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
     anchor = [p.mean(axis=0) if len(p) else None for p in point_sets]
     stopped, dropped, seed = 0, 0, None
+
     def fit(k, r0, g0) -> bool:
         nonlocal stopped, dropped
         L0 = np.asarray(_locals(g0[None], model.parents))

@@ -14,7 +14,7 @@ whose centre ray hits it (``--silhouette-coverage center``, as the MakeHuman mes
 and as a segmentation that thresholds at half a pixel's coverage), or every pixel its footprint
 touches (``any``: a segmentation that keeps all mixed pixels, grows each view by half a pixel's
 diagonal; 65% more voxels than direct at 25 mm with 8 cameras, against 11% for ``center``, on
-fair1_zombie). ``--artifacts`` perturbs the volumes with
+fair1_zombie frame 3; ``compare_silhouette_coverage.py``). ``--artifacts`` perturbs the volumes with
 ``synth.ArtifactModel()`` (after carving, for carved volumes).
 
 Measures (per frame and joint in the JSON's ``frames``; per clip and frame-weighted over all

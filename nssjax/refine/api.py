@@ -32,6 +32,10 @@ from .sdf import lattice_spacing, stack_sdfs
 from .shape import N_SHAPE, apply_shape
 from .solve import fit_frame, fit_frames, fit_sequence, fit_shape
 
+_poses = jax.jit(jax.vmap(pose_from_increment, in_axes=(None, 0, 0, 0)))
+"""Poses (root, global rotations, segments) of a batch of increments: one compiled call (eagerly,
+the forward kinematics would dispatch op by op on every call)."""
+
 __all__ = [
     "RefineReport",
     "RefinedPose",
@@ -235,7 +239,7 @@ def refine_motion_with_report(motion, config: RefineConfig | None = None, *, poi
             Y, more, ok, _, c1 = poses(model, Y)
             steps = steps + more
     seconds = time.perf_counter() - t
-    pose = jax.vmap(pose_from_increment, in_axes=(None, 0, 0, 0))(model, frames.root0, frames.local0, Y)
+    pose = _poses(model, frames.root0, frames.local0, Y)
     root, G, seg = (np.asarray(a, dtype=np.float64) for a in pose)
     fill = tuple(
         Fill.FITTED if (h and f in (Fill.INTERPOLATED, Fill.HELD)) else f for f, h in zip(motion.fill, has, strict=True)
@@ -301,7 +305,7 @@ def fit_poses(
         grid_at_least=grid_at_least,
     )  # fmt: skip
     Y, steps, ok, _, _ = jax.block_until_ready(fit_frames(model, frames, cfg, None))
-    root, G, _ = jax.vmap(pose_from_increment, in_axes=(None, 0, 0, 0))(model, frames.root0, frames.local0, Y)
+    root, G, _ = _poses(model, frames.root0, frames.local0, Y)
     G = nearest_rotation(np.asarray(G, dtype=np.float64)[:T])  # float32 solves leave ~1e-4 off orthogonal
     return (
         np.asarray(root, dtype=np.float64)[:T], G,

@@ -59,8 +59,7 @@ def fill_gaps(
     else:
         anc = np.array(anchors, dtype=np.float64).reshape(T, 3)
     has = np.all(np.isfinite(anc), axis=1)
-    # positions relative to the anchors, where a frame and its source frames all have one
-    off = np.where(has[:, None], pos - np.where(has[:, None], anc, 0.0), np.nan)
+    off = pos - anc  # positions relative to the anchors (NaN where a frame has none)
     q = matrix_to_quaternion(np.where(measured[:, None, None, None], rot, np.eye(3)))
     t_all = np.arange(T)
     nxt = np.searchsorted(idx, t_all)  # first measured index >= t

@@ -26,6 +26,7 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import TYPE_CHECKING
 
 import jax
 import numpy as np
@@ -50,6 +51,9 @@ from .motion import Fill, Motion
 from .normalize import normalized_model, outliers
 from .pose import LIMB_POSES, pose_model
 from .prior import proportional_model, standing_pose
+
+if TYPE_CHECKING:
+    from ..refine import RefineConfig
 
 __all__ = ["SequenceConfig", "run_sequence"]
 
@@ -87,7 +91,7 @@ class SequenceConfig:
     outlier_tolerance: float = 0.35
     track_window: int = 3
     limb_pose: str = "aim"
-    fit_filled: object = True
+    fit_filled: bool | RefineConfig | None = True
 
     def __post_init__(self) -> None:
         c = self.cutoff_hz
@@ -212,6 +216,8 @@ def run_sequence(
     # 4. the model, posed in each measured frame
     t = time.perf_counter()
     point_sets = [_points(r) for r in results]
+    centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])
+    voxel = float(np.max(vols[0].voxel_size))
     fit_cfg = seq_cfg.fill_fit_config()
     measured = np.array([P is not None for P in postures])
     measured_joints = np.full((T, len(JOINT_NAMES), 3), np.nan)
@@ -220,7 +226,6 @@ def run_sequence(
         # no frame has five limbs, some show the head and legs (arms against the torso): a
         # proportional model, fitted into every frame (``prior``); a volume without three limbs
         # in any frame is not taken for a body (normalized_model raises)
-        voxel = float(np.max(vols[0].voxel_size))
         model = proportional_model(point_sets, voxel)
         first = next((k for k, p in enumerate(point_sets) if len(p) >= fit_cfg.min_points), None)
         if first is None:
@@ -250,16 +255,12 @@ def run_sequence(
                 root[k], G[k] = pose_model(model, P, seq_cfg.limb_pose)
                 measured_joints[k] = joint_positions(P.segments)
         # 5. fill
-        root, G, how = fill_gaps(
-            root, G, measured, anchors=[p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets]
-        )
-        how = np.asarray(how, dtype=np.int8).copy()
+        root, G, how = fill_gaps(root, G, measured, anchors=centroids)
     fill = [{0: Fill.MEASURED, 1: Fill.INTERPOLATED, 2: Fill.HELD}[int(h)] for h in how]
     timings["model"] = time.perf_counter() - t
     if fit_cfg is not None:
         t = time.perf_counter()
-        voxel = float(np.max(vols[0].voxel_size))
-        n_fit, n_stopped, n_dropped = _fit_filled(model, root, G, how, point_sets, fit_cfg, voxel)
+        n_fit, n_stopped, n_dropped = _fit_filled(model, root, G, how, point_sets, centroids, fit_cfg, voxel)
         for k in np.flatnonzero(how == 3):
             fill[k] = Fill.FITTED
         if n_fit:
@@ -354,7 +355,7 @@ def _misfit(model, root, G, points, voxel: float) -> float:
     return max(outside, unsupported)
 
 
-def _fit_filled(model, root, G, how, point_sets, cfg, voxel: float) -> tuple[int, int, int]:
+def _fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) -> tuple[int, int, int]:
     """Fit the model into the voxels of filled frames, in place (``how`` set to 3 where fitted):
     interpolated frames from their interpolated pose; held frames (before the first or after the
     last posture) outwards, each from its fitted neighbour's pose with the root following the
@@ -373,7 +374,6 @@ def _fit_filled(model, root, G, how, point_sets, cfg, voxel: float) -> tuple[int
         return 0, 0, 0
     shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in todo]
     shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
-    anchor = [p.mean(axis=0) if len(p) else None for p in point_sets]
     stopped, dropped, seed = 0, 0, None
 
     def fit(k, r0, g0) -> bool:
@@ -409,7 +409,7 @@ def _fit_filled(model, root, G, how, point_sets, cfg, voxel: float) -> tuple[int
             src = k - run_.step
             if how[k] != 2 or not enough[k] or how[src] not in (0, 3):
                 break  # a held frame without voxels ends the propagation: the rest stay held
-            r0 = root[src] + (anchor[k] - anchor[src] if anchor[src] is not None else 0.0)
+            r0 = root[src] + (centroids[k] - centroids[src])  # both have voxels (``enough``)
             if not fit(k, r0, G[src]):
                 break
     if seed is not None:

@@ -373,6 +373,10 @@ def test_limb_pose_aim_follows_the_measured_directions(walking):
         SequenceConfig(limb_pose="fk")
     with pytest.raises(InvalidInputError, match="fit_filled"):
         SequenceConfig(fit_filled="yes")
+    with pytest.raises(InvalidInputError, match="min_bent_frames"):
+        SequenceConfig(min_bent_frames=0)
+    with pytest.raises(InvalidInputError, match="min_bent_share"):
+        SequenceConfig(min_bent_share=1.5)
 
 
 def test_two_link_reaches_the_tip_and_bends_to_the_hint():
@@ -440,23 +444,40 @@ def test_kinks_near_a_limb_root_do_not_set_where_it_splits(walking):
     _, motion = walking
     up, lo = BODIES.index("arm1_upper"), BODIES.index("arm1_lower")
 
-    def bent_at(P, at):
+    def bent_at(P, at, angle=20.0):
         limbs = tuple(
-            dataclasses.replace(lp, bend=lp.root + at * (lp.tip - lp.root), bend_angle_deg=20.0, bent=True)
+            dataclasses.replace(lp, bend=lp.root + at * (lp.tip - lp.root), bend_angle_deg=angle, bent=angle > 0)
             if lp.label.startswith("arm") else lp
             for lp in P.limbs
         )
         return dataclasses.replace(P, limbs=limbs)
 
-    def arm_fraction(at, **kw):
-        model, warnings = normalized_model([bent_at(P, at) for P in motion.postures], **kw)
+    def arm_fraction(at, n_bent=None, **kw):
+        n = len(motion.postures) if n_bent is None else n_bent
+        postures = [bent_at(P, at) if t < n else bent_at(P, 0.5, angle=0.0) for t, P in enumerate(motion.postures)]
+        model, warnings = normalized_model(postures, **kw)
         return model.lengths[up] / (model.lengths[up] + model.lengths[lo]), warnings
 
+    unknown = "arm1 is bent by 15 degrees or more (away from its ends) in fewer than"
     frac, warnings = arm_fraction(0.1)
     assert frac == pytest.approx(DEFAULT_UPPER_FRACTION["arm"])
-    assert any("arm1 is never bent" in w for w in warnings)
+    assert any(unknown in w for w in warnings)
     frac, _ = arm_fraction(0.1, min_segment_fraction=0.0)  # without the test the kinks decide
     assert frac < 0.3
     frac, warnings = arm_fraction(0.5)
-    assert not any("arm1 is never bent" in w for w in warnings)
+    assert not any(unknown in w for w in warnings)
     assert 0.5 <= frac < 0.7  # from the functional root, a little above the curve's root
+
+    # straight arms but for bends mid-arm in a few frames (kinks of a straight limb's curve):
+    # of 60 frames, 10% (6 bends, pooled over both arms) set the split, fewer do not
+    assert len(motion.postures) == 60
+    frac2, warnings = arm_fraction(0.5, n_bent=2)  # four pooled bends
+    assert frac2 == pytest.approx(DEFAULT_UPPER_FRACTION["arm"])
+    assert any(unknown in w for w in warnings)
+    frac3, warnings = arm_fraction(0.5, n_bent=3)  # six
+    assert not any(unknown in w for w in warnings) and frac3 == pytest.approx(frac, abs=0.05)
+    frac2, _ = arm_fraction(0.5, n_bent=3, min_bent_share=0.2)
+    assert frac2 == pytest.approx(DEFAULT_UPPER_FRACTION["arm"])
+    # a one-frame sequence: its own bend decides
+    model, warnings = normalized_model([bent_at(motion.postures[0], 0.5)])
+    assert not any(unknown in w for w in warnings)

@@ -9,8 +9,9 @@ centre*, the point nearest to all frames' upper-segment lines in the torso frame
 where the lines hardly differ (a limb that barely moves), a prior decides: for a shoulder, where
 the arm's line meets the torso cylinder or the chest's level (``_shoulder_guess``).
 Where a limb is split is only known in frames where it is bent, so the upper fraction of a
-limb is the median over frames bent by at least ``min_bend_deg``; a limb never bent that much
-gets the human proportion (``DEFAULT_UPPER_FRACTION``) and a warning. With ``symmetric=True`` both arms (and
+limb is the median over frames bent by at least ``min_bend_deg``; a limb bent that much in too
+few frames (``min_bent_frames``: a kink of a straight limb's curve in one or two frames is not
+a joint) gets the human proportion (``DEFAULT_UPPER_FRACTION``) and a warning. With ``symmetric=True`` both arms (and
 both legs) share their lengths, radii and mirrored offsets, as a human's do.
 
 Frames whose torso, head or limb lengths are off the sequence's median by more than
@@ -127,6 +128,8 @@ def normalized_model(
     arm1_side: str | None = None,
     functional_roots: bool = True,
     min_segment_fraction: float = 0.3,
+    min_bent_frames: int = 3,
+    min_bent_share: float = 0.1,
 ) -> tuple[KinematicModel, tuple[str, ...]]:
     """The sequence's model from its label-consistent postures, and warnings.
 
@@ -186,7 +189,7 @@ def normalized_model(
 
     # limb lengths from the root: each limb's whole length (root to tip) over all frames; where
     # it splits (the upper fraction) from the frames bent by at least ``min_bend_deg``; a limb
-    # never bent that much is split by the human proportion (``DEFAULT_UPPER_FRACTION``)
+    # bent that much in too few frames is split by the human proportion (``DEFAULT_UPPER_FRACTION``)
     total: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
     frac: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
     for P in good:
@@ -200,14 +203,20 @@ def normalized_model(
                 if min_segment_fraction <= f <= 1.0 - min_segment_fraction:
                     frac[lab].append(f)
     pairs = (("arm1", "arm2"), ("leg1", "leg2"))
+    need = min(max(int(min_bent_frames), int(np.ceil(min_bent_share * len(good)))), len(good))
+    for a, b in pairs:
+        for group in ((a, b),) if symmetric else ((a,), (b,)):
+            if sum(len(frac[k]) for k in group) < need:
+                for k in group:
+                    frac[k] = []
     totals = {k: v for pr in pairs for k, v in _pooled(total, pr, symmetric).items()}
     fracs = {k: v for pr in pairs for k, v in _pooled(frac, pr, symmetric).items()}
     for i, lab in enumerate(_LIMBS):
         if not np.isfinite(fracs[lab]):
             fracs[lab] = DEFAULT_UPPER_FRACTION[lab[:3]]
             warnings.append(
-                f"{lab} is never bent by {min_bend_deg:g} degrees or more (away from its ends) in this sequence, "
-                f"so where it bends is unknown: split at the human proportion {fracs[lab]:g}"
+                f"{lab} is bent by {min_bend_deg:g} degrees or more (away from its ends) in fewer than {need} "
+                f"frame(s) of this sequence, so where it bends is unknown: split at the human proportion {fracs[lab]:g}"
             )
         lengths[2 + 2 * i] = fracs[lab] * totals[lab]
         lengths[3 + 2 * i] = (1.0 - fracs[lab]) * totals[lab]

@@ -73,6 +73,9 @@ class SequenceConfig:
         order: Butterworth order (applied forward and backward: zero phase).
         symmetric: both arms (and both legs) share lengths, radii and mirrored offsets.
         min_bend_deg: frames where a limb bends at least this much tell where the limb splits.
+        min_bent_frames, min_bent_share: ... but only when at least ``max(min_bent_frames,
+            min_bent_share x frames)`` such bends are seen (both sides pooled when
+            ``symmetric``); fewer split it at the human proportion (``normalized_model``).
         outlier_tolerance: frames whose torso, head or limb lengths differ from the sequence's
             median by more than this fraction are filled like frames without a posture.
         track_window: earlier frames that each frame's labels are compared with.
@@ -88,6 +91,8 @@ class SequenceConfig:
     order: int = DEFAULT_ORDER
     symmetric: bool = True
     min_bend_deg: float = 15.0
+    min_bent_frames: int = 3
+    min_bent_share: float = 0.1
     outlier_tolerance: float = 0.35
     track_window: int = 3
     limb_pose: str = "aim"
@@ -99,6 +104,10 @@ class SequenceConfig:
             raise InvalidInputError(f"cutoff_hz must be None, 0 (no filtering) or a positive frequency, got {c!r}")
         if not (0.0 < self.outlier_tolerance):
             raise InvalidInputError(f"outlier_tolerance must be positive, got {self.outlier_tolerance}")
+        if isinstance(self.min_bent_frames, bool) or int(self.min_bent_frames) < 1:
+            raise InvalidInputError(f"min_bent_frames must be a positive integer, got {self.min_bent_frames!r}")
+        if not (0.0 <= self.min_bent_share <= 1.0):
+            raise InvalidInputError(f"min_bent_share must be a fraction in [0, 1], got {self.min_bent_share!r}")
         if int(self.track_window) < 1:
             raise InvalidInputError(f"track_window must be at least 1, got {self.track_window}")
         if self.limb_pose not in LIMB_POSES:
@@ -244,7 +253,8 @@ def run_sequence(
         ]
     else:
         model, model_warnings = normalized_model(
-            postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side
+            postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side,
+            min_bent_frames=seq_cfg.min_bent_frames, min_bent_share=seq_cfg.min_bent_share,
         )
         warnings.extend(model_warnings)
         B = len(model.bodies)

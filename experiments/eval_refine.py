@@ -150,6 +150,18 @@ def render(doc: dict) -> None:
 
 
 NOTES = [
+    "## Since the sequence pass fits filled frames (2026-12-18)",
+    "",
+    "`run_sequence` now fits the model into every frame without a posture of its own",
+    "(`SequenceConfig.fit_filled`, the same LM fit), so the 'before' column already holds those",
+    "fits: 10_01, whose model-free pass fails in most frames, is 118.9 mm before refinement (335.9 mm",
+    "on 2026-12-12, when its filled frames were interpolated, and 108.2 mm after LM then). The gain",
+    "the refinement had there moved into the sequence pass; what it adds now is the polish of the",
+    "measured frames: 5-13% on waving, walking and fair1_wave_hello, 33-38% on jumping jacks, and",
+    "-1% on 10_01 (118.9 -> 119.9 mm: its measured frames' model is wrong, chest 250 mm low, and a",
+    "better fit of the wrong model moves no joint nearer). The per-clip mean, 12% (LM) against 25%",
+    "then, is further from the 30% target for that reason; the limits below are unchanged.",
+    "",
     "## What limits the reduction (measured 2026-12-12 19:35-20:45 UTC, LM, these 5 clips, 10 frames, 25 mm)",
     "",
     "Every knob below was measured on one cached sequence pass (HEAD 3b8eebd, 19:36 UTC; before",

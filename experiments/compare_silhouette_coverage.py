@@ -61,10 +61,10 @@ def main(argv=None) -> str:
 
     for t in args.frames:
         vd = seq.frames[t].volume
-        nd = int(vd.occupancy.sum())
+        nd, nd_nss = int(vd.occupancy.sum()), nss(vd)  # once per frame, not per coverage
         for cov, vols in carved.items():
             nc = int(vols[t].occupancy.sum())
-            lines.append(f"| {t} | {nd:,} | {nss(vd)} | {cov} | {nc:,} | {100 * (nc / nd - 1):.0f}% | {nss(vols[t])} |")
+            lines.append(f"| {t} | {nd:,} | {nd_nss} | {cov} | {nc:,} | {100 * (nc / nd - 1):.0f}% | {nss(vols[t])} |")
     text = "\n".join(lines) + "\n"
     if args.md:
         with atomic_open(args.md) as f:

@@ -150,7 +150,7 @@ def render(doc: dict) -> None:
 
 
 NOTES = [
-    "## Since the sequence pass fits filled frames (2026-12-18)",
+    "## Since the sequence pass fits filled frames (numbers from the run of 2026-12-18 08:46 UTC at 2c9ab44)",
     "",
     "`run_sequence` now fits the model into every frame without a posture of its own",
     "(`SequenceConfig.fit_filled`, the same LM fit), so the 'before' column already holds those",

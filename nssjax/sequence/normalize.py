@@ -216,7 +216,8 @@ def normalized_model(
             fracs[lab] = DEFAULT_UPPER_FRACTION[lab[:3]]
             warnings.append(
                 f"{lab} is bent by {min_bend_deg:g} degrees or more (away from its ends) in fewer than {need} "
-                f"frame(s) of this sequence, so where it bends is unknown: split at the human proportion {fracs[lab]:g}"
+                f"frame(s) of this sequence{' (both sides counted together)' if symmetric else ''}, so where it "
+                f"bends is unknown: split at the human proportion {fracs[lab]:g}"
             )
         lengths[2 + 2 * i] = fracs[lab] * totals[lab]
         lengths[3 + 2 * i] = (1.0 - fracs[lab]) * totals[lab]

@@ -28,6 +28,11 @@ class Config:
         min_voxels: volumes with fewer occupied voxels are refused.
         dtype: ``"float32"`` (default) or ``"float64"`` (needs JAX's x64 mode).
         nss: settings of the nonlinear spherical shells stage.
+        prune_extra_limbs: when the curve has more than a human's five limbs and so no posture
+            (carving ghosts at the shoulders or between the legs, a forked hand), NSS is redone
+            with ``nss.max_limbs = 5``, pruning the smallest side branches (each at most
+            ``nss.max_pruned_fraction`` of the voxels), and the posture retried; the result
+            keeps that curve, with a warning, only where a posture comes of it.
     """
 
     connectivity: int = 26
@@ -38,6 +43,7 @@ class Config:
     min_voxels: int = 50
     dtype: str = "float32"
     nss: NSSConfig = field(default_factory=NSSConfig)
+    prune_extra_limbs: bool = True
 
     def __post_init__(self):
         if self.epsilon_mm is None and self.connectivity not in (6, 18, 26):
@@ -56,6 +62,8 @@ class Config:
             raise InvalidInputError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
         if not isinstance(self.nss, NSSConfig):
             raise InvalidInputError(f"nss must be an NSSConfig, got {type(self.nss).__name__}")
+        if not isinstance(self.prune_extra_limbs, bool):
+            raise InvalidInputError(f"prune_extra_limbs must be True or False, got {self.prune_extra_limbs!r}")
 
     @property
     def jax_dtype(self):

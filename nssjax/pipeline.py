@@ -6,6 +6,7 @@ principal-curve tree -> refinement -> Shepard back-projection = skeleton curve.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 from enum import Enum
@@ -24,6 +25,9 @@ from .skeleton.tree import ShellTree
 from .types import Volume
 
 __all__ = ["Status", "Result", "run"]
+
+HUMAN_LIMBS = 5
+"""Head, two arms, two legs: the limbs ``kinematics.posture`` needs."""
 
 
 class Status(Enum):
@@ -139,12 +143,15 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
             if cfg.epsilon_mm is not None
             else float(np.sqrt({6: 1, 18: 2, 26: 3}[cfg.connectivity]) * volume.voxel_size.max())
         )
-        tree, curve = nss_skeleton(
-            graph.points, emb.coords, neighbours=graph.neighbours, mask=graph.mask, weights=graph.weights,
-            neighbourhood_mm=radius, config=cfg.nss, dtype=cfg.jax_dtype,
-        )  # fmt: skip
+
+        def skeleton(nss_cfg):
+            return nss_skeleton(
+                graph.points, emb.coords, neighbours=graph.neighbours, mask=graph.mask, weights=graph.weights,
+                neighbourhood_mm=radius, config=nss_cfg, dtype=cfg.jax_dtype,
+            )  # fmt: skip
+
+        tree, curve = skeleton(cfg.nss)
         timings["nss"] = time.perf_counter() - t
-        warnings.extend(curve.warnings)
         status = _status(curve)
         body = None
         if status is Status.OK:
@@ -153,7 +160,20 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
                 body = _posture(_Partial(emb, curve))
             except TopologyNotFoundError:
                 body = None  # not five limbs at a chest and a pelvis: the sequence pass fills the frame
+            if body is None and cfg.prune_extra_limbs and cfg.nss.max_limbs is None and curve.n_limbs > HUMAN_LIMBS:
+                tree2, curve2 = skeleton(dataclasses.replace(cfg.nss, max_limbs=HUMAN_LIMBS))
+                try:
+                    body = _posture(_Partial(emb, curve2))
+                except TopologyNotFoundError:
+                    body = None
+                if body is not None:
+                    warnings.append(
+                        f"the curve had {curve.n_limbs} limbs, more than a human's {HUMAN_LIMBS}: its smallest side "
+                        "branches were pruned for the posture (Config.prune_extra_limbs)"
+                    )
+                    tree, curve = tree2, curve2
             timings["posture"] = time.perf_counter() - t
+        warnings.extend(curve.warnings)
         if refine is not None and body is not None:
             from .refine import refine_posture
 

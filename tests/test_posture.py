@@ -161,10 +161,47 @@ def test_four_limbs_raise(frames):
         posture(dataclasses.replace(res, skeleton=None, status=nssjax.pipeline.Status.FAILED, error="boom"))
 
 
+def _tip_errors(P: Posture, joints) -> dict[str, float]:
+    """Distance (mm) of each limb's tip to the nearest true extremity (hand ends, ankles, toes)."""
+    from nssjax.synth.skeleton import joint_index
+
+    ends = joints[[joint_index(n) for n in ("l_hand_end", "r_hand_end", "l_ankle", "r_ankle", "l_toe", "r_toe")]]
+    return {lp.label: float(np.linalg.norm(ends - lp.tip, axis=1).min()) for lp in P.limbs if lp.label != "head"}
+
+
 def test_real_frame_with_wrong_topology_raises():
-    # arms 5 degrees from the torso: NSS finds six limbs on this frame (an arm splits)
+    # arms 5 degrees from the torso: NSS finds six limbs on this frame (a hand's voxels fork)
     seq = S.synthesize(S.standing(arm_abduction_deg=5.0), VOXEL)
-    res = nssjax.run(seq.frames[0].volume)
-    assert not (res.n_limbs == 5 and len(res.skeleton.branching) == 2), "NSS found the five limbs after all"
+    res = nssjax.run(seq.frames[0].volume, nssjax.Config(prune_extra_limbs=False))
+    assert res.n_limbs == 6 and res.posture is None
     with pytest.raises(TopologyNotFoundError, match=f"has {res.n_limbs} limb"):
         posture(res)
+    # by default the smallest side branch is pruned and the posture retried: it is right
+    pruned = nssjax.run(seq.frames[0].volume)
+    assert pruned.n_limbs == 5 and pruned.posture is not None
+    assert any("more than a human's 5" in w for w in pruned.warnings)
+    assert max(_tip_errors(pruned.posture, seq.joints[0]).values()) < 2 * VOXEL
+
+
+def test_a_ghost_limb_is_pruned_and_the_posture_matches_the_clean_body():
+    """A visual-hull ghost (a 450 mm wedge sticking forward out of the chest) gives NSS a sixth
+    limb; the posture, after pruning it, is the ghost-free body's."""
+    from nssjax.synth.skeleton import joint_index
+
+    J = S.standing().joints[0]
+    caps = S.body_capsules(J)
+    chest = J[joint_index("chest")]
+    ghost = S.Capsules(
+        np.vstack([caps.a, chest]), np.vstack([caps.b, chest + [0.0, -450.0, -135.0]]), np.r_[caps.radius, 30.0],
+        np.r_[caps.label, len(caps.part_names)], (*caps.part_names, "ghost"),
+    )  # fmt: skip
+    clean = nssjax.run(S.voxelize_capsules(caps, VOXEL)[0]).posture
+    res = nssjax.run(S.voxelize_capsules(ghost, VOXEL)[0])
+    assert nssjax.run(S.voxelize_capsules(ghost, VOXEL)[0], nssjax.Config(prune_extra_limbs=False)).posture is None
+    assert res.posture is not None and res.n_limbs == 5
+    assert any("pruned 1 extra branch" in w for w in res.warnings)
+    for label, err in _tip_errors(res.posture, J).items():
+        assert err < 2 * VOXEL, label
+    got, want = res.posture.joints, clean.joints
+    for name in ("pelvis", "chest", "head"):
+        assert np.linalg.norm(got[name] - want[name]) < 2 * VOXEL, name

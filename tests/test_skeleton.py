@@ -113,6 +113,35 @@ def test_star_with_k_arms_gives_k_limbs(k):
     assert len(res.skeleton.branching) == 1
 
 
+def test_max_limbs_prunes_the_smallest_side_branch():
+    """A star's five long arms and one short stub (a carving ghost's size): ``max_limbs=5``
+    merges the stub, the smallest side branch, and keeps the five arms; a stub larger than
+    ``max_pruned_fraction`` of the voxels is kept."""
+    k, voxel = 5, 25.0
+    i = np.arange(k) + 0.5
+    phi, theta = np.arccos(1 - 2 * i / k), np.pi * (1 + 5**0.5) * i
+    dirs = np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
+    stub = (dirs[0] + dirs[1]) / np.linalg.norm(dirs[0] + dirs[1])
+    a = np.vstack([np.zeros((1, 3)), dirs * 120.0, stub * 120.0])
+    b = np.vstack([np.zeros((1, 3)), dirs * 700.0, stub * 420.0])
+    caps = S.Capsules(a, b, np.r_[160.0, np.full(k, 55.0), 35.0], np.arange(k + 2), tuple("abcdefg"))
+    vol = S.voxelize_capsules(caps, voxel)[0]
+
+    def tips_to_arm_ends(nss):
+        res = nssjax.run(vol, nssjax.Config(nss=nss))
+        sk = res.skeleton
+        ends = dirs * (700.0 + 55.0)
+        return res, [float(np.linalg.norm(ends - sk.euclidean[limb.nodes[-1]], axis=1).min()) for limb in sk.limbs]
+
+    res, d = tips_to_arm_ends(nssjax.NSSConfig())
+    assert res.n_limbs == 6 and max(d) > 400.0  # the stub is a limb of its own
+    res, d = tips_to_arm_ends(nssjax.NSSConfig(max_limbs=5))
+    assert res.n_limbs == 5 and max(d) < 2 * voxel  # every limb left ends at an arm's end
+    assert any("pruned 1 extra branch" in w for w in res.warnings)
+    res, _ = tips_to_arm_ends(nssjax.NSSConfig(max_limbs=5, max_pruned_fraction=0.002))  # the stub holds ~1.5%
+    assert res.n_limbs == 6 and not any("pruned" in w for w in res.warnings)
+
+
 def test_limbs_leave_the_hub_through_the_voxel_junction():
     k, voxel = 5, 50.0
     res = nssjax.run(_star(k, voxel))
@@ -257,3 +286,10 @@ def test_config_validation():
         nssjax.NSSConfig(n_shells=1)
     with pytest.raises(nssjax.InvalidInputError, match="clustering"):
         nssjax.NSSConfig(clustering="kmeans")
+    for bad in (0, 2.5, True, "5"):
+        with pytest.raises(nssjax.InvalidInputError, match="max_limbs"):
+            nssjax.NSSConfig(max_limbs=bad)
+    with pytest.raises(nssjax.InvalidInputError, match="max_pruned_fraction"):
+        nssjax.NSSConfig(max_pruned_fraction=1.0)
+    with pytest.raises(nssjax.InvalidInputError, match="prune_extra_limbs"):
+        nssjax.Config(prune_extra_limbs="yes")

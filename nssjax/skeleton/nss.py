@@ -51,6 +51,12 @@ class NSSConfig:
         min_branch_fraction: leaf branches with fewer than this fraction of the points are noise.
         merge_branch_fraction: branching nodes joined by a trunk shorter than this fraction of
             the median limb length are one branching node.
+        max_limbs: at most this many limbs: while the tree has more, its smallest side branch
+            is merged into its branching node (None, the default: as many limbs as the volume
+            shows; ``nssjax.run`` sets 5 to retry a frame with more limbs than a human's,
+            ``Config.prune_extra_limbs``).
+        max_pruned_fraction: a side branch with more than this fraction of the points is never
+            pruned to reach ``max_limbs`` (a real limb, not a carving ghost or a forked hand).
         shepard_power, shepard_k: inverse-distance power and number of nearest points.
         extend_tips: add a tip node at each limb's extremity: its voxels geodesically farthest
             from the limb's start (without a graph: farthest along the direction from
@@ -67,6 +73,8 @@ class NSSConfig:
     min_branch_shells: int = 2
     min_branch_fraction: float = 0.005
     merge_branch_fraction: float = 0.4
+    max_limbs: int | None = None
+    max_pruned_fraction: float = 0.05
     shepard_power: float = 2.0
     shepard_k: int = 16
     extend_tips: bool = True
@@ -94,6 +102,12 @@ class NSSConfig:
                 raise InvalidInputError(f"{name} must not be negative, got {getattr(self, name)}")
         if not 0.0 <= self.min_branch_fraction < 1.0:
             raise InvalidInputError(f"min_branch_fraction must be in [0, 1), got {self.min_branch_fraction}")
+        if self.max_limbs is not None and (
+            isinstance(self.max_limbs, bool) or not isinstance(self.max_limbs, (int, np.integer)) or self.max_limbs < 1
+        ):
+            raise InvalidInputError(f"max_limbs must be None or a positive integer, got {self.max_limbs!r}")
+        if not (np.isfinite(self.max_pruned_fraction) and 0.0 <= self.max_pruned_fraction < 1.0):
+            raise InvalidInputError(f"max_pruned_fraction must be in [0, 1), got {self.max_pruned_fraction}")
         if not (np.isfinite(self.shepard_power) and self.shepard_power > 0):
             raise InvalidInputError(f"shepard_power must be positive, got {self.shepard_power}")
         if int(self.shepard_k) < 1:
@@ -204,6 +218,8 @@ def nss_skeleton(
         min_branch_shells=cfg.min_branch_shells,
         min_branch_fraction=cfg.min_branch_fraction,
         merge_branch_fraction=cfg.merge_branch_fraction,
+        max_limbs=cfg.max_limbs,
+        max_pruned_fraction=cfg.max_pruned_fraction,
     )
     alive = np.flatnonzero(t.alive)
     new_id = np.full(len(t.alive), -1, dtype=np.int64)

@@ -171,6 +171,26 @@ def _prune_noise(t: EditableTree, min_branch_shells: int, min_points: int) -> in
         pruned += 1
 
 
+def _prune_smallest(t: EditableTree, max_points: int) -> int | None:
+    """Merge the side branch with the fewest points into its branching node, if it has at most
+    ``max_points``; returns its size, or None when no side branch is that small."""
+    ch = t.all_children()
+    best = None
+    for leaf in (i for i, kids in ch.items() if not kids and t.parent[i] >= 0):
+        chain, top = _leaf_chain(t, leaf, ch)
+        if top < 0 or len(ch[top]) < 2:
+            continue
+        size = sum(len(t.members[c]) for c in chain)
+        if size <= max_points and (best is None or size < best[0]):
+            best = (size, chain, top)
+    if best is None:
+        return None
+    size, chain, top = best
+    for node in chain:
+        t.merge_into(node, top)
+    return size
+
+
 def _merge_root(t: EditableTree, root: int) -> None:
     while True:
         kids = t.children(root)
@@ -244,9 +264,14 @@ def refine_tree(
     min_branch_shells: int = 2,
     min_branch_fraction: float = 0.005,
     merge_branch_fraction: float = 0.4,
+    max_limbs: int | None = None,
+    max_pruned_fraction: float = 0.05,
 ) -> tuple[EditableTree, int, list[int], list[list[int]]]:
     """Apply the refinement steps; returns the edited tree, its root, branching nodes and limbs
-    (each limb as node ids from its branching node out to the leaf)."""
+    (each limb as node ids from its branching node out to the leaf).
+
+    With ``max_limbs``, while the tree has more limbs than that, the side branch with the fewest
+    points (at most ``max_pruned_fraction`` of them) is merged into its branching node."""
     t = EditableTree(tree)
     root = 0
     min_points = int(np.ceil(min_branch_fraction * len(tree.point_node)))
@@ -254,6 +279,23 @@ def refine_tree(
     if n_pruned:
         t.warnings.append(f"merged {n_pruned} noise branch(es) shorter than {min_branch_shells} shells")
     _merge_root(t, root)
+    # before branching nodes merge: a ghost's branching node on the trunk, once its branch is
+    # gone, is a trunk node again, not a reason to merge the trunk below the chest into it
+    if max_limbs is not None:
+        n = len(tree.point_node)
+        sizes = []
+        while len(_limbs(t)[1]) > max_limbs:
+            size = _prune_smallest(t, int(np.floor(max_pruned_fraction * n)))
+            if size is None:
+                break
+            sizes.append(size)
+            _merge_root(t, root)
+        if sizes:
+            shares = ", ".join(f"{100.0 * k / n:.1f}%" for k in sizes)
+            t.warnings.append(
+                f"pruned {len(sizes)} extra branch(es) to keep at most {max_limbs} limbs (smallest first: {shares} "
+                "of the voxels)"
+            )
     if _merge_branchings(t, merge_branch_fraction):
         # merging may leave short side branches at the merged nodes
         _prune_noise(t, min_branch_shells, min_points)

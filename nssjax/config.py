@@ -28,11 +28,13 @@ class Config:
         min_voxels: volumes with fewer occupied voxels are refused.
         dtype: ``"float32"`` (default) or ``"float64"`` (needs JAX's x64 mode).
         nss: settings of the nonlinear spherical shells stage.
-        prune_extra_limbs: when the curve has more than a human's five limbs and so no posture
-            (carving ghosts at the shoulders or between the legs, a forked hand), NSS is redone
-            with ``nss.max_limbs = 5``, pruning the smallest side branches (each at most
-            ``nss.max_pruned_fraction`` of the voxels), and the posture retried; the result
-            keeps that curve, with a warning, only where a posture comes of it.
+        retry_topology: when the curve is not a human's and so gives no posture (more than
+            five limbs: ghost limbs of the visual hull, a forked hand; or five limbs at more than
+            two branching nodes: the head's apart from the arms'), NSS is redone with
+            ``nss.max_limbs = 5`` and ``nss.max_branching = 2`` (the smallest side branches
+            pruned, each at most ``nss.max_pruned_fraction`` of the voxels; the branching nodes
+            joined by the shortest trunk merged) and the posture retried; the result keeps that
+            curve, with a warning, only where a posture comes of it.
     """
 
     connectivity: int = 26
@@ -43,7 +45,7 @@ class Config:
     min_voxels: int = 50
     dtype: str = "float32"
     nss: NSSConfig = field(default_factory=NSSConfig)
-    prune_extra_limbs: bool = True
+    retry_topology: bool = True
 
     def __post_init__(self):
         if self.epsilon_mm is None and self.connectivity not in (6, 18, 26):
@@ -62,8 +64,8 @@ class Config:
             raise InvalidInputError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
         if not isinstance(self.nss, NSSConfig):
             raise InvalidInputError(f"nss must be an NSSConfig, got {type(self.nss).__name__}")
-        if not isinstance(self.prune_extra_limbs, bool):
-            raise InvalidInputError(f"prune_extra_limbs must be True or False, got {self.prune_extra_limbs!r}")
+        if not isinstance(self.retry_topology, bool):
+            raise InvalidInputError(f"retry_topology must be True or False, got {self.retry_topology!r}")
 
     @property
     def jax_dtype(self):

@@ -27,7 +27,14 @@ from .types import Volume
 __all__ = ["Status", "Result", "run"]
 
 HUMAN_LIMBS = 5
-"""Head, two arms, two legs: the limbs ``kinematics.posture`` needs."""
+"""Head, two arms, two legs: the limbs ``kinematics.posture`` needs..."""
+
+HUMAN_BRANCHING = 2
+"""... at two branching nodes, the chest and the pelvis."""
+
+LEG_TO_HEAD = 1.5
+"""A leg's curve is at least this many times the head's (0.53 / 0.18 of the height standing,
+Drillis and Contini: about 3) in a retried curve kept for a posture."""
 
 
 class Status(Enum):
@@ -86,6 +93,23 @@ def _graph(volume: Volume, cfg: Config) -> Graph:
         else Neighbours(connectivity=cfg.connectivity, components=cfg.components)
     )
     return neighbour_graph(volume, rule)
+
+
+def _retry_worthy(curve: SkeletonCurve, nss) -> bool:
+    """A curve with more limbs or branching nodes than a human's, NSS's own limits unset."""
+    if nss.max_limbs is not None or nss.max_branching is not None:
+        return False
+    return curve.n_limbs > HUMAN_LIMBS or (curve.n_limbs == HUMAN_LIMBS and len(curve.branching) > HUMAN_BRANCHING)
+
+
+def _human_proportions(curve: SkeletonCurve, body) -> bool:
+    """Whether a retried curve's posture is a human's: the head its shortest limb and each leg at
+    least ``LEG_TO_HEAD`` times the head. A limb fused to the body (a hand on the hip) breaks the
+    tree into branches that pruning and merging can turn into five limbs at two nodes with the
+    chest and the pelvis swapped; their "head" is then a leg or an arm."""
+    length = {lp.label: curve.limbs[lp.limb].length_mm for lp in body.limbs}
+    head = length["head"]
+    return head <= min(length.values()) and min(length["leg1"], length["leg2"]) >= LEG_TO_HEAD * head
 
 
 def _status(curve: SkeletonCurve) -> Status:
@@ -160,16 +184,21 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
                 body = _posture(_Partial(emb, curve))
             except TopologyNotFoundError:
                 body = None  # not five limbs at a chest and a pelvis: the sequence pass fills the frame
-            if body is None and cfg.prune_extra_limbs and cfg.nss.max_limbs is None and curve.n_limbs > HUMAN_LIMBS:
-                tree2, curve2 = skeleton(dataclasses.replace(cfg.nss, max_limbs=HUMAN_LIMBS))
+            if body is None and cfg.retry_topology and _retry_worthy(curve, cfg.nss):
+                tree2, curve2 = skeleton(
+                    dataclasses.replace(cfg.nss, max_limbs=HUMAN_LIMBS, max_branching=HUMAN_BRANCHING)
+                )
                 try:
                     body = _posture(_Partial(emb, curve2))
                 except TopologyNotFoundError:
                     body = None
+                if body is not None and not _human_proportions(curve2, body):
+                    body = None  # pruned and merged into a wrong tree (a limb fused to the body): no posture
                 if body is not None:
                     warnings.append(
-                        f"the curve had {curve.n_limbs} limbs, more than a human's {HUMAN_LIMBS}: its smallest side "
-                        "branches were pruned for the posture (Config.prune_extra_limbs)"
+                        f"the curve had {curve.n_limbs} limbs at {len(curve.branching)} branching nodes, not a human's "
+                        f"{HUMAN_LIMBS} at {HUMAN_BRANCHING}: NSS was redone keeping at most that many, its smallest "
+                        "side branches pruned and its nearest branching nodes merged (Config.retry_topology)"
                     )
                     tree, curve = tree2, curve2
             timings["posture"] = time.perf_counter() - t

@@ -172,14 +172,14 @@ def _tip_errors(P: Posture, joints) -> dict[str, float]:
 def test_real_frame_with_wrong_topology_raises():
     # arms 5 degrees from the torso: NSS finds six limbs on this frame (a hand's voxels fork)
     seq = S.synthesize(S.standing(arm_abduction_deg=5.0), VOXEL)
-    res = nssjax.run(seq.frames[0].volume, nssjax.Config(prune_extra_limbs=False))
+    res = nssjax.run(seq.frames[0].volume, nssjax.Config(retry_topology=False))
     assert res.n_limbs == 6 and res.posture is None
     with pytest.raises(TopologyNotFoundError, match=f"has {res.n_limbs} limb"):
         posture(res)
     # by default the smallest side branch is pruned and the posture retried: it is right
     pruned = nssjax.run(seq.frames[0].volume)
     assert pruned.n_limbs == 5 and pruned.posture is not None
-    assert any("more than a human's 5" in w for w in pruned.warnings)
+    assert any("not a human's 5 at 2" in w for w in pruned.warnings)
     assert max(_tip_errors(pruned.posture, seq.joints[0]).values()) < 2 * VOXEL
 
 
@@ -197,7 +197,7 @@ def test_a_ghost_limb_is_pruned_and_the_posture_matches_the_clean_body():
     )  # fmt: skip
     clean = nssjax.run(S.voxelize_capsules(caps, VOXEL)[0]).posture
     res = nssjax.run(S.voxelize_capsules(ghost, VOXEL)[0])
-    assert nssjax.run(S.voxelize_capsules(ghost, VOXEL)[0], nssjax.Config(prune_extra_limbs=False)).posture is None
+    assert nssjax.run(S.voxelize_capsules(ghost, VOXEL)[0], nssjax.Config(retry_topology=False)).posture is None
     assert res.posture is not None and res.n_limbs == 5
     assert any("pruned 1 extra branch" in w for w in res.warnings)
     for label, err in _tip_errors(res.posture, J).items():

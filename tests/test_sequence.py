@@ -155,9 +155,13 @@ def test_fused_frames_are_filled_and_flagged():
     seq = S.synthesize(S.waving(n_frames=20), 50.0)
     vols = [f.volume for f in seq.frames]
     vols[0], vols[9] = _fuse_arm(seq.frames[0]), _fuse_arm(seq.frames[9])
+    # the bridge gives frame 9 six limbs; pruned to five, their lengths fail the retry's test of
+    # a human's proportions (Config.retry_topology; the head the shortest limb, the legs at least
+    # 1.5 times it): the frame is filled
     motion = nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(fit_filled=False))
     assert motion.fill[0] is Fill.HELD and motion.fill[9] is Fill.INTERPOLATED
     assert motion.reasons[9] is not None and "not five" in motion.reasons[9]
+    assert not any("redone" in w for w in motion.results[9].warnings)
     assert sum(f is Fill.MEASURED for f in motion.fill) == 18 and motion.reasons[5] is None
     assert np.all(np.isnan(motion.measured_joints[[0, 9]])) and np.all(np.isfinite(motion.joints))
     sc = score_motion(motion.joints, np.stack([f.joints for f in seq.frames]))
@@ -213,6 +217,9 @@ def test_no_frame_with_five_limbs_fits_a_proportional_model():
     vols = [_fuse_arm(f) for f in seq.frames]
     motion = nssjax.run_sequence(vols, fps=seq.fps)
     assert all(f is Fill.FITTED for f in motion.fill)
+    # the bridge breaks the tree into six limbs; pruned and merged into five at two nodes, the
+    # chest and the pelvis come out swapped (a 900-1,000 mm "head"), which the retry refuses
+    assert all(r.posture is None and not any("redone" in w for w in r.warnings) for r in motion.results)
     assert any("proportional" in w for w in motion.warnings)
     assert all("proportional model" in r for r in motion.reasons)
     err = score_motion(motion.joints, np.stack([f.joints for f in seq.frames])).target_error_mm()

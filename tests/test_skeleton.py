@@ -22,6 +22,7 @@ from nssjax.skeleton import (
     shepard_reference,
     sweep_and_prune_pairs,
 )
+from nssjax.skeleton.tree import ShellTree
 from nssjax.synth.bvh_body import bvh_motion
 
 points = arrays(np.float64, st.tuples(st.integers(2, 60), st.just(3)), elements=st.floats(-100, 100))
@@ -140,6 +141,61 @@ def test_max_limbs_prunes_the_smallest_side_branch():
     assert any("pruned 1 extra branch" in w for w in res.warnings)
     res, _ = tips_to_arm_ends(nssjax.NSSConfig(max_limbs=5, max_pruned_fraction=0.002))  # the stub holds ~1.5%
     assert res.n_limbs == 6 and not any("pruned" in w for w in res.warnings)
+
+
+def _tree(chains) -> tuple[ShellTree, list[str]]:
+    """A ShellTree from chains ``(parent name, [(name, (x, y, z)), ...])`` with the root ``r`` at
+    the origin; a node's shell is its rounded distance from the root; 10 points each, 40 for
+    the trunk's (r, u*, c*, d* and the capitals: wider)."""
+    names, pos, parent = ["r"], [np.zeros(3)], [-1]
+    for top, nodes in chains:
+        prev = names.index(top)
+        for name, xyz in nodes:
+            names.append(name)
+            pos.append(np.asarray(xyz, float))
+            parent.append(prev)
+            prev = len(names) - 1
+    pos = np.array(pos)
+    shell = np.rint(np.linalg.norm(pos, axis=1)).astype(np.int64)
+    sizes = [40 if (n[0].isupper() or n == "r" or n[0] in "ucd") else 10 for n in names]
+    return ShellTree(pos, shell, np.array(parent), np.repeat(np.arange(len(names)), sizes), None), names
+
+
+def test_refine_tree_limits_limbs_and_branching_nodes():
+    """A human-like tree whose head leaves the trunk below the arms (three branching nodes) and
+    with a one-node stub at the arms: ``max_limbs`` prunes the stub, ``max_branching`` merges
+    the two branching nodes joined by the shortest trunk (head's and arms', 3 apart; the
+    pelvis is 4 below the head's)."""
+    from nssjax.skeleton.refine import refine_tree
+
+    arm = lambda s: [(f"a{s}{k}", (s * k, 0, 5)) for k in range(1, 6)]  # noqa: E731
+    leg = lambda s: [(f"l{s}{k}", (0.3 * s, 0, -2 - k)) for k in range(1, 7)]  # noqa: E731
+    chains = [
+        ("r", [("u1", (0, 0, 1)), ("H", (0, 0, 2))]),
+        ("H", [("h1", (0, 0.3, 3)), ("h2", (0, 0.3, 4))]),
+        ("H", [("c3", (0, 0, 3)), ("c4", (0, 0, 4)), ("A", (0, 0, 5))]),
+        ("A", arm(1)), ("A", arm(-1)),
+        ("A", [("g", (0, 2.0, 6.8))]),  # the stub
+        ("r", [("d1", (0, 0, -1)), ("P", (0, 0, -2))]),
+        ("P", leg(1)), ("P", leg(-1)),
+    ]  # fmt: skip
+    tree, names = _tree(chains)
+
+    def per_node(max_limbs=None, max_branching=None):
+        t, _, branching, limbs = refine_tree(tree, max_limbs=max_limbs, max_branching=max_branching)
+        return sorted(sum(limb[0] == b for limb in limbs) for b in branching), len(limbs), t.warnings
+
+    assert per_node()[:2] == ([1, 2, 3], 6)  # head alone; arms and the stub; legs
+    counts, n, warns = per_node(max_limbs=5)
+    assert (counts, n) == ([1, 2, 2], 5) and any("pruned 1 extra branch" in w for w in warns)
+    counts, n, warns = per_node(max_limbs=5, max_branching=2)
+    assert (counts, n) == ([2, 3], 5) and any("merged 1 branching node" in w for w in warns)
+    t, _, branching, limbs = refine_tree(tree, max_limbs=5, max_branching=2)
+    chest = next(b for b in branching if sum(limb[0] == b for limb in limbs) == 3)
+    assert chest == names.index("H")  # the arms' node went into the head's, not the pelvis
+    # only a node and its nearest branching ancestor merge: chest and pelvis lie on either side
+    # of the root, and stay two
+    assert per_node(max_limbs=5, max_branching=1)[0] == [2, 3]
 
 
 def test_limbs_leave_the_hub_through_the_voxel_junction():
@@ -289,7 +345,9 @@ def test_config_validation():
     for bad in (0, 2.5, True, "5"):
         with pytest.raises(nssjax.InvalidInputError, match="max_limbs"):
             nssjax.NSSConfig(max_limbs=bad)
+    with pytest.raises(nssjax.InvalidInputError, match="max_branching"):
+        nssjax.NSSConfig(max_branching=0)
     with pytest.raises(nssjax.InvalidInputError, match="max_pruned_fraction"):
         nssjax.NSSConfig(max_pruned_fraction=1.0)
-    with pytest.raises(nssjax.InvalidInputError, match="prune_extra_limbs"):
-        nssjax.Config(prune_extra_limbs="yes")
+    with pytest.raises(nssjax.InvalidInputError, match="retry_topology"):
+        nssjax.Config(retry_topology="yes")

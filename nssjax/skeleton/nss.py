@@ -53,10 +53,15 @@ class NSSConfig:
             the median limb length are one branching node.
         max_limbs: at most this many limbs: while the tree has more, its smallest side branch
             is merged into its branching node (None, the default: as many limbs as the volume
-            shows; ``nssjax.run`` sets 5 to retry a frame with more limbs than a human's,
-            ``Config.prune_extra_limbs``).
+            shows; ``nssjax.run`` sets 5 to retry a frame whose curve is not a human's,
+            ``Config.retry_topology``).
         max_pruned_fraction: a side branch with more than this fraction of the points is never
             pruned to reach ``max_limbs`` (a real limb, not a carving ghost or a forked hand).
+        max_branching: at most this many branching nodes: while there are more, a branching
+            node and its nearest branching ancestor joined by the shortest trunk are merged,
+            however long it is (None, the default: only
+            ``merge_branch_fraction`` merges; ``nssjax.run``'s retry sets 2, a human's chest and
+            pelvis).
         shepard_power, shepard_k: inverse-distance power and number of nearest points.
         extend_tips: add a tip node at each limb's extremity: its voxels geodesically farthest
             from the limb's start (without a graph: farthest along the direction from
@@ -75,6 +80,7 @@ class NSSConfig:
     merge_branch_fraction: float = 0.4
     max_limbs: int | None = None
     max_pruned_fraction: float = 0.05
+    max_branching: int | None = None
     shepard_power: float = 2.0
     shepard_k: int = 16
     extend_tips: bool = True
@@ -106,6 +112,12 @@ class NSSConfig:
             isinstance(self.max_limbs, bool) or not isinstance(self.max_limbs, (int, np.integer)) or self.max_limbs < 1
         ):
             raise InvalidInputError(f"max_limbs must be None or a positive integer, got {self.max_limbs!r}")
+        if self.max_branching is not None and (
+            isinstance(self.max_branching, bool)
+            or not isinstance(self.max_branching, (int, np.integer))
+            or self.max_branching < 1
+        ):
+            raise InvalidInputError(f"max_branching must be None or a positive integer, got {self.max_branching!r}")
         if not (np.isfinite(self.max_pruned_fraction) and 0.0 <= self.max_pruned_fraction < 1.0):
             raise InvalidInputError(f"max_pruned_fraction must be in [0, 1), got {self.max_pruned_fraction}")
         if not (np.isfinite(self.shepard_power) and self.shepard_power > 0):
@@ -220,6 +232,7 @@ def nss_skeleton(
         merge_branch_fraction=cfg.merge_branch_fraction,
         max_limbs=cfg.max_limbs,
         max_pruned_fraction=cfg.max_pruned_fraction,
+        max_branching=cfg.max_branching,
     )
     alive = np.flatnonzero(t.alive)
     new_id = np.full(len(t.alive), -1, dtype=np.int64)

@@ -229,15 +229,22 @@ def _path_length(t: EditableTree, nodes: list[int]) -> float:
     return float(np.linalg.norm(np.diff(P, axis=0), axis=1).sum()) if len(nodes) > 1 else 0.0
 
 
-def _merge_branchings(t: EditableTree, merge_branch_fraction: float) -> int:
+def _merge_branchings(t: EditableTree, merge_branch_fraction: float, max_branching: int | None = None) -> int:
     """Merge a branching node into its nearest branching ancestor when the trunk between them
-    is shorter than ``merge_branch_fraction`` x the median limb length (intrinsic space)."""
+    is shorter than ``merge_branch_fraction`` x the median limb length (intrinsic space); with
+    ``max_branching``, instead, the pair joined by the shortest trunk while there are more
+    branching nodes than that."""
     merged = 0
     while True:
         branching, limbs = _limbs(t)
         if len(branching) < 2 or not limbs:
             return merged
-        limit = merge_branch_fraction * float(np.median([_path_length(t, limb) for limb in limbs]))
+        if max_branching is None:
+            limit = merge_branch_fraction * float(np.median([_path_length(t, limb) for limb in limbs]))
+        elif len(branching) > max_branching:
+            limit = np.inf
+        else:
+            return merged
         best = None
         bset = set(branching)
         for b in branching:
@@ -266,12 +273,15 @@ def refine_tree(
     merge_branch_fraction: float = 0.4,
     max_limbs: int | None = None,
     max_pruned_fraction: float = 0.05,
+    max_branching: int | None = None,
 ) -> tuple[EditableTree, int, list[int], list[list[int]]]:
     """Apply the refinement steps; returns the edited tree, its root, branching nodes and limbs
     (each limb as node ids from its branching node out to the leaf).
 
     With ``max_limbs``, while the tree has more limbs than that, the side branch with the fewest
-    points (at most ``max_pruned_fraction`` of them) is merged into its branching node."""
+    points (at most ``max_pruned_fraction`` of them) is merged into its branching node; with
+    ``max_branching``, while there are more branching nodes than that, the node and branching
+    ancestor joined by the shortest trunk are merged."""
     t = EditableTree(tree)
     root = 0
     min_points = int(np.ceil(min_branch_fraction * len(tree.point_node)))
@@ -300,5 +310,13 @@ def refine_tree(
         # merging may leave short side branches at the merged nodes
         _prune_noise(t, min_branch_shells, min_points)
         _merge_root(t, root)
+    if max_branching is not None:
+        n_merged = _merge_branchings(t, merge_branch_fraction, max_branching)
+        if n_merged:
+            t.warnings.append(
+                f"merged {n_merged} branching node(s) into their nearest, to keep at most {max_branching}"
+            )
+            _prune_noise(t, min_branch_shells, min_points)
+            _merge_root(t, root)
     branching, limbs = _limbs(t)
     return t, root, branching, limbs

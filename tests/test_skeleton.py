@@ -336,18 +336,15 @@ def test_float64_pipeline_agrees_with_float32():
 
 
 def test_config_validation():
-    with pytest.raises(nssjax.InvalidInputError, match="connectivity"):
-        nssjax.Config(connectivity=7)
-    with pytest.raises(nssjax.InvalidInputError, match="n_shells"):
-        nssjax.NSSConfig(n_shells=1)
-    with pytest.raises(nssjax.InvalidInputError, match="clustering"):
-        nssjax.NSSConfig(clustering="kmeans")
-    for bad in (0, 2.5, True, "5"):
-        with pytest.raises(nssjax.InvalidInputError, match="max_limbs"):
-            nssjax.NSSConfig(max_limbs=bad)
-    with pytest.raises(nssjax.InvalidInputError, match="max_branching"):
-        nssjax.NSSConfig(max_branching=0)
-    with pytest.raises(nssjax.InvalidInputError, match="max_pruned_fraction"):
-        nssjax.NSSConfig(max_pruned_fraction=1.0)
-    with pytest.raises(nssjax.InvalidInputError, match="retry_topology"):
-        nssjax.Config(retry_topology="yes")
+    bad = [
+        (nssjax.Config, {"connectivity": 7}, "connectivity"),
+        (nssjax.NSSConfig, {"n_shells": 1}, "n_shells"),
+        (nssjax.NSSConfig, {"clustering": "kmeans"}, "clustering"),
+        *((nssjax.NSSConfig, {"max_limbs": v}, "max_limbs") for v in (0, 2.5, True, "5")),
+        (nssjax.NSSConfig, {"max_branching": 0}, "max_branching"),
+        (nssjax.NSSConfig, {"max_pruned_fraction": 1.0}, "max_pruned_fraction"),
+        (nssjax.Config, {"retry_topology": "yes"}, "retry_topology"),
+    ]
+    for make, kwargs, match in bad:
+        with pytest.raises(nssjax.InvalidInputError, match=match):
+            make(**kwargs)

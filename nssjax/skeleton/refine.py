@@ -150,17 +150,21 @@ def _leaf_chain(t: EditableTree, leaf: int, ch: dict[int, list[int]]) -> tuple[l
     return chain, node
 
 
+def _side_branches(t: EditableTree):
+    """(chain, branching node, points) of every leaf chain that is a side branch of its node."""
+    ch = t.all_children()
+    for leaf in (i for i, kids in ch.items() if not kids and t.parent[i] >= 0):
+        chain, top = _leaf_chain(t, leaf, ch)
+        if top >= 0 and len(ch[top]) >= 2:
+            yield chain, top, sum(len(t.members[c]) for c in chain)
+
+
 def _prune_noise(t: EditableTree, min_branch_shells: int, min_points: int) -> int:
     pruned = 0
     while True:
-        ch = t.all_children()
         best = None
-        for leaf in (i for i, kids in ch.items() if not kids and t.parent[i] >= 0):
-            chain, top = _leaf_chain(t, leaf, ch)
-            if top < 0 or len(ch[top]) < 2:
-                continue  # the only chain of its node: not a side branch
+        for chain, top, size in _side_branches(t):
             span = int(t.shell[chain[0]] - t.shell[top])
-            size = sum(len(t.members[c]) for c in chain)
             if (span < min_branch_shells or size < min_points) and (best is None or (span, size) < best[0]):
                 best = ((span, size), chain, top)
         if best is None:
@@ -174,13 +178,8 @@ def _prune_noise(t: EditableTree, min_branch_shells: int, min_points: int) -> in
 def _prune_smallest(t: EditableTree, max_points: int) -> int | None:
     """Merge the side branch with the fewest points into its branching node, if it has at most
     ``max_points``; returns its size, or None when no side branch is that small."""
-    ch = t.all_children()
     best = None
-    for leaf in (i for i, kids in ch.items() if not kids and t.parent[i] >= 0):
-        chain, top = _leaf_chain(t, leaf, ch)
-        if top < 0 or len(ch[top]) < 2:
-            continue
-        size = sum(len(t.members[c]) for c in chain)
+    for chain, top, size in _side_branches(t):
         if size <= max_points and (best is None or size < best[0]):
             best = (size, chain, top)
     if best is None:

@@ -33,8 +33,11 @@ HUMAN_BRANCHING = 2
 """... at two branching nodes, the chest and the pelvis."""
 
 LEG_TO_HEAD = 1.5
-"""A leg's curve is at least this many times the head's (0.53 / 0.18 of the height standing,
-Drillis and Contini: about 3) in a retried curve kept for a posture."""
+"""A posture's leg (hip to ankle) is at least this many times its head (chest to head centre):
+0.49 / 0.13 of the height standing, Drillis and Contini, about 3.8."""
+
+LEG_TO_TORSO = 1.0
+"""... and at least this many times its torso (pelvis to shoulders, 0.29 of the height: 1.7)."""
 
 
 class Status(Enum):
@@ -68,6 +71,7 @@ class Result:
     error: str | None = None
     posture: object | None = None  # kinematics.Posture when the curve has a human's five limbs, else None
     refinement: object | None = None  # refine.RefineReport when run(..., refine=) refined the posture
+    posture_error: str | None = None  # why a curve (status OK) got no posture
 
     @property
     def ok(self) -> bool:
@@ -102,14 +106,29 @@ def _retry_worthy(curve: SkeletonCurve, nss) -> bool:
     return curve.n_limbs > HUMAN_LIMBS or (curve.n_limbs == HUMAN_LIMBS and len(curve.branching) > HUMAN_BRANCHING)
 
 
-def _human_proportions(curve: SkeletonCurve, body) -> bool:
-    """Whether a retried curve's posture is a human's: the head its shortest limb and each leg at
-    least ``LEG_TO_HEAD`` times the head. A limb fused to the body (a hand on the hip) breaks the
-    tree into branches that pruning and merging can turn into five limbs at two nodes with the
-    chest and the pelvis swapped; their "head" is then a leg or an arm."""
-    length = {lp.label: curve.limbs[lp.limb].length_mm for lp in body.limbs}
-    head = length["head"]
-    return head <= min(length.values()) and min(length["leg1"], length["leg2"]) >= LEG_TO_HEAD * head
+def _human_proportions(body) -> str | None:
+    """Why a posture is not a human's (None: it is): the head (chest to head centre) must be its
+    shortest part, each leg at least ``LEG_TO_HEAD`` times the head and ``LEG_TO_TORSO`` times
+    the torso. Limbs fused to the body (hands on the thighs or hips) break the tree into
+    branches that NSS, or the retry's pruning and merging, can join into five limbs at two nodes
+    with the chest and the pelvis swapped: the "legs" are then arms, the "head" a leg's stub
+    (131_01 at 25 mm: legs of 240-460 mm beside a 360-400 mm torso)."""
+    torso = float(np.linalg.norm(body.chest - body.pelvis))
+    head = float(np.linalg.norm(body.head_centre - body.chest))
+    length = {
+        lp.label: float(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend))
+        for lp in body.limbs
+        if lp.label != "head" and (body.arms_seen or not lp.label.startswith("arm"))
+    }
+    legs = min(length["leg1"], length["leg2"])
+    if head > min(torso, *length.values()) or legs < LEG_TO_HEAD * head or legs < LEG_TO_TORSO * torso:
+        parts = ", ".join(f"{k} {v:.0f}" for k, v in length.items())
+        return (
+            f"its proportions are not a human's (head {head:.0f} mm, torso {torso:.0f}, {parts}): the head must be the "
+            f"shortest part and each leg at least {LEG_TO_HEAD:g} x the head and {LEG_TO_TORSO:g} x the torso; limbs "
+            "touching the body joined into a wrong tree"
+        )
+    return None
 
 
 def _status(curve: SkeletonCurve) -> Status:
@@ -178,12 +197,16 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
         timings["nss"] = time.perf_counter() - t
         status = _status(curve)
         body = None
+        why = None
         if status is Status.OK:
             t = time.perf_counter()
             try:
                 body = _posture(_Partial(emb, curve))
-            except TopologyNotFoundError:
-                body = None  # not five limbs at a chest and a pelvis: the sequence pass fills the frame
+                why = _human_proportions(body)
+                if why is not None:
+                    body, why = None, f"posture refused: {why}"
+            except TopologyNotFoundError as exc:
+                body, why = None, str(exc)  # not a human's five limbs: the sequence pass fills the frame
             if body is None and cfg.retry_topology and _retry_worthy(curve, cfg.nss):
                 tree2, curve2 = skeleton(
                     dataclasses.replace(cfg.nss, max_limbs=HUMAN_LIMBS, max_branching=HUMAN_BRANCHING)
@@ -192,9 +215,10 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
                     body = _posture(_Partial(emb, curve2))
                 except TopologyNotFoundError:
                     body = None
-                if body is not None and not _human_proportions(curve2, body):
+                if body is not None and _human_proportions(body) is not None:
                     body = None  # pruned and merged into a wrong tree (a limb fused to the body): no posture
                 if body is not None:
+                    why = None
                     warnings.append(
                         f"the curve had {curve.n_limbs} limbs at {len(curve.branching)} branching nodes, not a human's "
                         f"{HUMAN_LIMBS} at {HUMAN_BRANCHING}: NSS was redone keeping at most that many, its smallest "
@@ -203,6 +227,11 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
                     tree, curve = tree2, curve2
             timings["posture"] = time.perf_counter() - t
         warnings.extend(curve.warnings)
+        if body is not None and not body.arms_seen:
+            warnings.append(
+                f"the arms leave the torso {body.arm_drop_mm:.0f} mm below the neck: the upper arms lie against it, "
+                "so the posture's arm joints are those of the parts seen (forearms, hands); Posture.arms_seen is False"
+            )
         if refine is not None and body is not None:
             from .refine import refine_posture
 
@@ -216,8 +245,9 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
         return Result(volume, Status.FAILED, None, None, None, tuple(warnings), MappingProxyType(timings), str(exc))
     timings["total"] = time.perf_counter() - t0
     return Result(
-        volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings), posture=body, refinement=report
-    )
+        volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings), posture=body,
+        refinement=report, posture_error=None if body is not None else why,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 import jax
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
@@ -33,3 +34,30 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"real data folder {SHARED_DATA} is absent (it exists in CI)")
     return SHARED_DATA
+
+
+def _rotation(axis, deg: float) -> np.ndarray:
+    a = np.asarray(axis, float) / np.linalg.norm(axis)
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    t = np.radians(deg)
+    return np.eye(3) + np.sin(t) * K + (1.0 - np.cos(t)) * K @ K
+
+
+@pytest.fixture(scope="session")
+def folded_arms():
+    """Joints (21, 3) of a standing body whose upper arms hang against the torso (3 degrees out,
+    20 forward) and whose forearms are folded forward, the hands towards the midline."""
+    import nssjax.synth as S
+    from nssjax.synth.skeleton import joint_index as ji
+
+    J = S.standing(arm_abduction_deg=3.0).joints[0].copy()
+    up = J[ji("neck")] - J[ji("pelvis")]
+    right = J[ji("r_shoulder")] - J[ji("l_shoulder")]
+    fwd = np.cross(up, right) / np.linalg.norm(np.cross(up, right))
+    for side in "lr":
+        s, e, w, h = (ji(f"{side}_{n}") for n in ("shoulder", "elbow", "wrist", "hand_end"))
+        R = _rotation(np.cross(up, fwd), 20.0)
+        J[[e, w, h]] = J[s] + (J[[e, w, h]] - J[s]) @ R.T
+        R = _rotation(up, 35.0 if side == "l" else -35.0) @ _rotation(np.cross(J[e] - J[s], fwd), 90.0)
+        J[[w, h]] = J[e] + (J[[w, h]] - J[e]) @ R.T
+    return J

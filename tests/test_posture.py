@@ -205,3 +205,78 @@ def test_a_ghost_limb_is_pruned_and_the_posture_matches_the_clean_body():
     got, want = res.posture.joints, clean.joints
     for name in ("pelvis", "chest", "head"):
         assert np.linalg.norm(got[name] - want[name]) < 2 * VOXEL, name
+
+
+def test_arms_against_the_upper_torso_leave_the_chest_at_the_neck(folded_arms):
+    """Upper arms hanging against the torso, forearms folded in front: the arms' curves leave
+    the torso well below the shoulders, so the chest's branching node sits low and the head's
+    limb holds the upper torso. The chest goes back up to the neck, the head is the head, and
+    the posture says the arms are not seen from the shoulder."""
+    from nssjax.synth.skeleton import joint_index as ji
+
+    J = folded_arms
+    volume = S.synthesize_frame(J, VOXEL).volume
+    res = nssjax.run(volume)
+    P = res.posture
+    assert P is not None and not P.arms_seen and P.arm_drop_mm > 100.0
+    assert any("Posture.arms_seen is False" in w for w in res.warnings)
+    assert np.linalg.norm(P.chest - J[ji("neck")]) < VOXEL  # measured 18 mm
+    assert np.linalg.norm(P.head_centre - J[ji("head")]) < VOXEL  # measured 9 mm
+    for label, err in _tip_errors(P, J).items():
+        assert err < VOXEL, label  # the hands are seen
+    sk, head = res.skeleton, P.limb("head")
+    moved = [n for n in sk.limbs[head.limb].nodes if n not in head.nodes]
+    assert len(moved) >= 2  # the head limb's upper-torso nodes ...
+    assert np.all(P.point_body[np.isin(sk.point_node, moved)] == 0)  # ... are the torso's
+    low = posture(res, neck_chest=False)  # the paper's chest: the arms' branching node
+    assert low.arms_seen
+    assert np.linalg.norm(low.chest - J[ji("neck")]) > 100.0
+    assert np.linalg.norm(low.head_centre - J[ji("head")]) > 50.0
+
+
+def test_the_head_is_the_widest_chest_limb_when_far_wider():
+    """With the arms against the torso the head's limb (head and upper torso) can be longer than
+    the forearms the arms' limbs are; it is still the widest by far."""
+    from types import SimpleNamespace
+
+    from nssjax.kinematics.posture import _head_limb
+
+    rng = np.random.default_rng(0)
+    pts, pnode, limbs = [], [], []
+    for k, (length, radius) in enumerate([(700.0, 150.0), (650.0, 40.0), (680.0, 45.0)]):
+        nodes = list(range(10 * k, 10 * k + 10))
+        for z, n in enumerate(nodes):
+            r, a = radius * np.sqrt(rng.uniform(size=200)), rng.uniform(0, 2 * np.pi, 200)
+            pts.append(np.c_[r * np.cos(a), r * np.sin(a), np.full(200, 70.0 * z)] + [1000.0 * k, 0, 0])
+            pnode.append(np.full(200, n))
+        limbs.append(SimpleNamespace(nodes=tuple(nodes), length_mm=length))
+    pts, pnode = np.concatenate(pts), np.concatenate(pnode)
+    curve = SimpleNamespace(limbs=limbs)
+    assert _head_limb(curve, pts, pnode, [0, 1, 2], 1.4) == 0  # 3.3 times wider
+    assert _head_limb(curve, pts, pnode, [0, 1, 2], 4.0) == 1  # not that much: the shortest
+    limbs[0] = SimpleNamespace(nodes=limbs[0].nodes, length_mm=600.0)
+    assert _head_limb(curve, pts, pnode, [0, 1, 2], 4.0) == 0
+
+
+def test_a_posture_without_a_human_s_proportions_is_refused(frames):
+    """Limbs touching the body can join into five limbs at two nodes with the chest and the
+    pelvis swapped; their posture's "legs" are arms or stubs. Such postures are refused."""
+    from nssjax.pipeline import _human_proportions
+
+    for key, (_, _, P) in frames.items():
+        assert _human_proportions(P) is None, key
+
+    def scaled(P, labels, f):
+        limbs = tuple(
+            dataclasses.replace(lp, bend=lp.root + f * (lp.bend - lp.root), tip=lp.root + f * (lp.tip - lp.root))
+            if lp.label in labels else lp
+            for lp in P.limbs
+        )  # fmt: skip
+        return dataclasses.replace(P, limbs=limbs)
+
+    P = frames[("standing", 0)][2]
+    short_legs = scaled(P, ("leg1",), 0.4)  # a leg shorter than the torso
+    assert "not a human's" in _human_proportions(short_legs)
+    stub_arm = scaled(P, ("arm2",), 0.1)  # an arm shorter than the head
+    assert "the head must be the shortest part" in _human_proportions(stub_arm)
+    assert _human_proportions(dataclasses.replace(stub_arm, arms_seen=False)) is None  # unseen arms do not count

@@ -23,6 +23,25 @@ terminal part shorter than ``effector_fraction`` of the limb (but at least a ten
 turns by more than ``effector_turn_deg`` from the direction of the ``effector_window_mm`` of
 curve before it; the limb's tip becomes the node where it turns.
 
+Arms that lie against the upper torso (hanging at the sides, folded in front) leave it below
+the shoulders, so the chest's branching node sits low and the head's limb holds the upper
+torso. Its nodes show it: wider than the head, then the neck (the narrowest node before the
+head's widest), then the head. The chest moves up to the last of those wide nodes, below the
+neck (``neck_chest``), and their voxels go to the torso. When the arms then leave the torso
+more than ``max_arm_drop`` of the torso's length below the chest, their upper parts are not
+seen: ``Posture.arms_seen`` is False, the arms' joints are those of the parts that are seen
+(a forearm and hand) and the sequence pass takes only the torso, head, legs and hands from
+such a frame (capsule 10_01 at 25 mm: arms leaving 200-280 mm below the neck gave every such
+frame a chest 250 mm low, and the sequence's model from them a torso of 377 mm, true 639).
+
+The head is the shortest chest limb, as in the paper, unless one chest limb is
+``head_width_ratio`` (1.4) times wider than both others: with the arms against the torso the
+head's limb holds the upper torso and can be longer than the forearms the arms' limbs are
+(capsule 10_01 at 25 mm: head limbs 660-690 mm, arms 630-680). A head is 1.5-2.5 times as
+wide as an arm's limb in directly voxelized frames and 1.1-1.7 with 8 cameras; the widest
+chest limb that was not the head was at most 1.22 times the next (capsules and MakeHuman,
+10_01, fair1_jumping, fair1_zombie, walking).
+
 Chest and pelvis are the median of their branching node's voxels (the node position itself is
 pulled off the midline by the limbs merged into it); the head centre is the mean of the head
 limb's voxels. The legs part at the crotch, below the hip joints, so (``hip_from_crotch``)
@@ -124,6 +143,8 @@ class Posture:
     chest: Float[np.ndarray, " 3"]  # the chest branching node
     head_centre: Float[np.ndarray, " 3"]
     point_body: Int[np.ndarray, " N"]  # body index of each graph point (-1: unassigned)
+    arms_seen: bool = True  # False: the arms leave the torso far below the neck (upper arms against it)
+    arm_drop_mm: float = 0.0  # how far below the chest (at the neck) the arms' branching node is
 
     def body(self, name: str) -> int:
         return self.bodies.index(name)
@@ -209,6 +230,49 @@ def _cut_effector(
     return best
 
 
+def _node_widths(pts: np.ndarray, pnode: np.ndarray, nodes) -> np.ndarray:
+    """Cross-section width of each curve node: sqrt(2) x the median distance of its voxels to
+    their centroid (a disc's radius; 0 for a node with fewer than three voxels)."""
+    out = np.zeros(len(nodes))
+    for k, n in enumerate(nodes):
+        q = pts[pnode == n]
+        if len(q) >= 3:
+            out[k] = np.sqrt(2.0) * float(np.median(np.linalg.norm(q - q.mean(axis=0), axis=1)))
+    return out
+
+
+def _torso_in_head(E: np.ndarray, pts: np.ndarray, pnode: np.ndarray, attach: int, nodes) -> int:
+    """How many of the head limb's first nodes are torso: the nodes before the neck (the
+    narrowest node proximal to the head's widest node, which lies in the limb's distal half)
+    up to the last one wider than the head. 0 when the limb starts at the neck."""
+    if len(nodes) < 3:
+        return 0
+    P = E[[attach, *nodes]]
+    arc = np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))  # of each head node from the chest
+    w = _node_widths(pts, pnode, nodes)
+    distal = np.flatnonzero(arc >= 0.5 * arc[-1])
+    j_head = int(distal[np.argmax(w[distal])])
+    if j_head < 2 or w[j_head] <= 0:
+        return 0
+    proximal = np.flatnonzero(w[:j_head] > 0)
+    if len(proximal) == 0:
+        return 0
+    j_neck = int(proximal[np.argmin(w[proximal])])
+    wide = np.flatnonzero(w[:j_neck] > w[j_head])
+    return int(wide[-1]) + 1 if len(wide) else 0
+
+
+def _head_limb(curve, pts: np.ndarray, pnode: np.ndarray, chest_limbs, ratio: float) -> int:
+    """The head among the chest's three limbs: the shortest (the paper's rule), unless one is
+    ``ratio`` times wider (median node width) than both others."""
+    shortest = min(chest_limbs, key=lambda k: (curve.limbs[k].length_mm, k))
+    width = {k: float(np.median(_node_widths(pts, pnode, curve.limbs[k].nodes))) for k in chest_limbs}
+    widest = max(chest_limbs, key=lambda k: (width[k], -k))
+    if all(width[widest] >= ratio * width[k] for k in chest_limbs if k != widest):
+        return widest
+    return shortest
+
+
 def posture(
     result,
     *,
@@ -219,12 +283,22 @@ def posture(
     effector_window_mm: float = 150.0,
     limb_order: tuple[int, int, int, int] | None = None,
     hip_from_crotch: bool = True,
+    neck_chest: bool = True,
+    max_arm_drop: float = 0.25,
+    head_width_ratio: float = 1.4,
 ) -> Posture:
     """The posture of one frame from ``result = nssjax.run(volume)`` (host-side NumPy).
 
     ``limb_order = (arm1, arm2, leg1, leg2)`` (indices into ``result.skeleton.limbs``) fixes the
     labels, as the sequence pass does to keep them consistent between frames; by default arm1
     is the lower-indexed arm and leg1 the leg on arm1's side.
+
+    ``head_width_ratio``: a chest limb this many times wider than the other two is the head,
+    whatever its length (module docstring); else the shortest is.
+
+    ``neck_chest``: a chest node below the neck (arms against the upper torso) moves up the head
+    limb to the neck; arms leaving the torso more than ``max_arm_drop`` x the torso length below
+    it are not seen from the shoulder (``Posture.arms_seen`` False; module docstring).
 
     Raises TopologyNotFoundError unless the skeleton curve has five limbs at two branching
     nodes (three at one, two at the other).
@@ -244,7 +318,17 @@ def posture(
     # the branching nodes' own voxels centre them across the body better than the curve node
     chest, pelvis = (np.median(pts[pnode == b], axis=0) if np.any(pnode == b) else E[b] for b in (chest_id, pelvis_id))
 
-    head_k = min(chest_limbs, key=lambda k: (curve.limbs[k].length_mm, k))
+    head_k = _head_limb(curve, pts, pnode, chest_limbs, head_width_ratio)
+    swallowed: tuple[int, ...] = ()  # head-limb nodes that are torso (arms against the upper torso)
+    drop = 0.0
+    if neck_chest:
+        n_torso = _torso_in_head(E, pts, pnode, chest_id, curve.limbs[head_k].nodes)
+        if n_torso:
+            swallowed = tuple(int(n) for n in curve.limbs[head_k].nodes[:n_torso])
+            low = chest
+            chest = np.median(pts[pnode == swallowed[-1]], axis=0)
+            drop = float(np.linalg.norm(chest - low))
+    arms_seen = drop <= max_arm_drop * float(np.linalg.norm(chest - pelvis))
     arms = [k for k in chest_limbs if k != head_k]
     if limb_order is not None:
         order = tuple(int(k) for k in limb_order)
@@ -260,6 +344,9 @@ def posture(
         n_points = int(np.count_nonzero(np.isin(pnode, nodes)))
         P = E[nodes]
         if label == "head":
+            nodes = nodes[len(swallowed) :]
+            n_points = int(np.count_nonzero(np.isin(pnode, nodes)))
+            P = E[nodes]
             return LimbPosture(label, k, int(limb.attach), tuple(nodes), P[0], P[0], P[-1], -1, 0.0, False, 0, n_points)
         seg = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
         keep = (
@@ -313,7 +400,9 @@ def posture(
     head_centre = head_pts.mean(axis=0) if len(head_pts) else head.tip
 
     limbs4 = (a1, a2, l1, l2)
-    segments, G, L, point_body, radii = _assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve)
+    segments, G, L, point_body, radii = _assemble(
+        pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve, swallowed
+    )
     if hip_from_crotch:
         # the legs part at the crotch, below the hip joints: the pelvis (hip height) is about a
         # thigh radius above the crotch node; each hip is where its thigh line meets that level
@@ -332,7 +421,7 @@ def posture(
             l1, l2 = moved
             limbs4 = (a1, a2, l1, l2)
             segments, G, L, point_body, radii = _assemble(
-                pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve
+                pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve, swallowed
             )
     point_body.flags.writeable = False
     return Posture(
@@ -347,10 +436,12 @@ def posture(
         chest=frozen(chest, np.float64),
         head_centre=frozen(head_centre, np.float64),
         point_body=point_body,
+        arms_seen=bool(arms_seen),
+        arm_drop_mm=drop,
     )
 
 
-def _assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve):
+def _assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve, swallowed):
     """Segments, frames, local rotations, voxel-to-body assignment and radii of a labelled body."""
     a1, a2, l1, l2 = limbs4
     segments = np.zeros((len(BODIES), 2, 3))
@@ -376,7 +467,7 @@ def _assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve)
     # voxels to bodies and radii
     point_body = np.full(len(pts), -1, dtype=np.int64)
     trunk = curve.branch[pnode] < 0
-    point_body[trunk] = 0
+    point_body[trunk | np.isin(pnode, swallowed)] = 0
     point_body[np.isin(pnode, head.nodes)] = 1
     radii = np.full(len(BODIES), np.nan)
     for i, lp in enumerate((a1, a2, l1, l2)):

@@ -488,3 +488,68 @@ def test_kinks_near_a_limb_root_do_not_set_where_it_splits(walking):
     # a one-frame sequence: its own bend decides
     model, warnings = normalized_model([bent_at(motion.postures[0], 0.5)])
     assert not any(unknown in w for w in warnings)
+
+
+def test_arms_not_seen_from_the_shoulder_leave_the_arm_model_alone(walking):
+    """Frames whose arms leave the torso far below the neck (``Posture.arms_seen`` False) show
+    only forearms and hands: their arms do not make the model's arms, are not outliers for
+    them, and are posed by IK to the measured hand."""
+    from nssjax.kinematics.model import BODIES
+    from nssjax.sequence.normalize import frame_lengths, normalized_model, outliers
+    from nssjax.sequence.pose import pose_model
+
+    _, motion = walking
+    arms = [BODIES.index(b) for b in ("arm1_upper", "arm1_lower", "arm2_upper", "arm2_lower")]
+
+    def forearm_only(P, seen):  # the arm's curve starts 40% of the way down the arm
+        limbs = tuple(
+            dataclasses.replace(lp, root=lp.root + 0.4 * (lp.tip - lp.root), bend=lp.bend + 0.4 * (lp.tip - lp.bend))
+            if lp.label.startswith("arm") else lp
+            for lp in P.limbs
+        )  # fmt: skip
+        return dataclasses.replace(P, limbs=limbs, arms_seen=seen)
+
+    clean, _ = normalized_model(motion.postures[::3])  # the frames that see the arms, alone
+    mixed = [forearm_only(P, False) if t % 3 else P for t, P in enumerate(motion.postures)]
+    model, warnings = normalized_model(mixed)
+    np.testing.assert_allclose(model.lengths[arms], clean.lengths[arms], rtol=0.03)
+    np.testing.assert_allclose(model.radii[arms], clean.radii[arms], rtol=0.03)
+    wrong, _ = normalized_model([forearm_only(P, True) if t % 3 else P for t, P in enumerate(motion.postures)])
+    assert np.all(np.abs(wrong.lengths[arms] / clean.lengths[arms] - 1.0) > 0.1)  # taken for arms, they shrink
+    assert outliers(mixed) == outliers(motion.postures)
+    assert np.isnan(frame_lengths(mixed[1])[2:4]).all() and np.isfinite(frame_lengths(mixed[0])).all()
+    everywhere, warnings = normalized_model([forearm_only(P, False) for P in motion.postures])
+    assert any("no frame of the sequence sees the arms" in w for w in warnings)
+    for P in mixed[1:4]:
+        root, G = pose_model(model, P)
+        for lab, up in (("arm1", 2), ("arm2", 4)):
+            r = P.pelvis + P.global_rotations[0] @ model.offsets[up]
+            end = r + model.lengths[up] * G[up][:, 2] + model.lengths[up + 1] * G[up + 1][:, 2]
+            tip = P.limb(lab).tip
+            if P.arms_seen or np.linalg.norm(tip - r) >= model.lengths[up] + model.lengths[up + 1]:
+                continue
+            np.testing.assert_allclose(end, tip, atol=1e-6)  # IK reaches the hand
+
+
+def test_frames_with_the_arms_against_the_torso_are_fitted_from_their_own_posture(shared_data):
+    """CMU 10_01 (a soccer kick) on the capsule body: a T-pose first, then the upper arms hang
+    against the torso and only the forearms and hands leave it, 200-280 mm below the neck. Those
+    frames are not seen from the shoulder: the model's arms come from the T-pose, its torso and
+    head from every frame, and the arms-down frames get the model fitted from their own posture.
+    Before, they set the model (torso 377 mm, true 639) and the clip was 117 mm off."""
+    from nssjax.synth.bvh_body import bvh_motion
+
+    m = bvh_motion(shared_data / "bvh" / "10_01.bvh", fps=10.0, max_frames=30)
+    frames = [0, *range(20, 28)]
+    seq = S.synthesize(m, 25.0, frames=frames)
+    motion = nssjax.run_sequence([f.volume for f in seq.frames], fps=10.0, sequence=SequenceConfig(cutoff_hz=0))
+    seen = [P is not None and P.arms_seen for P in motion.postures]
+    assert seen[0] and sum(seen) <= 2, seen
+    partial = [k for k, P in enumerate(motion.postures) if P is not None and not P.arms_seen]
+    assert len(partial) >= 6
+    assert all(motion.fill[k] is Fill.FITTED and "arms against the torso" in motion.reasons[k] for k in partial)
+    gt = np.stack([f.joints for f in seq.frames])
+    sc = score_motion(motion.joints, gt)
+    torso = np.median(np.linalg.norm(gt[:, 2] - gt[:, 0], axis=-1))  # neck - pelvis
+    assert motion.model.lengths[0] == pytest.approx(torso, rel=0.1)  # measured 605 mm, true 639
+    assert sc.target_error_mm() < 60.0, sc.target_error_mm()  # measured 37.5 mm

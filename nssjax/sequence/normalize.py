@@ -14,6 +14,10 @@ few frames (``min_bent_frames``: a kink of a straight limb's curve in one or two
 a joint) gets the human proportion (``DEFAULT_UPPER_FRACTION``) and a warning. With ``symmetric=True`` both arms (and
 both legs) share their lengths, radii and mirrored offsets, as a human's do.
 
+A frame whose arms leave the torso far below the neck (``Posture.arms_seen`` False: the upper
+arms against the torso) gives its torso, head and legs but not its arms: arm lengths, roots and
+radii come from the frames that see the arms (all frames, with a warning, when none does).
+
 Frames whose torso, head or limb lengths are off the sequence's median by more than
 ``outlier_tolerance`` (relative) are outliers (a limb mistaken for another, a leg cut at the
 crotch): ``outliers`` names them so that the sequence pass fills them like fused frames.
@@ -40,11 +44,13 @@ _LIMBS = ("arm1", "arm2", "leg1", "leg2")
 
 
 def frame_lengths(P: Posture) -> np.ndarray:
-    """(6,): torso, head, and the four limbs' root-bend-tip lengths of one frame (mm)."""
+    """(6,): torso, head, and the four limbs' root-bend-tip lengths of one frame (mm); NaN for
+    arms the frame does not see from the shoulder (``Posture.arms_seen``)."""
     out = [np.linalg.norm(P.chest - P.pelvis), np.linalg.norm(P.head_centre - P.chest)]
     for lab in _LIMBS:
         lp = P.limb(lab)
-        out.append(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend))
+        seen = P.arms_seen or not lab.startswith("arm")
+        out.append(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend) if seen else np.nan)
     return np.asarray(out, dtype=np.float64)
 
 
@@ -54,8 +60,10 @@ def outliers(postures: Sequence[Posture | None], *, tolerance: float = 0.35) -> 
     if len(idx) < 3:
         return []
     L = np.stack([frame_lengths(postures[t]) for t in idx])
-    med = np.median(L, axis=0)
-    bad = np.any(np.abs(L - med) > tolerance * med, axis=1)
+    seen = np.isfinite(L)
+    med = np.array([np.median(L[seen[:, j], j]) if seen[:, j].any() else np.nan for j in range(L.shape[1])])
+    with np.errstate(invalid="ignore"):
+        bad = np.any(np.abs(L - med) > tolerance * med, axis=1)  # NaN (arms not seen) never counts
     return [t for t, b in zip(idx, bad, strict=True) if b]
 
 
@@ -155,6 +163,13 @@ def normalized_model(
             "model to build; check the volumes (nssjax.run on one frame shows what NSS finds)"
         )
     warnings: list[str] = []
+    arms_good = [P for P in good if P.arms_seen]
+    if not arms_good:
+        arms_good = good
+        warnings.append(
+            "no frame of the sequence sees the arms from the shoulders (they leave the torso far below the neck "
+            "in every frame): the arms' lengths come from the parts seen and are short"
+        )
     L = np.stack([frame_lengths(P) for P in good])
     B = len(BODIES)
     lengths = np.zeros(B)
@@ -173,10 +188,12 @@ def normalized_model(
     def fit(p, d, q):
         return _pivot(p, d, q) if functional_roots else np.median(q, axis=0)
 
+    arm_rows = np.array([P.arms_seen for P in good]) if arms_good is not good else np.ones(len(good), bool)
     for a, b in (("arm1", "arm2"), ("leg1", "leg2")):
-        (pa, da), (pb, db) = _upper_lines(good, a), _upper_lines(good, b)
+        frames = arms_good if a == "arm1" else good
+        (pa, da), (pb, db) = _upper_lines(frames, a), _upper_lines(frames, b)
         if a == "arm1":  # the measured shoulders lie down the arm: the prior is where it meets the torso
-            qa, qb = (_shoulder_guess(p_, d_, r_torso, lengths[0]) for p_, d_ in ((pa, da), (pb, db)))
+            qa, qb = (_shoulder_guess(p_, d_, r_torso[arm_rows], lengths[0]) for p_, d_ in ((pa, da), (pb, db)))
         else:  # the hips are already placed at the pelvis level (``posture``)
             qa, qb = pa, pb
         if symmetric:  # both sides pooled, arm1's (leg1's) mirrored onto arm2's side
@@ -194,6 +211,8 @@ def normalized_model(
     frac: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
     for P in good:
         for i, lab in enumerate(_LIMBS):
+            if lab.startswith("arm") and not P.arms_seen and arms_good is not good:
+                continue
             lp = P.limb(lab)
             r = P.pelvis + P.global_rotations[0] @ offsets[2 + 2 * i]
             up, lo = np.linalg.norm(lp.bend - r), np.linalg.norm(lp.tip - lp.bend)
@@ -203,8 +222,12 @@ def normalized_model(
                 if min_segment_fraction <= f <= 1.0 - min_segment_fraction:
                     frac[lab].append(f)
     pairs = (("arm1", "arm2"), ("leg1", "leg2"))
-    need = min(max(int(min_bent_frames), int(np.ceil(min_bent_share * len(good)))), len(good))
+    need_by = {
+        a: min(max(int(min_bent_frames), int(np.ceil(min_bent_share * len(f)))), len(f))
+        for a, f in (("arm1", arms_good), ("leg1", good))
+    }
     for a, b in pairs:
+        need = need_by[a]
         for group in ((a, b),) if symmetric else ((a,), (b,)):
             if sum(len(frac[k]) for k in group) < need:
                 for k in group:
@@ -212,6 +235,7 @@ def normalized_model(
     totals = {k: v for pr in pairs for k, v in _pooled(total, pr, symmetric).items()}
     fracs = {k: v for pr in pairs for k, v in _pooled(frac, pr, symmetric).items()}
     for i, lab in enumerate(_LIMBS):
+        need = need_by["arm1" if lab.startswith("arm") else "leg1"]
         if not np.isfinite(fracs[lab]):
             fracs[lab] = DEFAULT_UPPER_FRACTION[lab[:3]]
             warnings.append(
@@ -224,6 +248,7 @@ def normalized_model(
 
     # radii: medians of the frames' fitted radii (NaN where a body had no voxels)
     R = np.stack([P.radii for P in good])
+    R[~arm_rows, 2:6] = np.nan  # arms not seen from the shoulder: their radii are the forearms' only
     radii = np.array([np.nanmedian(R[:, b]) if np.any(np.isfinite(R[:, b])) else np.nan for b in range(B)])
     if symmetric:
         for a, b in ((2, 4), (3, 5), (6, 8), (7, 9)):

@@ -13,6 +13,10 @@ keep the model's lengths:
   tip) is bent by tens of degrees to make up the difference (a 450 + 450 mm leg reaching 810
   mm bends its knee 196 mm out of line). Measured at 25 mm on 7 capsule and 3 MakeHuman clips
   it gives 52 mm mean target-joint error where ``"aim"`` gives 47 (experiments/results/accuracy.md).
+
+Arms a frame does not see from the shoulder (``Posture.arms_seen`` False: the upper arms against
+the torso; the measured "bend" and "root" lie on the forearm) are posed by ``"ik"`` to the
+measured hand in either mode: the hand is what such a frame shows.
 """
 
 from __future__ import annotations
@@ -65,7 +69,9 @@ def pose_model(model: KinematicModel, P: Posture, limb_pose: str = "aim") -> tup
         lp = P.limb(label)
         r = root + G[0] @ model.offsets[up]
         l1, l2 = model.lengths[up], model.lengths[up + 1]
-        if lp.bent and limb_pose == "ik":
+        if label.startswith("arm") and not P.arms_seen:  # only the forearm and hand seen: reach the hand
+            bend, end = two_link(r, lp.tip, l1, l2, lp.bend)
+        elif lp.bent and limb_pose == "ik":
             bend, end = two_link(r, lp.tip, l1, l2, lp.bend)
         elif lp.bent:  # upper segment at the measured bend, lower from there at the tip
             u = _unit(lp.bend - r)

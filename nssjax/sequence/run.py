@@ -5,18 +5,22 @@
    ``jax.vmap`` the geodesic kernels gave the same distances 9-29x slower a frame
    (``experiments/results/batching_cpu.md``); the batched stages are forward kinematics (all
    frames in one call, step 7) and the refinement (``nssjax.refine``, frames under ``vmap``);
-2. labels corresponded between frames (``correspondence.track_labels``), postures rebuilt
-   with the tracked labels, the side of arm1 told from the knees and feet;
-3. frames whose lengths disagree with the sequence rejected (``normalize.outliers``);
-4. one normalized model (``normalize.normalized_model``), posed in each frame from the
-   frame's posture (``pose.pose_model``: torso and head frames as measured, each limb's
-   segments with the model's lengths along the measured bend and tip directions);
-5. frames without a posture filled from their neighbours (``fill.fill_gaps``; the root follows
+2. frames whose lengths disagree with the sequence rejected (``normalize.outliers``), then
+   labels corresponded between the frames kept (``correspondence.track_labels``: a wrong
+   posture would steer the labels of the frames after it; on 131_01 at 25 mm tracking first
+   gave 154 mm, rejecting first 128), postures rebuilt with the tracked labels, the side of
+   arm1 told from the knees and feet;
+3. one normalized model (``normalize.normalized_model``; arms only from frames that see them
+   from the shoulder, ``Posture.arms_seen``), posed in each frame from the frame's posture
+   (``pose.pose_model``: torso and head frames as measured, each limb's segments with the
+   model's lengths along the measured bend and tip directions; unseen arms by IK to the hand);
+4. frames without a posture filled from their neighbours (``fill.fill_gaps``; the root follows
    the frame's own voxel centroid), then the model fitted into their voxels from there
    (``refine.fit_poses``, Levenberg-Marquardt; ``SequenceConfig.fit_filled``), and flagged;
-6. joint angles (rotations relative to the parent) and the root low-pass filtered with a
+   frames whose arms are not seen get the same fit from their own pose (``Fill.FITTED``);
+5. joint angles (rotations relative to the parent) and the root low-pass filtered with a
    zero-phase Butterworth filter, on quaternions without sign flips;
-7. forward kinematics of the model (JAX, batched over all frames at once).
+6. forward kinematics of the model (JAX, batched over all frames at once).
 """
 
 from __future__ import annotations
@@ -145,6 +149,8 @@ def _why_filled(res) -> str | None:
         return None
     if res.error is not None:
         return f"NSS failed: {res.error}"
+    if res.posture_error and res.n_limbs == 5 and len(res.skeleton.branching) == 2:
+        return f"no posture: {res.posture_error}"  # a human's topology, refused by posture (arms on the torso)
     return (
         f"{res.status.name}: {res.n_limbs} limb(s) at {len(res.skeleton.branching)} branching node(s), "
         "not five (limbs touching each other or the torso)"
@@ -204,9 +210,13 @@ def run_sequence(
     T = len(vols)
     warnings: list[str] = []
 
-    # 2. labels corresponded between frames
+    # 2. outliers, then labels corresponded between the frames kept
     t = time.perf_counter()
     postures: list = [r.posture for r in results]
+    reasons = [_why_filled(r) for r in results]
+    for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance):
+        postures[k] = None
+        reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"
     swaps = track_labels(postures, window=int(seq_cfg.track_window))
     for k, (P, sw) in enumerate(zip(list(postures), swaps, strict=True)):
         if P is None or sw == (False, False):
@@ -214,21 +224,17 @@ def run_sequence(
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
         order = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
         postures[k] = posture(results[k], limb_order=order)
-    # 3. outliers
-    reasons = [_why_filled(r) for r in results]
-    for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance):
-        postures[k] = None
-        reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"
     side = arm1_side(postures, results)
     timings["correspondence"] = time.perf_counter() - t
 
-    # 4. the model, posed in each measured frame
+    # 3. the model, posed in each measured frame
     t = time.perf_counter()
     point_sets = [_points(r) for r in results]
     centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])
     voxel = float(np.max(vols[0].voxel_size))
     fit_cfg = seq_cfg.fill_fit_config()
     measured = np.array([P is not None for P in postures])
+    partial = np.zeros(T, dtype=bool)  # measured frames whose arms are not seen (fitted from their pose)
     measured_joints = np.full((T, len(JOINT_NAMES), 3), np.nan)
     limbs_seen = max((r.n_limbs for r in results if r.skeleton is not None), default=0)
     if not measured.any() and fit_cfg is not None and limbs_seen >= 3:
@@ -264,8 +270,16 @@ def run_sequence(
             if P is not None:
                 root[k], G[k] = pose_model(model, P, seq_cfg.limb_pose)
                 measured_joints[k] = joint_positions(P.segments)
-        # 5. fill
+        # 4. fill
         root, G, how = fill_gaps(root, G, measured, anchors=centroids)
+        if fit_cfg is not None:  # arms against the torso: the model is fitted, from this pose, into the voxels
+            partial[:] = [P is not None and not P.arms_seen for P in postures]
+            how[partial] = 1
+            for k in np.flatnonzero(partial):
+                reasons[k] = (
+                    f"arms against the torso (they leave it {postures[k].arm_drop_mm:.0f} mm below the neck): the "
+                    "model fitted from the frame's torso, head, legs and hands"
+                )
     fill = [{0: Fill.MEASURED, 1: Fill.INTERPOLATED, 2: Fill.HELD}[int(h)] for h in how]
     timings["model"] = time.perf_counter() - t
     if fit_cfg is not None:
@@ -273,6 +287,8 @@ def run_sequence(
         n_fit, n_stopped, n_dropped = _fit_filled(model, root, G, how, point_sets, centroids, fit_cfg, voxel)
         for k in np.flatnonzero(how == 3):
             fill[k] = Fill.FITTED
+        for k in np.flatnonzero(partial & (how == 1)):  # fit not kept: the pose from its own posture
+            how[k], fill[k] = 0, Fill.MEASURED
         if n_fit:
             timings["fit_filled"] = time.perf_counter() - t
         if n_stopped:
@@ -284,7 +300,7 @@ def run_sequence(
             )
     fill = tuple(fill)
 
-    # 6. filter joint angles and the root
+    # 5. filter joint angles and the root
     t = time.perf_counter()
     cutoff = seq_cfg.cutoff_for(fps)
     L = np.asarray(_locals(G, model.parents))
@@ -306,7 +322,7 @@ def run_sequence(
                 warnings.append(f"the motion is not filtered: {exc}")
     timings["filter"] = time.perf_counter() - t
 
-    # 7. forward kinematics, all frames at once
+    # 6. forward kinematics, all frames at once
     t = time.perf_counter()
     G = np.asarray(_globals(L, model.parents))
     segments = np.asarray(_fk(model, root, G))
@@ -399,7 +415,7 @@ def _fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) -
 
     for k in np.flatnonzero((how == 1) & enough):  # one at a time: one compilation (batches compile per size)
         fit(k, root[k], G[k])
-    measured = np.flatnonzero(how == 0)
+    measured = np.flatnonzero(np.isin(how, (0, 3)))  # measured or fitted from its own posture
     if measured.size == 0:  # nothing measured (``prior``): the first frame with voxels, from the given pose
         k = int(todo[0])
         # from a standing pose the limbs may be far from their voxels, beyond the reach of the

@@ -109,7 +109,8 @@ def _retry_worthy(curve: SkeletonCurve, nss) -> bool:
 def _human_proportions(body) -> str | None:
     """Why a posture is not a human's (None: it is): the head (chest to head centre) must be its
     shortest part, each leg at least ``LEG_TO_HEAD`` times the head and ``LEG_TO_TORSO`` times
-    the torso. Limbs fused to the body (hands on the thighs or hips) break the tree into
+    the torso, and each leg must hold more voxels than either arm (a thigh's cross-section is
+    about three times an upper arm's). Limbs fused to the body (hands on the thighs or hips) break the tree into
     branches that NSS, or the retry's pruning and merging, can join into five limbs at two nodes
     with the chest and the pelvis swapped: the "legs" are then arms, the "head" a leg's stub
     (131_01 at 25 mm: legs of 240-460 mm beside a 360-400 mm torso)."""
@@ -121,12 +122,19 @@ def _human_proportions(body) -> str | None:
         if lp.label != "head" and (body.arms_seen or not lp.label.startswith("arm"))
     }
     legs = min(length["leg1"], length["leg2"])
-    if head > min(torso, *length.values()) or legs < LEG_TO_HEAD * head or legs < LEG_TO_TORSO * torso:
-        parts = ", ".join(f"{k} {v:.0f}" for k, v in length.items())
+    voxels = {lp.label: lp.n_points for lp in body.limbs if lp.label != "head"}
+    thin_leg = min(voxels["leg1"], voxels["leg2"]) <= max(voxels["arm1"], voxels["arm2"])
+    if (
+        head > min(torso, *length.values())
+        or legs < LEG_TO_HEAD * head
+        or legs < LEG_TO_TORSO * torso
+        or thin_leg
+    ):
+        parts = ", ".join(f"{k} {v:.0f} mm ({voxels[k]} voxels)" for k, v in length.items())
         return (
             f"its proportions are not a human's (head {head:.0f} mm, torso {torso:.0f}, {parts}): the head must be the "
-            f"shortest part and each leg at least {LEG_TO_HEAD:g} x the head and {LEG_TO_TORSO:g} x the torso; limbs "
-            "touching the body joined into a wrong tree"
+            f"shortest part, each leg at least {LEG_TO_HEAD:g} x the head and {LEG_TO_TORSO:g} x the torso and hold "
+            "more voxels than either arm; limbs touching the body joined into a wrong tree"
         )
     return None
 

@@ -279,7 +279,7 @@ def test_a_posture_without_a_human_s_proportions_is_refused(frames):
     assert "not a human's" in _human_proportions(short_legs)
     stub_arm = scaled(P, ("arm2",), 0.1)  # an arm shorter than the head
     assert "the head must be the shortest part" in _human_proportions(stub_arm)
-    assert _human_proportions(dataclasses.replace(stub_arm, arms_seen=False)) is None  # unseen arms' lengths do not count
+    assert _human_proportions(dataclasses.replace(stub_arm, arms_seen=False)) is None  # unseen: lengths not counted
     legs = sorted(lp.n_points for lp in P.limbs if lp.label.startswith("leg"))
     thick_arm = tuple(dataclasses.replace(lp, n_points=legs[0]) if lp.label == "arm1" else lp for lp in P.limbs)
     assert "more voxels than either arm" in _human_proportions(dataclasses.replace(P, limbs=thick_arm))

@@ -16,6 +16,7 @@ import numpy as np
 
 from .config import Config
 from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError, TopologyNotFoundError
+from .kinematics.posture import LIMB_LABELS, frame_lengths
 from .kinematics.posture import posture as _posture
 from .manifold.isomap import Embedding, isomap
 from .manifold.neighbours import Graph, Neighbours, neighbour_graph
@@ -114,13 +115,8 @@ def _human_proportions(body) -> str | None:
     branches that NSS, or the retry's pruning and merging, can join into five limbs at two nodes
     with the chest and the pelvis swapped: the "legs" are then arms, the "head" a leg's stub
     (131_01 at 25 mm: legs of 240-460 mm beside a 360-400 mm torso)."""
-    torso = float(np.linalg.norm(body.chest - body.pelvis))
-    head = float(np.linalg.norm(body.head_centre - body.chest))
-    length = {
-        lp.label: float(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend))
-        for lp in body.limbs
-        if lp.label != "head" and (body.arms_seen or not lp.label.startswith("arm"))
-    }
+    torso, head, *limbs = (float(x) for x in frame_lengths(body))
+    length = {k: v for k, v in zip(LIMB_LABELS[1:], limbs, strict=True) if np.isfinite(v)}  # arms not seen: NaN
     legs = min(length["leg1"], length["leg2"])
     voxels = {lp.label: lp.n_points for lp in body.limbs if lp.label != "head"}
     thin_leg = min(voxels["leg1"], voxels["leg2"]) <= max(voxels["arm1"], voxels["arm2"])

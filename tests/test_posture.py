@@ -239,7 +239,7 @@ def test_the_head_is_the_widest_chest_limb_when_far_wider():
     the forearms the arms' limbs are; it is still the widest by far."""
     from types import SimpleNamespace
 
-    from nssjax.kinematics.posture import _head_limb
+    from nssjax.kinematics.posture import _head_limb, _node_widths
 
     rng = np.random.default_rng(0)
     pts, pnode, limbs = [], [], []
@@ -252,10 +252,11 @@ def test_the_head_is_the_widest_chest_limb_when_far_wider():
         limbs.append(SimpleNamespace(nodes=tuple(nodes), length_mm=length))
     pts, pnode = np.concatenate(pts), np.concatenate(pnode)
     curve = SimpleNamespace(limbs=limbs)
-    assert _head_limb(curve, pts, pnode, [0, 1, 2], 1.4) == 0  # 3.3 times wider
-    assert _head_limb(curve, pts, pnode, [0, 1, 2], 4.0) == 1  # not that much: the shortest
+    width = dict(enumerate(_node_widths(pts, pnode, range(30))))
+    assert _head_limb(curve, width, [0, 1, 2], 1.4) == 0  # 3.3 times wider
+    assert _head_limb(curve, width, [0, 1, 2], 4.0) == 1  # not that much: the shortest
     limbs[0] = SimpleNamespace(nodes=limbs[0].nodes, length_mm=600.0)
-    assert _head_limb(curve, pts, pnode, [0, 1, 2], 4.0) == 0
+    assert _head_limb(curve, width, [0, 1, 2], 4.0) == 0
 
 
 def test_a_posture_without_a_human_s_proportions_is_refused(frames):

@@ -72,7 +72,7 @@ from ..synth.shapes import segment_distance
 from ..types import frozen
 from .rotations import frame_from_z_axis, local_rotations
 
-__all__ = ["BODIES", "BODY_PARENTS", "LIMB_LABELS", "LimbPosture", "Posture", "posture"]
+__all__ = ["BODIES", "BODY_PARENTS", "LIMB_LABELS", "LimbPosture", "Posture", "frame_lengths", "posture"]
 
 BODIES: tuple[str, ...] = (
     "torso", "head",
@@ -168,6 +168,17 @@ class Posture:
         return out
 
 
+def frame_lengths(P: Posture) -> np.ndarray:
+    """(6,): torso, head, and the four limbs' root-bend-tip lengths of one frame (mm); NaN for
+    arms the frame does not see from the shoulder (``Posture.arms_seen``)."""
+    out = [np.linalg.norm(P.chest - P.pelvis), np.linalg.norm(P.head_centre - P.chest)]
+    for lab in LIMB_LABELS[1:]:
+        lp = P.limb(lab)
+        seen = P.arms_seen or not lab.startswith("arm")
+        out.append(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend) if seen else np.nan)
+    return np.asarray(out, dtype=np.float64)
+
+
 def _topology(curve) -> tuple[int, int, list[int], list[int]]:
     by_attach: dict[int, list[int]] = {}
     for k, limb in enumerate(curve.limbs):
@@ -241,15 +252,16 @@ def _node_widths(pts: np.ndarray, pnode: np.ndarray, nodes) -> np.ndarray:
     return out
 
 
-def _torso_in_head(E: np.ndarray, pts: np.ndarray, pnode: np.ndarray, attach: int, nodes) -> int:
+def _torso_in_head(E: np.ndarray, width: dict[int, float], attach: int, nodes) -> int:
     """How many of the head limb's first nodes are torso: the nodes before the neck (the
     narrowest node proximal to the head's widest node, which lies in the limb's distal half)
-    up to the last one wider than the head. 0 when the limb starts at the neck."""
+    up to the last one wider than the head. 0 when the limb starts at the neck. ``width``:
+    each node's ``_node_widths``."""
     if len(nodes) < 3:
         return 0
     P = E[[attach, *nodes]]
     arc = np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))  # of each head node from the chest
-    w = _node_widths(pts, pnode, nodes)
+    w = np.array([width[int(n)] for n in nodes])
     distal = np.flatnonzero(arc >= 0.5 * arc[-1])
     j_head = int(distal[np.argmax(w[distal])])
     if j_head < 2 or w[j_head] <= 0:
@@ -262,13 +274,13 @@ def _torso_in_head(E: np.ndarray, pts: np.ndarray, pnode: np.ndarray, attach: in
     return int(wide[-1]) + 1 if len(wide) else 0
 
 
-def _head_limb(curve, pts: np.ndarray, pnode: np.ndarray, chest_limbs, ratio: float) -> int:
+def _head_limb(curve, width: dict[int, float], chest_limbs, ratio: float) -> int:
     """The head among the chest's three limbs: the shortest (the paper's rule), unless one is
-    ``ratio`` times wider (median node width) than both others."""
+    ``ratio`` times wider (median node width; ``width``: each node's) than both others."""
     shortest = min(chest_limbs, key=lambda k: (curve.limbs[k].length_mm, k))
-    width = {k: float(np.median(_node_widths(pts, pnode, curve.limbs[k].nodes))) for k in chest_limbs}
-    widest = max(chest_limbs, key=lambda k: (width[k], -k))
-    if all(width[widest] >= ratio * width[k] for k in chest_limbs if k != widest):
+    limb_width = {k: float(np.median([width[int(n)] for n in curve.limbs[k].nodes])) for k in chest_limbs}
+    widest = max(chest_limbs, key=lambda k: (limb_width[k], -k))
+    if all(limb_width[widest] >= ratio * limb_width[k] for k in chest_limbs if k != widest):
         return widest
     return shortest
 
@@ -318,11 +330,13 @@ def posture(
     # the branching nodes' own voxels centre them across the body better than the curve node
     chest, pelvis = (np.median(pts[pnode == b], axis=0) if np.any(pnode == b) else E[b] for b in (chest_id, pelvis_id))
 
-    head_k = _head_limb(curve, pts, pnode, chest_limbs, head_width_ratio)
+    chest_nodes = [int(n) for k in chest_limbs for n in curve.limbs[k].nodes]
+    width = dict(zip(chest_nodes, _node_widths(pts, pnode, chest_nodes), strict=True))  # once for both rules
+    head_k = _head_limb(curve, width, chest_limbs, head_width_ratio)
     swallowed: tuple[int, ...] = ()  # head-limb nodes that are torso (arms against the upper torso)
     drop = 0.0
     if neck_chest:
-        n_torso = _torso_in_head(E, pts, pnode, chest_id, curve.limbs[head_k].nodes)
+        n_torso = _torso_in_head(E, width, chest_id, curve.limbs[head_k].nodes)
         if n_torso:
             swallowed = tuple(int(n) for n in curve.limbs[head_k].nodes[:n_torso])
             low = chest

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import TopologyNotFoundError
 from ..kinematics.model import KinematicModel
-from ..kinematics.posture import BODIES, Posture
+from ..kinematics.posture import BODIES, Posture, frame_lengths
 
 __all__ = ["DEFAULT_UPPER_FRACTION", "frame_lengths", "normalized_model", "outliers"]
 
@@ -41,17 +41,6 @@ DEFAULT_UPPER_FRACTION = {"arm": 0.42, "leg": 0.5}
 runs to the end of the hand, a leg's to the ankle (the foot is cut off as an end effector)."""
 
 _LIMBS = ("arm1", "arm2", "leg1", "leg2")
-
-
-def frame_lengths(P: Posture) -> np.ndarray:
-    """(6,): torso, head, and the four limbs' root-bend-tip lengths of one frame (mm); NaN for
-    arms the frame does not see from the shoulder (``Posture.arms_seen``)."""
-    out = [np.linalg.norm(P.chest - P.pelvis), np.linalg.norm(P.head_centre - P.chest)]
-    for lab in _LIMBS:
-        lp = P.limb(lab)
-        seen = P.arms_seen or not lab.startswith("arm")
-        out.append(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend) if seen else np.nan)
-    return np.asarray(out, dtype=np.float64)
 
 
 def outliers(postures: Sequence[Posture | None], *, tolerance: float = 0.35) -> list[int]:
@@ -163,9 +152,9 @@ def normalized_model(
             "model to build; check the volumes (nssjax.run on one frame shows what NSS finds)"
         )
     warnings: list[str] = []
-    arms_good = [P for P in good if P.arms_seen]
-    if not arms_good:
-        arms_good = good
+    arm_rows = np.array([P.arms_seen for P in good])  # the frames whose arms make the model's
+    if not arm_rows.any():
+        arm_rows[:] = True
         warnings.append(
             "no frame of the sequence sees the arms from the shoulders (they leave the torso far below the neck "
             "in every frame): the arms' lengths come from the parts seen and are short"
@@ -188,7 +177,7 @@ def normalized_model(
     def fit(p, d, q):
         return _pivot(p, d, q) if functional_roots else np.median(q, axis=0)
 
-    arm_rows = np.array([P.arms_seen for P in good]) if arms_good is not good else np.ones(len(good), bool)
+    arms_good = [P for P, seen in zip(good, arm_rows, strict=True) if seen]
     for a, b in (("arm1", "arm2"), ("leg1", "leg2")):
         frames = arms_good if a == "arm1" else good
         (pa, da), (pb, db) = _upper_lines(frames, a), _upper_lines(frames, b)
@@ -209,9 +198,9 @@ def normalized_model(
     # bent that much in too few frames is split by the human proportion (``DEFAULT_UPPER_FRACTION``)
     total: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
     frac: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
-    for P in good:
+    for P, seen in zip(good, arm_rows, strict=True):
         for i, lab in enumerate(_LIMBS):
-            if lab.startswith("arm") and not P.arms_seen and arms_good is not good:
+            if lab.startswith("arm") and not seen:
                 continue
             lp = P.limb(lab)
             r = P.pelvis + P.global_rotations[0] @ offsets[2 + 2 * i]

@@ -108,16 +108,10 @@ class NSSConfig:
                 raise InvalidInputError(f"{name} must not be negative, got {getattr(self, name)}")
         if not 0.0 <= self.min_branch_fraction < 1.0:
             raise InvalidInputError(f"min_branch_fraction must be in [0, 1), got {self.min_branch_fraction}")
-        if self.max_limbs is not None and (
-            isinstance(self.max_limbs, bool) or not isinstance(self.max_limbs, (int, np.integer)) or self.max_limbs < 1
-        ):
-            raise InvalidInputError(f"max_limbs must be None or a positive integer, got {self.max_limbs!r}")
-        if self.max_branching is not None and (
-            isinstance(self.max_branching, bool)
-            or not isinstance(self.max_branching, (int, np.integer))
-            or self.max_branching < 1
-        ):
-            raise InvalidInputError(f"max_branching must be None or a positive integer, got {self.max_branching!r}")
+        for name in ("max_limbs", "max_branching"):
+            v = getattr(self, name)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
+                raise InvalidInputError(f"{name} must be None or a positive integer, got {v!r}")
         if not (np.isfinite(self.max_pruned_fraction) and 0.0 <= self.max_pruned_fraction < 1.0):
             raise InvalidInputError(f"max_pruned_fraction must be in [0, 1), got {self.max_pruned_fraction}")
         if not (np.isfinite(self.shepard_power) and self.shepard_power > 0):

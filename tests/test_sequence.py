@@ -520,6 +520,7 @@ def test_arms_not_seen_from_the_shoulder_leave_the_arm_model_alone(walking):
     assert np.isnan(frame_lengths(mixed[1])[2:4]).all() and np.isfinite(frame_lengths(mixed[0])).all()
     everywhere, warnings = normalized_model([forearm_only(P, False) for P in motion.postures])
     assert any("no frame of the sequence sees the arms" in w for w in warnings)
+    reached = 0
     for P in mixed[1:4]:
         root, G = pose_model(model, P)
         for lab, up in (("arm1", 2), ("arm2", 4)):
@@ -529,6 +530,8 @@ def test_arms_not_seen_from_the_shoulder_leave_the_arm_model_alone(walking):
             if P.arms_seen or np.linalg.norm(tip - r) >= model.lengths[up] + model.lengths[up + 1]:
                 continue
             np.testing.assert_allclose(end, tip, atol=1e-6)  # IK reaches the hand
+            reached += 1
+    assert reached >= 2  # the IK check ran (frames 1 and 2 have unseen arms within reach)
 
 
 def test_frames_with_the_arms_against_the_torso_are_fitted_from_their_own_posture(shared_data):

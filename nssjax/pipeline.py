@@ -231,6 +231,11 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
                     tree, curve = tree2, curve2
             timings["posture"] = time.perf_counter() - t
         warnings.extend(curve.warnings)
+        if body is not None and len(curve.branching) == 1:
+            warnings.append(
+                "the five limbs meet at one branching node (the torso's curve collapsed into it): chest and pelvis "
+                "are that node's ends, the legs its two longest limbs"
+            )
         if body is not None and not body.arms_seen:
             warnings.append(
                 f"the arms leave the torso {body.arm_drop_mm:.0f} mm below the neck: the upper arms lie against it, "

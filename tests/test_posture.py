@@ -234,6 +234,41 @@ def test_arms_against_the_upper_torso_leave_the_chest_at_the_neck(folded_arms):
     assert np.linalg.norm(low.head_centre - J[ji("head")]) > 50.0
 
 
+def test_a_torso_collapsed_into_one_branching_node_still_gives_the_posture():
+    """Arms hanging straight down against the torso (3 degrees out): the forearms leave it at
+    the hips, and NSS's curve has all five limbs at one branching node (the torso is that node).
+    The legs are the two longest limbs, the head is found among the rest, chest and pelvis come
+    from the node's ends, and the arms are not seen from the shoulder."""
+    from nssjax.synth.skeleton import joint_index as ji
+
+    J = S.standing(arm_abduction_deg=3.0).joints[0]
+    res = nssjax.run(S.synthesize_frame(J, VOXEL).volume, nssjax.Config(retry_topology=False))
+    assert res.n_limbs == 5 and len(res.skeleton.branching) == 1
+    assert any("meet at one branching node" in w for w in res.warnings)
+    P = res.posture
+    assert P is not None and not P.arms_seen
+    assert np.linalg.norm(P.chest - J[ji("neck")]) < VOXEL  # measured 18 mm
+    assert np.linalg.norm(P.head_centre - J[ji("head")]) < VOXEL  # measured 3 mm
+    assert np.linalg.norm(P.pelvis - J[ji("pelvis")]) < 3 * VOXEL  # measured 41 mm (the node's bottom band)
+    assert (P.chest - P.pelvis) @ (J[ji("neck")] - J[ji("pelvis")]) > 0
+    tips = _tip_errors(P, J)
+    for label in ("leg1", "leg2", "arm1", "arm2"):
+        assert tips[label] < 2 * VOXEL, label  # ankles and hands
+    legs = {P.limb(lab).limb for lab in ("leg1", "leg2")}
+    longest = sorted(range(5), key=lambda k: -res.skeleton.limbs[k].length_mm)[:2]
+    assert legs == set(longest)
+
+
+def test_a_leg_s_torso_wide_leading_nodes_go_to_the_torso():
+    from nssjax.kinematics.posture import _torso_in_leg
+
+    thigh = [80.0, 78.0, 79.0, 77.0, 80.0, 76.0, 78.0, 79.0]
+    assert _torso_in_leg(dict(enumerate([181.0, 175.0, *thigh])), range(10)) == 2
+    assert _torso_in_leg(dict(enumerate(thigh)), range(8)) == 0
+    assert _torso_in_leg(dict(enumerate([120.0, *thigh])), range(9)) == 0  # 1.5x: a thigh's top, kept
+    assert _torso_in_leg(dict(enumerate([181.0, 80.0, 79.0])), range(3)) == 0  # too short to tell
+
+
 def test_the_head_is_the_widest_chest_limb_when_far_wider():
     """With the arms against the torso the head's limb (head and upper torso) can be longer than
     the forearms the arms' limbs are; it is still the widest by far."""

@@ -122,15 +122,31 @@ def test_short_sequences_meet_the_joint_error_target(scores, name):
 def test_track_labels_undoes_swapped_labels(walking):
     _, motion = walking
     rng = np.random.default_rng(0)
-    swapped = {(t, i) for t in range(1, motion.n_frames) for i in range(2) if rng.random() < 0.3}
+    swapped = {t for t in range(1, motion.n_frames) if rng.random() < 0.3}
     mixed = []
     for t, (res, P) in enumerate(zip(motion.results, motion.postures, strict=True)):
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
-        arms = (a2, a1) if (t, 0) in swapped else (a1, a2)
-        legs = (l2, l1) if (t, 1) in swapped else (l1, l2)
-        mixed.append(posture(res, limb_order=arms + legs))
+        order = (a2, a1, l2, l1) if t in swapped else (a1, a2, l1, l2)  # the whole body's sides
+        mixed.append(posture(res, limb_order=order))
     found = track_labels(mixed)
-    assert {(t, i) for t, sw in enumerate(found) for i in range(2) if sw[i]} == swapped
+    assert {t for t, sw in enumerate(found) if sw[0]} == swapped
+    assert all(sw[0] == sw[1] for sw in found)  # arms and legs together
+
+
+def test_track_labels_takes_the_sides_from_the_legs_when_the_arms_are_not_seen(walking):
+    """A frame whose arms are not seen from the shoulder compares only its legs; its arms, and
+    the other frames' arms, do not count against it."""
+    _, motion = walking
+    P = list(motion.postures[:6])
+    res = motion.results[4]
+    a1, a2, l1, l2 = (P[4].limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
+    P[4] = dataclasses.replace(posture(res, limb_order=(a2, a1, l2, l1)), arms_seen=False)
+    found = track_labels(P)
+    assert found[4] == (True, True) and all(sw == (False, False) for k, sw in enumerate(found) if k != 4)
+    # its arms moved across the body (where a forearm leaves the torso): the legs still decide
+    wrong = posture(res, limb_order=(a1, a2, l2, l1))
+    P[4] = dataclasses.replace(wrong, arms_seen=False)
+    assert track_labels(P)[4] == (True, True)
 
 
 def test_track_labels_keeps_striding_legs_at_5_hz(walking):
@@ -384,6 +400,8 @@ def test_limb_pose_aim_follows_the_measured_directions(walking):
         SequenceConfig(min_bent_frames=0)
     with pytest.raises(InvalidInputError, match="min_bent_share"):
         SequenceConfig(min_bent_share=1.5)
+    with pytest.raises(InvalidInputError, match="collapsed_torso"):
+        SequenceConfig(collapsed_torso="yes")
 
 
 def test_two_link_reaches_the_tip_and_bends_to_the_hint():
@@ -532,6 +550,58 @@ def test_arms_not_seen_from_the_shoulder_leave_the_arm_model_alone(walking):
             np.testing.assert_allclose(end, tip, atol=1e-6)  # IK reaches the hand
             reached += 1
     assert reached >= 2  # the IK check ran (frames 1 and 2 have unseen arms within reach)
+
+
+def test_a_collapsed_torso_leaves_the_torso_and_leg_model_alone(walking):
+    """Frames whose torso curve collapsed into one branching node (``Posture.torso_seen``
+    False) have a less sure pelvis: their torso length, hips and leg lengths do not make the
+    model's (unless no frame has a torso of its own)."""
+    from nssjax.kinematics.model import BODIES
+    from nssjax.sequence.normalize import normalized_model
+
+    _, motion = walking
+    legs = [BODIES.index(b) for b in ("leg1_upper", "leg1_lower", "leg2_upper", "leg2_lower")]
+
+    def high_pelvis(P, seen):  # the pelvis 150 mm up the torso, the hips with it
+        up = 150.0 * P.global_rotations[0][:, 2]
+        limbs = tuple(
+            dataclasses.replace(lp, root=lp.root + up) if lp.label.startswith("leg") else lp for lp in P.limbs
+        )
+        return dataclasses.replace(P, pelvis=P.pelvis + up, limbs=limbs, torso_seen=seen)
+
+    clean, _ = normalized_model(motion.postures[::3])
+    mixed, _ = normalized_model([high_pelvis(P, False) if t % 3 else P for t, P in enumerate(motion.postures)])
+    np.testing.assert_allclose(mixed.lengths[[0, *legs]], clean.lengths[[0, *legs]], rtol=0.02)
+    np.testing.assert_allclose(mixed.offsets[legs[::2]], clean.offsets[legs[::2]], atol=5.0)
+    wrong, _ = normalized_model([high_pelvis(P, True) if t % 3 else P for t, P in enumerate(motion.postures)])
+    assert abs(wrong.lengths[0] / clean.lengths[0] - 1.0) > 0.1  # taken as measured, the torso shrinks
+    alone, _ = normalized_model([high_pelvis(P, False) for P in motion.postures[::3]])
+    assert alone.lengths[0] < clean.lengths[0] - 100.0  # no frame with a torso: those frames are used
+
+
+def test_collapsed_torso_postures_are_filled_unless_asked_for():
+    """Standing frames with the arms hanging 3 degrees out (all five limbs at one branching
+    node, ``Posture.torso_seen`` False) between frames with the arms 30 degrees out: by default
+    the sequence pass fills them like frames without a posture; with
+    ``SequenceConfig(collapsed_torso=True)`` they keep their torso, head, legs and hands, and the
+    model's torso still comes from the other frames."""
+    from nssjax.synth.skeleton import joint_index as ji
+
+    J = [S.standing(arm_abduction_deg=a).joints[0] for a in (30.0, 3.0, 3.0, 30.0)]
+    vols = [S.synthesize_frame(j, 25.0).volume for j in J]
+    default = nssjax.run_sequence(vols, fps=10.0)
+    assert [P is None for P in default.postures] == [False, True, True, False]
+    assert all("collapsed into one branching node" in default.reasons[k] for k in (1, 2))
+    used = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(collapsed_torso=True))
+    assert all(used.postures[k] is not None and not used.postures[k].torso_seen for k in (1, 2))
+    torso = float(np.linalg.norm(J[0][ji("neck")] - J[0][ji("pelvis")]))
+    for m in (default, used):
+        assert abs(m.model.lengths[0] - torso) < 50.0  # from frames 0 and 3 either way
+    ankles = [ji("l_ankle"), ji("r_ankle")]
+    for k in (1, 2):
+        assert np.linalg.norm(used.joints[k][2] - J[k][ji("head")]) < 60.0
+        for tip in (13, 16):  # leg1, leg2 tips: either ankle (the labels say nothing of left and right)
+            assert np.linalg.norm(J[k][ankles] - used.joints[k][tip], axis=1).min() < 60.0
 
 
 def test_frames_with_the_arms_against_the_torso_are_fitted_from_their_own_posture(shared_data):

@@ -1,7 +1,7 @@
 """Volume to posture (Chu et al., step 6): one frame's skeleton curve to a two-link-limb body.
 
-Assumed topology only: a torso between two branching nodes and five limbs. The branching
-node with three limbs is the *chest*, the one with two the *pelvis*; the shortest chest limb
+Assumed topology only: a torso between two branching nodes (or within one) and five limbs.
+The branching node with three limbs is the *chest*, the one with two the *pelvis*; the shortest chest limb
 is the *head*, the other two are the arms, the pelvis limbs the legs. Labels are consistent
 but not semantic (``arm1`` / ``arm2``, ``leg1`` / ``leg2``): ``arm1`` is the arm of the lower
 limb index of the curve, ``leg1`` the leg on the same side of the body as ``arm1``.
@@ -33,6 +33,16 @@ seen: ``Posture.arms_seen`` is False, the arms' joints are those of the parts th
 (a forearm and hand) and the sequence pass takes only the torso, head, legs and hands from
 such a frame (capsule 10_01 at 25 mm: arms leaving 200-280 mm below the neck gave every such
 frame a chest 250 mm low, and the sequence's model from them a torso of 377 mm, true 639).
+
+When the arms hang straight down against the torso, their curves leave it as low as the
+legs', and the torso's own curve collapses into one branching node that holds all five limbs
+(capsule 10_01 at 25 mm: 13 of 30 frames; 131_01: 4, two of them separable). The torso is
+then that node: the legs are the two longest limbs, the head is found among the other three as
+at a chest, the pelvis and chest are the median of the node's voxels within a band at either
+end of the axis from the legs' first nodes to the head limb's (``_one_node``), leading leg
+nodes as wide as a torso go to the torso (``_torso_in_leg``), and the arms, which leave the
+torso where their curves begin, are seen from the shoulder only if that is within
+``max_arm_drop`` of the torso's length below the chest.
 
 The head is the shortest chest limb, as in the paper, unless one chest limb is
 ``head_width_ratio`` (1.4) times wider than both others: with the arms against the torso the
@@ -81,6 +91,11 @@ BODIES: tuple[str, ...] = (
 )  # fmt: skip
 BODY_PARENTS: tuple[int, ...] = (-1, 0, 0, 2, 0, 4, 0, 6, 0, 8)
 LIMB_LABELS: tuple[str, ...] = ("head", "arm1", "arm2", "leg1", "leg2")
+
+LEG_TORSO_RATIO = 1.6
+"""A leg limb's leading nodes this many times wider than its median node are lower torso
+(``_torso_in_leg``): a thigh's node is 75-95 mm wide at 25 mm, a torso's 160-190 (capsule
+131_01, whose torso curve collapsed into its one branching node, left it on one leg's limb)."""
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -145,6 +160,7 @@ class Posture:
     point_body: Int[np.ndarray, " N"]  # body index of each graph point (-1: unassigned)
     arms_seen: bool = True  # False: the arms leave the torso far below the neck (upper arms against it)
     arm_drop_mm: float = 0.0  # how far below the chest (at the neck) the arms' branching node is
+    torso_seen: bool = True  # False: the torso's curve collapsed into one branching node (``_one_node``)
 
     def body(self, name: str) -> int:
         return self.bodies.index(name)
@@ -180,21 +196,59 @@ def frame_lengths(P: Posture) -> np.ndarray:
 
 
 def _topology(curve) -> tuple[int, int, list[int], list[int]]:
+    """(chest node, pelvis node, chest limbs, pelvis limbs). One branching node holding all five
+    limbs (the torso's own curve collapsed into it: ``_one_node``) is returned as both, with all
+    five limbs at the chest and none at the pelvis; the caller tells the legs apart."""
     by_attach: dict[int, list[int]] = {}
     for k, limb in enumerate(curve.limbs):
         by_attach.setdefault(int(limb.attach), []).append(k)
     counts = sorted(len(v) for v in by_attach.values())
+    if curve.n_limbs == 5 and len(curve.branching) == 1 and counts == [5]:
+        node = next(iter(by_attach))
+        return node, node, sorted(by_attach[node]), []
     if curve.n_limbs != 5 or len(curve.branching) != 2 or counts != [2, 3]:
         detail = ", ".join(f"node {b}: {len(v)}" for b, v in sorted(by_attach.items())) or "none"
         raise TopologyNotFoundError(
-            f"posture needs five limbs at two branching nodes (three at the chest, two at the pelvis); "
-            f"the skeleton curve has {curve.n_limbs} limb(s) at {len(curve.branching)} branching node(s) "
-            f"(limbs per node: {detail}). Limbs that touch each other or the torso merge in the volume: "
-            f"such frames need the sequence's model (second pass)"
+            f"posture needs five limbs at two branching nodes (three at the chest, two at the pelvis) or at one "
+            f"(the torso within it); the skeleton curve has {curve.n_limbs} limb(s) at {len(curve.branching)} "
+            f"branching node(s) (limbs per node: {detail}). Limbs that touch each other or the torso merge in the "
+            f"volume: such frames need the sequence's model (second pass)"
         )
     chest = next(b for b, v in by_attach.items() if len(v) == 3)
     pelvis = next(b for b, v in by_attach.items() if len(v) == 2)
     return chest, pelvis, sorted(by_attach[chest]), sorted(by_attach[pelvis])
+
+
+def _torso_in_leg(width: dict[int, float], nodes, ratio: float = LEG_TORSO_RATIO) -> int:
+    """How many of a leg limb's first nodes are torso: the leading nodes ``ratio`` times wider
+    than the leg's median node width (the lower torso that a collapsed torso curve left on the
+    leg's limb); the leg keeps at least three nodes."""
+    w = np.array([width[int(n)] for n in nodes])
+    if len(w) < 4:
+        return 0
+    typical = float(np.median(w[w > 0])) if np.any(w > 0) else 0.0
+    n = 0
+    while n < len(w) - 3 and w[n] > ratio * typical > 0:
+        n += 1
+    return n
+
+
+def _one_node(E, pts, pnode, node: int, head: int, legs: list[int], curve, width) -> tuple[np.ndarray, np.ndarray]:
+    """(pelvis, chest) of a torso collapsed into one branching node: its voxels' median in
+    the band, one leg width deep, at either end of the axis from the legs' first nodes to the
+    head limb's first node."""
+    q = pts[pnode == node]
+    top = E[curve.limbs[head].nodes[0]]
+    bottom = np.mean([E[curve.limbs[k].nodes[0]] for k in legs], axis=0)
+    if len(q) < 3:
+        return bottom, top
+    u = _unit(top - bottom)
+    s = (q - bottom) @ u
+    w = [width[int(n)] for k in legs for n in curve.limbs[k].nodes[:3]]
+    band = max(float(np.median(w)) if w else 0.0, 1e-6)
+    pelvis = np.median(q[s <= s.min() + band], axis=0)
+    chest = np.median(q[s >= s.max() - band], axis=0)
+    return pelvis, chest
 
 
 def _fit_line(P: np.ndarray, orient: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -252,14 +306,14 @@ def _node_widths(pts: np.ndarray, pnode: np.ndarray, nodes) -> np.ndarray:
     return out
 
 
-def _torso_in_head(E: np.ndarray, width: dict[int, float], attach: int, nodes) -> int:
+def _torso_in_head(E: np.ndarray, width: dict[int, float], start: np.ndarray, nodes) -> int:
     """How many of the head limb's first nodes are torso: the nodes before the neck (the
     narrowest node proximal to the head's widest node, which lies in the limb's distal half)
     up to the last one wider than the head. 0 when the limb starts at the neck. ``width``:
     each node's ``_node_widths``."""
     if len(nodes) < 3:
         return 0
-    P = E[[attach, *nodes]]
+    P = np.vstack([start, E[list(nodes)]])
     arc = np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))  # of each head node from the chest
     w = np.array([width[int(n)] for n in nodes])
     distal = np.flatnonzero(arc >= 0.5 * arc[-1])
@@ -324,26 +378,44 @@ def posture(
             f"{getattr(result, 'error', None) or 'no curve'})"
         )
     chest_id, pelvis_id, chest_limbs, pelvis_limbs = _topology(curve)
+    one_node = chest_id == pelvis_id
     E = np.asarray(curve.euclidean, dtype=np.float64)
     pts = np.asarray(emb.points, dtype=np.float64)
     pnode = np.asarray(curve.point_node)
     # the branching nodes' own voxels centre them across the body better than the curve node
     chest, pelvis = (np.median(pts[pnode == b], axis=0) if np.any(pnode == b) else E[b] for b in (chest_id, pelvis_id))
 
-    chest_nodes = [int(n) for k in chest_limbs for n in curve.limbs[k].nodes]
-    width = dict(zip(chest_nodes, _node_widths(pts, pnode, chest_nodes), strict=True))  # once for both rules
+    measured = chest_limbs + pelvis_limbs if one_node else chest_limbs
+    nodes_w = [int(n) for k in measured for n in curve.limbs[k].nodes]
+    width = dict(zip(nodes_w, _node_widths(pts, pnode, nodes_w), strict=True))  # once for every rule
+    if one_node:  # the legs: the two longest limbs; the head among the other three as at a chest
+        by_length = sorted(chest_limbs, key=lambda k: (-curve.limbs[k].length_mm, k))
+        pelvis_limbs, chest_limbs = sorted(by_length[:2]), sorted(by_length[2:])
     head_k = _head_limb(curve, width, chest_limbs, head_width_ratio)
-    swallowed: tuple[int, ...] = ()  # head-limb nodes that are torso (arms against the upper torso)
+    if one_node:
+        pelvis, chest = _one_node(E, pts, pnode, chest_id, head_k, pelvis_limbs, curve, width)
+    swallowed: tuple[int, ...] = ()  # limb nodes that are torso (arms against the upper torso; a collapsed torso)
+    leg_skip: dict[int, int] = {}
+    if one_node:
+        for k in pelvis_limbs:
+            n_torso = _torso_in_leg(width, curve.limbs[k].nodes)
+            leg_skip[k] = n_torso
+            swallowed += tuple(int(n) for n in curve.limbs[k].nodes[:n_torso])
     drop = 0.0
     if neck_chest:
-        n_torso = _torso_in_head(E, width, chest_id, curve.limbs[head_k].nodes)
+        start = chest if one_node else E[chest_id]  # a collapsed torso's node centre is far below the chest
+        n_torso = _torso_in_head(E, width, start, curve.limbs[head_k].nodes)
         if n_torso:
-            swallowed = tuple(int(n) for n in curve.limbs[head_k].nodes[:n_torso])
+            head_torso = tuple(int(n) for n in curve.limbs[head_k].nodes[:n_torso])
+            swallowed += head_torso
             low = chest
-            chest = np.median(pts[pnode == swallowed[-1]], axis=0)
+            chest = np.median(pts[pnode == head_torso[-1]], axis=0)
             drop = float(np.linalg.norm(chest - low))
-    arms_seen = drop <= max_arm_drop * float(np.linalg.norm(chest - pelvis))
     arms = [k for k in chest_limbs if k != head_k]
+    if one_node:  # the arms leave the torso where their curves begin: how far below the chest
+        axis = _unit(chest - pelvis)
+        drop = max([drop] + [float((chest - E[curve.limbs[k].nodes[0]]) @ axis) for k in arms])
+    arms_seen = drop <= max_arm_drop * float(np.linalg.norm(chest - pelvis))
     if limb_order is not None:
         order = tuple(int(k) for k in limb_order)
         if len(order) != 4 or sorted(order[:2]) != sorted(arms) or sorted(order[2:]) != sorted(pelvis_limbs):
@@ -354,11 +426,11 @@ def posture(
 
     def limb_fit(label: str, k: int) -> LimbPosture:
         limb = curve.limbs[k]
-        nodes = list(limb.nodes)
+        nodes = list(limb.nodes)[leg_skip.get(k, 0) :]
         n_points = int(np.count_nonzero(np.isin(pnode, nodes)))
         P = E[nodes]
         if label == "head":
-            nodes = nodes[len(swallowed) :]
+            nodes = [n for n in nodes if n not in swallowed]
             n_points = int(np.count_nonzero(np.isin(pnode, nodes)))
             P = E[nodes]
             return LimbPosture(label, k, int(limb.attach), tuple(nodes), P[0], P[0], P[-1], -1, 0.0, False, 0, n_points)
@@ -451,6 +523,7 @@ def posture(
         head_centre=frozen(head_centre, np.float64),
         point_body=point_body,
         arms_seen=bool(arms_seen),
+        torso_seen=not one_node,
         arm_drop_mm=drop,
     )
 
@@ -485,7 +558,7 @@ def _assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve,
     point_body[np.isin(pnode, head.nodes)] = 1
     radii = np.full(len(BODIES), np.nan)
     for i, lp in enumerate((a1, a2, l1, l2)):
-        limb_nodes = curve.limbs[lp.limb].nodes
+        limb_nodes = [n for n in curve.limbs[lp.limb].nodes if n not in swallowed]
         idx = np.flatnonzero(np.isin(pnode, limb_nodes))
         up, lo = segments[2 + 2 * i], segments[3 + 2 * i]
         d = segment_distance(pts[idx], np.stack([up[0], lo[0]]), np.stack([up[1], lo[1]]))

@@ -2,10 +2,14 @@
 
 NSS labels a frame's limbs only up to symmetry: which arm is ``arm1`` depends on the order in
 which the curve's limbs were found. The sequence pass tracks the labels instead: each frame's
-two arms (and, separately, two legs) are assigned to the labels of the previously tracked
-frames whose positions, relative to the pelvis, they are closer to. For a chain of frames the
-greedy choice is optimal (each cost term depends only on one frame's swap relative to the
-last), and comparing with a window of earlier frames makes one bad frame harmless.
+limbs are assigned to the labels of the previously tracked frames whose positions, relative
+to the pelvis, they are closer to. Arms and legs swap together: within a frame the posture
+already puts ``leg1`` on ``arm1``'s side, and a body that turns between two measured frames
+far apart can make one pair's comparison wrong while the other's holds (capsule 131_01 at
+25 mm: a 60-degree turn over the 10 frames between two postures swapped the arms alone).
+For a chain of frames the greedy choice is optimal (each cost term depends only on one
+frame's swap relative to the last), and comparing with a window of earlier frames makes one
+bad frame harmless.
 
 ``arm1_side`` then tells left from right without a body model: knees bend forward and feet
 point forward, so the bent legs' knees and the cut-off feet (``LimbPosture.effector_cut``) vote
@@ -39,14 +43,19 @@ def limb_features(P: Posture) -> np.ndarray:
 def track_labels(
     postures: Sequence[Posture | None], *, window: int = 3, tip_weight: float = 0.25
 ) -> list[tuple[bool, bool] | None]:
-    """For each frame with a posture: whether to swap (arms, legs) so that labels follow the sequence.
+    """For each frame with a posture: whether to swap (arms, legs) so that labels follow the
+    sequence; both pairs swap together (the module docstring), so the two flags are equal.
 
     The first frame with a posture keeps its labels; frames without a posture give None. The
     roots (shoulders, hips) count fully and the tips by ``tip_weight``: roots cannot trade
     places without the body turning, while in a stride the feet pass each other within a
-    frame at 5 Hz (equal weights swapped the legs every half stride there).
+    frame at 5 Hz (equal weights swapped the legs every half stride there). The arms count only
+    against frames where both are seen from the shoulder (``Posture.arms_seen``): elsewhere an
+    arm's root is where its forearm leaves the torso.
     """
     history: list[np.ndarray] = []  # tracked features of the last frames with a posture
+    seen: list[bool] = []  # ... and whether their arms' roots are the shoulders (``Posture.arms_seen``)
+    torso: list[bool] = []  # ... and whether their legs' roots are hips (``Posture.torso_seen``)
     out: list[tuple[bool, bool] | None] = []
     for P in postures:
         if P is None:
@@ -57,15 +66,25 @@ def track_labels(
         if history:
             ref = np.stack(history[-window:])  # (W, 2, 2, 2, 3)
             w = np.array([1.0, tip_weight])  # per point: root, tip
-            for i in range(2):
-                keep = (np.linalg.norm(ref[:, i] - F[i], axis=-1) * w).sum()
-                swap = (np.linalg.norm(ref[:, i] - F[i, ::-1], axis=-1) * w).sum()
-                swaps[i] = bool(swap < keep)
+            ok = np.array(seen[-window:]) & P.arms_seen  # arms' roots that are shoulders
+            hips = np.array(torso[-window:]) & P.torso_seen  # legs' roots that are hips
+            cost = np.zeros(2)  # keep, swap
+            for i, r, root in ((0, ref[ok, 0], None), (1, ref[:, 1], hips)):
+                wi = np.broadcast_to(w, (len(r), 2)).copy()
+                if root is not None:
+                    wi[~root, 0] = 0.0
+                cost += [
+                    (np.linalg.norm(r - F[i], axis=-1) * wi[:, None]).sum(),
+                    (np.linalg.norm(r - F[i, ::-1], axis=-1) * wi[:, None]).sum(),
+                ]
+            swaps = [bool(cost[1] < cost[0])] * 2
         G = F.copy()
         for i in range(2):
             if swaps[i]:
                 G[i] = F[i, ::-1]
         history.append(G)
+        seen.append(bool(P.arms_seen))
+        torso.append(bool(P.torso_seen))
         out.append((swaps[0], swaps[1]))
     return out
 

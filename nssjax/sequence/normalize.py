@@ -17,6 +17,10 @@ both legs) share their lengths, radii and mirrored offsets, as a human's do.
 A frame whose arms leave the torso far below the neck (``Posture.arms_seen`` False: the upper
 arms against the torso) gives its torso, head and legs but not its arms: arm lengths, roots and
 radii come from the frames that see the arms (all frames, with a warning, when none does).
+A frame whose torso curve collapsed into one branching node (``Posture.torso_seen`` False:
+chest and pelvis are that node's ends, the hips less sure) gives its head but not the torso's
+length, the hips or the legs' lengths (capsule 131_01 at 25 mm: its leg roots, 100-300 mm off,
+moved the model's hips), unless no frame has a torso of its own.
 
 Frames whose torso, head or limb lengths are off the sequence's median by more than
 ``outlier_tolerance`` (relative) are outliers (a limb mistaken for another, a leg cut at the
@@ -152,9 +156,14 @@ def normalized_model(
             "model to build; check the volumes (nssjax.run on one frame shows what NSS finds)"
         )
     warnings: list[str] = []
-    arm_rows = np.array([P.arms_seen for P in good])  # the frames whose arms make the model's
+    # the frames whose torso (its length, its frame, the hips on it) makes the model's: not those
+    # whose torso curve collapsed into one node (``Posture.torso_seen``), unless no other has one
+    torso_rows = np.array([P.torso_seen for P in good])
+    if not torso_rows.any():
+        torso_rows[:] = True
+    arm_rows = np.array([P.arms_seen for P in good]) & torso_rows  # the frames whose arms make the model's
     if not arm_rows.any():
-        arm_rows[:] = True
+        arm_rows[:] = torso_rows
         warnings.append(
             "no frame of the sequence sees the arms from the shoulders (they leave the torso far below the neck "
             "in every frame): the arms' lengths come from the parts seen and are short"
@@ -162,7 +171,7 @@ def normalized_model(
     L = np.stack([frame_lengths(P) for P in good])
     B = len(BODIES)
     lengths = np.zeros(B)
-    lengths[0] = float(np.median(L[:, 0]))
+    lengths[0] = float(np.median(L[torso_rows, 0]))
     lengths[1] = float(np.median(L[:, 1]))
 
     # limb roots on the torso (torso frame, relative to the pelvis): the measured root (the first
@@ -178,8 +187,9 @@ def normalized_model(
         return _pivot(p, d, q) if functional_roots else np.median(q, axis=0)
 
     arms_good = [P for P, seen in zip(good, arm_rows, strict=True) if seen]
+    legs_good = [P for P, seen in zip(good, torso_rows, strict=True) if seen]
     for a, b in (("arm1", "arm2"), ("leg1", "leg2")):
-        frames = arms_good if a == "arm1" else good
+        frames = arms_good if a == "arm1" else legs_good
         (pa, da), (pb, db) = _upper_lines(frames, a), _upper_lines(frames, b)
         if a == "arm1":  # the measured shoulders lie down the arm: the prior is where it meets the torso
             qa, qb = (_shoulder_guess(p_, d_, r_torso[arm_rows], lengths[0]) for p_, d_ in ((pa, da), (pb, db)))
@@ -198,9 +208,9 @@ def normalized_model(
     # bent that much in too few frames is split by the human proportion (``DEFAULT_UPPER_FRACTION``)
     total: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
     frac: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
-    for P, seen in zip(good, arm_rows, strict=True):
+    for P, seen, torso in zip(good, arm_rows, torso_rows, strict=True):
         for i, lab in enumerate(_LIMBS):
-            if lab.startswith("arm") and not seen:
+            if not (seen if lab.startswith("arm") else torso):
                 continue
             lp = P.limb(lab)
             r = P.pelvis + P.global_rotations[0] @ offsets[2 + 2 * i]
@@ -213,7 +223,7 @@ def normalized_model(
     pairs = (("arm1", "arm2"), ("leg1", "leg2"))
     need_by = {
         a: min(max(int(min_bent_frames), int(np.ceil(min_bent_share * len(f)))), len(f))
-        for a, f in (("arm1", arms_good), ("leg1", good))
+        for a, f in (("arm1", arms_good), ("leg1", legs_good))
     }
     for a, b in pairs:
         need = need_by[a]

@@ -85,6 +85,13 @@ class SequenceConfig:
         track_window: earlier frames that each frame's labels are compared with.
         limb_pose: how the model's limbs are posed in a frame: ``"aim"`` (segments along the
             measured directions) or ``"ik"`` (two-link IK to the measured tip); see ``pose``.
+        collapsed_torso: use the postures of frames whose torso curve collapsed into one
+            branching node (``Posture.torso_seen`` False: the arms hanging straight down against
+            the torso); off, they are filled like frames without a posture. Off by measurement
+            (capsule body, 25 mm, directly voxelized, 30 frames): CMU 10_01, whose arms hang down
+            from frame 1, goes 46.3 -> 41.1 mm with them, but 131_01 (a styled walk that turns
+            60 degrees between its few postures) 128.4 -> 188.8 mm: their labels are told only by
+            the hands and feet, and one frame's left and right came out swapped.
         fit_filled: fit the sequence's model into the voxels of frames without a posture
             (``Fill.FITTED``), starting from their interpolated pose, with this
             ``nssjax.refine.RefineConfig`` (True: its defaults); False or None leaves them
@@ -100,6 +107,7 @@ class SequenceConfig:
     outlier_tolerance: float = 0.35
     track_window: int = 3
     limb_pose: str = "aim"
+    collapsed_torso: bool = False
     fit_filled: bool | RefineConfig | None = True
 
     def __post_init__(self) -> None:
@@ -114,6 +122,8 @@ class SequenceConfig:
             raise InvalidInputError(f"min_bent_share must be a fraction in [0, 1], got {self.min_bent_share!r}")
         if int(self.track_window) < 1:
             raise InvalidInputError(f"track_window must be at least 1, got {self.track_window}")
+        if not isinstance(self.collapsed_torso, (bool, np.bool_)):
+            raise InvalidInputError(f"collapsed_torso must be True or False, got {self.collapsed_torso!r}")
         if self.limb_pose not in LIMB_POSES:
             raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {self.limb_pose!r}")
         self.fill_fit_config()  # validates
@@ -214,6 +224,14 @@ def run_sequence(
     t = time.perf_counter()
     postures: list = [r.posture for r in results]
     reasons = [_why_filled(r) for r in results]
+    if not seq_cfg.collapsed_torso:
+        for k, P in enumerate(postures):
+            if P is not None and not P.torso_seen:
+                postures[k] = None
+                reasons[k] = (
+                    "its torso's curve collapsed into one branching node (arms hanging down against it): filled, "
+                    "as SequenceConfig.collapsed_torso is off"
+                )
     for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance):
         postures[k] = None
         reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"

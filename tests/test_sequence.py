@@ -234,8 +234,11 @@ def test_no_frame_with_five_limbs_fits_a_proportional_model():
     motion = nssjax.run_sequence(vols, fps=seq.fps)
     assert all(f is Fill.FITTED for f in motion.fill)
     # the bridge breaks the tree into six limbs; pruned and merged into five at two nodes, the
-    # chest and the pelvis come out swapped (a 900-1,000 mm "head"), which the retry refuses
-    assert all(r.posture is None and not any("redone" in w for w in r.warnings) for r in motion.results)
+    # chest and the pelvis come out swapped (a 900-1,000 mm "head"), which the retry refuses;
+    # merged into one node (frames 0 and 3) it gives a collapsed-torso posture, which the
+    # sequence pass does not use by default
+    assert all(r.posture is None or not r.posture.torso_seen for r in motion.results)
+    assert all(not any("redone" in w for w in r.warnings) for r in motion.results if r.posture is None)
     assert any("proportional" in w for w in motion.warnings)
     assert all("proportional model" in r for r in motion.reasons)
     err = score_motion(motion.joints, np.stack([f.joints for f in seq.frames])).target_error_mm()

@@ -592,10 +592,11 @@ def test_collapsed_torso_postures_are_filled_unless_asked_for():
 
     J = [S.standing(arm_abduction_deg=a).joints[0] for a in (30.0, 3.0, 3.0, 30.0)]
     vols = [S.synthesize_frame(j, 25.0).volume for j in J]
-    default = nssjax.run_sequence(vols, fps=10.0)
+    plain = dict(fit_filled=False)  # no model fit: the test is about which postures are used
+    default = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(**plain))
     assert [P is None for P in default.postures] == [False, True, True, False]
     assert all("collapsed into one branching node" in default.reasons[k] for k in (1, 2))
-    used = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(collapsed_torso=True))
+    used = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(collapsed_torso=True, **plain))
     assert all(used.postures[k] is not None and not used.postures[k].torso_seen for k in (1, 2))
     torso = float(np.linalg.norm(J[0][ji("neck")] - J[0][ji("pelvis")]))
     for m in (default, used):

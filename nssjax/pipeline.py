@@ -231,7 +231,7 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
                     tree, curve = tree2, curve2
             timings["posture"] = time.perf_counter() - t
         warnings.extend(curve.warnings)
-        if body is not None and len(curve.branching) == 1:
+        if body is not None and not body.torso_seen:
             warnings.append(
                 "the five limbs meet at one branching node (the torso's curve collapsed into it): chest and pelvis "
                 "are that node's ends, the legs its two longest limbs"

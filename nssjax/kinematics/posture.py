@@ -392,15 +392,11 @@ def posture(
         by_length = sorted(chest_limbs, key=lambda k: (-curve.limbs[k].length_mm, k))
         pelvis_limbs, chest_limbs = sorted(by_length[:2]), sorted(by_length[2:])
     head_k = _head_limb(curve, width, chest_limbs, head_width_ratio)
+    swallowed: tuple[int, ...] = ()  # limb nodes that are torso (arms against the upper torso; a collapsed torso)
     if one_node:
         pelvis, chest = _one_node(E, pts, pnode, chest_id, head_k, pelvis_limbs, curve, width)
-    swallowed: tuple[int, ...] = ()  # limb nodes that are torso (arms against the upper torso; a collapsed torso)
-    leg_skip: dict[int, int] = {}
-    if one_node:
         for k in pelvis_limbs:
-            n_torso = _torso_in_leg(width, curve.limbs[k].nodes)
-            leg_skip[k] = n_torso
-            swallowed += tuple(int(n) for n in curve.limbs[k].nodes[:n_torso])
+            swallowed += tuple(int(n) for n in curve.limbs[k].nodes[: _torso_in_leg(width, curve.limbs[k].nodes)])
     drop = 0.0
     if neck_chest:
         start = chest if one_node else E[chest_id]  # a collapsed torso's node centre is far below the chest
@@ -426,13 +422,10 @@ def posture(
 
     def limb_fit(label: str, k: int) -> LimbPosture:
         limb = curve.limbs[k]
-        nodes = list(limb.nodes)[leg_skip.get(k, 0) :]
+        nodes = [n for n in limb.nodes if n not in swallowed]  # the torso's leading nodes left out
         n_points = int(np.count_nonzero(np.isin(pnode, nodes)))
         P = E[nodes]
         if label == "head":
-            nodes = [n for n in nodes if n not in swallowed]
-            n_points = int(np.count_nonzero(np.isin(pnode, nodes)))
-            P = E[nodes]
             return LimbPosture(label, k, int(limb.attach), tuple(nodes), P[0], P[0], P[-1], -1, 0.0, False, 0, n_points)
         seg = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
         keep = (

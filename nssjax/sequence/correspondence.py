@@ -62,7 +62,7 @@ def track_labels(
             out.append(None)
             continue
         F = limb_features(P)
-        swaps = [False, False]
+        swap = False
         if history:
             ref = np.stack(history[-window:])  # (W, 2, 2, 2, 3)
             w = np.array([1.0, tip_weight])  # per point: root, tip
@@ -77,15 +77,11 @@ def track_labels(
                     (np.linalg.norm(r - F[i], axis=-1) * wi[:, None]).sum(),
                     (np.linalg.norm(r - F[i, ::-1], axis=-1) * wi[:, None]).sum(),
                 ]
-            swaps = [bool(cost[1] < cost[0])] * 2
-        G = F.copy()
-        for i in range(2):
-            if swaps[i]:
-                G[i] = F[i, ::-1]
-        history.append(G)
+            swap = bool(cost[1] < cost[0])
+        history.append(F[:, ::-1] if swap else F)  # both pairs' limbs exchanged
         seen.append(bool(P.arms_seen))
         torso.append(bool(P.torso_seen))
-        out.append((swaps[0], swaps[1]))
+        out.append((swap, swap))
     return out
 
 

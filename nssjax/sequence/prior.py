@@ -5,7 +5,7 @@ tells the body's lengths. The sequence pass then fits a model built from human p
 instead, Drillis and Contini's segment table (fractions of stature ``H``), scaled to the
 volumes: ``H`` is the median vertical extent of the frames' voxels, and the radii are scaled
 so that the model's volume matches the voxels'. Every frame is then fitted into its voxels
-(``run._fit_filled``), starting from a standing pose (limbs hanging) at the first frame and
+(``fit.fit_filled``), starting from a standing pose (limbs hanging) at the first frame and
 from the previous frame's fit after that. This is a model-based fallback, flagged as such
 (``Fill.FITTED`` with the reason), not the model-free result.
 """

@@ -15,9 +15,11 @@
    (``pose.pose_model``: torso and head frames as measured, each limb's segments with the
    model's lengths along the measured bend and tip directions; unseen arms by IK to the hand);
 4. frames without a posture filled from their neighbours (``fill.fill_gaps``; the root follows
-   the frame's own voxel centroid), then the model fitted into their voxels from there
-   (``refine.fit_poses``, Levenberg-Marquardt; ``SequenceConfig.fit_filled``), and flagged;
-   frames whose arms are not seen get the same fit from their own pose (``Fill.FITTED``);
+   the frame's own voxel centroid), then the model fitted into their voxels from there, from
+   their fitted neighbours' poses and with limbs re-aimed at voxels a fit leaves unexplained,
+   the fit that explains the voxels best kept (``fit.fit_filled``; ``refine.fit_poses``,
+   Levenberg-Marquardt; ``SequenceConfig.fit_filled``), and flagged; frames whose arms are not
+   seen get the same fit from their own pose (``Fill.FITTED``);
 5. joint angles (rotations relative to the parent) and the root low-pass filtered with a
    zero-phase Butterworth filter, on quaternions without sign flips;
 6. forward kinematics of the model (JAX, batched over all frames at once).
@@ -25,7 +27,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -40,10 +41,8 @@ from ..config import Config
 from ..errors import InvalidInputError, NssjaxError, TopologyNotFoundError
 from ..kinematics.model import (
     JOINT_NAMES,
-    forward_kinematics,
     globals_from_locals,
     joint_positions,
-    locals_from_globals,
 )
 from ..kinematics.posture import posture
 from ..pipeline import run
@@ -51,6 +50,7 @@ from ..types import Volume
 from .correspondence import arm1_side, track_labels
 from .fill import fill_gaps
 from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
+from .fit import UNEXPLAINED_LIMIT, _fk, _locals, fit_filled
 from .motion import Fill, Motion
 from .normalize import normalized_model, outliers
 from .pose import LIMB_POSES, pose_model
@@ -61,9 +61,8 @@ if TYPE_CHECKING:
 
 __all__ = ["SequenceConfig", "run_sequence"]
 
-# one compilation per sequence length each (eager jnp ops would compile op by op)
-_fk = jax.jit(forward_kinematics)
-_locals = jax.jit(locals_from_globals, static_argnums=1)
+# one compilation per sequence length each (eager jnp ops would compile op by op; ``fit`` has
+# forward kinematics and local rotations)
 _globals = jax.jit(globals_from_locals, static_argnums=1)
 
 
@@ -93,7 +92,7 @@ class SequenceConfig:
             60 degrees between its few postures) 128.4 -> 188.8 mm: their labels are told only by
             the hands and feet, and one frame's left and right came out swapped.
         fit_filled: fit the sequence's model into the voxels of frames without a posture
-            (``Fill.FITTED``), starting from their interpolated pose, with this
+            (``Fill.FITTED``; from several starts, ``sequence.fit``), with this
             ``nssjax.refine.RefineConfig`` (True: its defaults); False or None leaves them
             interpolated (``Fill.INTERPOLATED`` / ``Fill.HELD``).
     """
@@ -302,7 +301,7 @@ def run_sequence(
     timings["model"] = time.perf_counter() - t
     if fit_cfg is not None:
         t = time.perf_counter()
-        n_fit, n_stopped, n_dropped = _fit_filled(model, root, G, how, point_sets, centroids, fit_cfg, voxel)
+        n_fit, n_stopped, n_dropped, _ = fit_filled(model, root, G, how, point_sets, centroids, fit_cfg, voxel)
         for k in np.flatnonzero(how == 3):
             fill[k] = Fill.FITTED
         for k in np.flatnonzero(partial & (how == 1)):  # fit not kept: the pose from its own posture
@@ -374,91 +373,6 @@ def run_sequence(
     from ..refine import refine_motion
 
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
-
-
-UNEXPLAINED_LIMIT = 0.25
-"""A filled frame's fit is kept only if at most this fraction of its voxels lie more than two
-voxels outside the fitted model, and at most this fraction of the model's axis points more
-than two voxels from any voxel: a volume that is no body pose (a blob where the segmentation
-failed) keeps its interpolated pose instead."""
-
-
-def _misfit(model, root, G, points, voxel: float) -> float:
-    """The larger of: the fraction of ``points`` more than two voxels outside the model posed
-    at (root, G), and the fraction of the model's axis points (11 a body) more than two voxels
-    from every point."""
-    from scipy.spatial import cKDTree
-
-    from ..refine import body_distances_reference
-
-    seg = np.asarray(_fk(model, root, G), dtype=np.float64)
-    outside = float(np.mean(body_distances_reference(seg, model.radii, points).min(axis=1) > 2.0 * voxel))
-    s = np.linspace(0.0, 1.0, 11)[:, None, None]
-    axis = (seg[None, :, 0] + s * (seg[None, :, 1] - seg[None, :, 0])).reshape(-1, 3)
-    unsupported = float(np.mean(cKDTree(points).query(axis)[0] > 2.0 * voxel))
-    return max(outside, unsupported)
-
-
-def _fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) -> tuple[int, int, int]:
-    """Fit the model into the voxels of filled frames, in place (``how`` set to 3 where fitted):
-    interpolated frames from their interpolated pose; held frames (before the first or after the
-    last posture) outwards, each from its fitted neighbour's pose with the root following the
-    voxel centroid (a held pose drifts from the motion). One frame a call, on one field shape:
-    one compilation per sequence (batches would compile once per batch size). A fit that does
-    not match its voxels (``UNEXPLAINED_LIMIT``) is not kept (and ends a held run's
-    propagation); in the proportional-model case (no frame measured) every fit is kept.
-    Returns (frames fitted, fits that stopped before converging, fits not kept)."""
-    from ..refine import fit_poses
-    from ..refine.sdf import grid_shape, lattice_spacing
-
-    T = len(point_sets)
-    enough = np.array([len(p) >= cfg.min_points for p in point_sets])
-    todo = np.flatnonzero((how != 0) & enough)
-    if todo.size == 0:
-        return 0, 0, 0
-    shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in todo]
-    shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
-    stopped, dropped, seed = 0, 0, None
-
-    def fit(k, r0, g0) -> bool:
-        nonlocal stopped, dropped
-        L0 = np.asarray(_locals(g0[None], model.parents))
-        r, g, _, ok = fit_poses(model, r0[None], L0, [point_sets[k]], cfg, grid_at_least=shape)
-        if seed is not None or _misfit(model, r[0], g[0], point_sets[k], voxel) <= UNEXPLAINED_LIMIT:
-            root[k], G[k], how[k] = r[0], g[0], 3
-            stopped += int(not ok[0])
-            return True
-        dropped += 1
-        return False
-
-    for k in np.flatnonzero((how == 1) & enough):  # one at a time: one compilation (batches compile per size)
-        fit(k, root[k], G[k])
-    measured = np.flatnonzero(np.isin(how, (0, 3)))  # measured or fitted from its own posture
-    if measured.size == 0:  # nothing measured (``prior``): the first frame with voxels, from the given pose
-        k = int(todo[0])
-        # from a standing pose the limbs may be far from their voxels, beyond the reach of the
-        # robust loss: first plain least squares without priors, then the configured fit
-        coarse = dataclasses.replace(cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
-        for c in (coarse, cfg):
-            L0 = np.asarray(_locals(G[k][None], model.parents))
-            r, g, _, ok = fit_poses(model, root[k][None], L0, [point_sets[k]], c, grid_at_least=shape)
-            root[k], G[k] = r[0], g[0]
-        how[k] = 0  # the seed the others start from (marked fitted below)
-        seed = k
-        stopped += int(not ok[0])
-        measured = np.array([k])
-    runs = [range(measured[-1] + 1, T, 1), range(measured[0] - 1, -1, -1)]
-    for run_ in runs:
-        for k in run_:
-            src = k - run_.step
-            if how[k] != 2 or not enough[k] or how[src] not in (0, 3):
-                break  # a held frame without voxels ends the propagation: the rest stay held
-            r0 = root[src] + (centroids[k] - centroids[src])  # both have voxels (``enough``)
-            if not fit(k, r0, G[src]):
-                break
-    if seed is not None:
-        how[seed] = 3
-    return int(np.count_nonzero(how == 3)), stopped, dropped
 
 
 def _points(res) -> np.ndarray:

@@ -1,0 +1,264 @@
+"""The sequence's model fitted into the voxels of frames without a posture of their own.
+
+A frame where NSS found no posture (touching limbs) is filled by fitting the sequence's model
+into its voxels (``refine.fit_poses``, Levenberg-Marquardt under the refinement's robust loss).
+Where a fit starts decides where it ends: an arm started 300 mm from its voxels (the arm rose
+between two postures) settles in front of or inside the torso, whose voxels then explain the
+model's surface while the arm's own voxels stay unexplained, at little cost under the robust
+loss. So every fit is judged by how well it explains its frame (``fit_score``) and a frame keeps
+the best of several starts:
+
+* a frame between two posed frames: the better of its interpolated pose (slerp between them)
+  and the pose fitted to the frame before it (tracked forwards), re-aimed (below); then, in a
+  second pass, the pose fitted to the frame after it (tracked backwards) where that is better;
+* a frame before the first or after the last posed frame: tracked outwards from its neighbour,
+  re-aimed;
+* re-aimed: where a fit leaves a cluster of voxels unexplained (``RESEED_FRACTION`` of the
+  frame's voxels or more, two voxels or further from the model, connected), it is refitted with
+  a limb whose reach the cluster lies in aimed at the cluster's farthest point in reach (the two
+  limbs whose roots are nearest, one at a time, up to ``RESEED_ROUNDS`` rounds), and the refit
+  kept where it lowers the score by ``RESEED_GAIN`` or more (smaller gains are within the
+  score's noise: accepting any gain moved the joints away as often as nearer, CMU 131_01).
+
+A fit that still does not match its voxels (``UNEXPLAINED_LIMIT``) is not kept: the frame keeps
+its interpolated pose (a volume that is no body pose, a blob where the segmentation failed), and
+a run of frames tracked outwards ends there. All fits of a sequence run on one field shape, one
+frame a call: one compilation per sequence.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+import scipy.sparse as sp
+from jaxtyping import Float
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from ..kinematics.model import KinematicModel, forward_kinematics, locals_from_globals
+
+__all__ = [
+    "RESEED_FRACTION", "RESEED_GAIN", "RESEED_ROUNDS", "UNEXPLAINED_LIMIT",
+    "fit_filled", "fit_score", "misfit", "reaimed",
+]  # fmt: skip
+
+_fk = jax.jit(forward_kinematics)
+_locals = jax.jit(locals_from_globals, static_argnums=1)
+
+UNEXPLAINED_LIMIT = 0.25
+"""A filled frame's fit is kept only if at most this fraction of its voxels lie more than two
+voxels outside the fitted model, and at most this fraction of the model's axis points more
+than two voxels from any voxel: a volume that is no body pose (a blob where the segmentation
+failed) keeps its interpolated pose instead."""
+
+RESEED_FRACTION = 0.03
+"""A fit is re-aimed when the largest connected cluster of voxels two voxels or further outside
+the model holds at least this fraction of the frame's voxels (a good fit leaves 1-3% of its
+voxels that far out, one with an arm in the torso 10-18%: CMU 131_01, capsule body, 25 mm)."""
+
+RESEED_GAIN = 0.10
+"""A re-aimed fit replaces the fit it came from only if its ``fit_score`` is this fraction lower."""
+
+RESEED_ROUNDS = 2
+"""Rounds of re-aiming a frame's fit (each round tries two limbs; a round without a gain ends it)."""
+
+SCORE_CAP_VOXELS = 8.0
+"""``fit_score`` counts each distance up to this many voxels (a limb in the wrong place costs
+its reach, not its distance to the far side of the volume)."""
+
+LIMBS = ((2, 3), (4, 5), (6, 7), (8, 9))
+"""(upper, lower) body of each limb of ``kinematics.BODIES``."""
+
+
+def _segments(model: KinematicModel, root, G) -> np.ndarray:
+    return np.asarray(_fk(model, root, G), dtype=np.float64)
+
+
+def _axis_points(seg: np.ndarray, n: int = 11) -> np.ndarray:
+    s = np.linspace(0.0, 1.0, n)[:, None, None]
+    return (seg[None, :, 0] + s * (seg[None, :, 1] - seg[None, :, 0])).reshape(-1, 3)
+
+
+def _outside(model: KinematicModel, seg: np.ndarray, points: np.ndarray) -> np.ndarray:
+    from ..refine import body_distances_reference
+
+    return body_distances_reference(seg, model.radii, points).min(axis=1)
+
+
+def misfit(model: KinematicModel, root, G, points, voxel: float) -> float:
+    """The larger of: the fraction of ``points`` more than two voxels outside the model posed
+    at (root, G), and the fraction of the model's axis points (11 a body) more than two voxels
+    from every point."""
+    seg = _segments(model, root, G)
+    outside = float(np.mean(_outside(model, seg, points) > 2.0 * voxel))
+    unsupported = float(np.mean(cKDTree(points).query(_axis_points(seg))[0] > 2.0 * voxel))
+    return max(outside, unsupported)
+
+
+def fit_score(model: KinematicModel, root, G, points: Float[np.ndarray, "N 3"], voxel: float) -> float:
+    """How badly the model posed at (root, G) explains a frame's voxels (mm, lower is better):
+    the voxels' mean distance outside the model plus the mean distance of the model's axis
+    points from the nearest voxel, each distance counted up to ``SCORE_CAP_VOXELS`` voxels. The
+    fit's own cost is no judge between starts: its priors pull towards each start's own pose."""
+    cap = SCORE_CAP_VOXELS * voxel
+    seg = _segments(model, root, G)
+    out = np.clip(_outside(model, seg, points), 0.0, cap)
+    unsupported = np.minimum(cKDTree(points).query(_axis_points(seg))[0], cap)
+    return float(out.mean() + unsupported.mean())
+
+
+def _turn(Gb: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """``Gb`` turned by the smallest rotation that takes its axis (column 2) onto the unit ``u``."""
+    a = Gb[:, 2]
+    v = np.cross(a, u)
+    s, c = float(np.linalg.norm(v)), float(a @ u)
+    if s < 1e-9:
+        return Gb if c > 0 else np.diag([1.0, -1.0, -1.0]) @ Gb
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]) / s
+    ang = np.arctan2(s, c)
+    return (np.eye(3) + np.sin(ang) * K + (1.0 - np.cos(ang)) * K @ K) @ Gb
+
+
+def _unexplained_cluster(model: KinematicModel, seg: np.ndarray, points: np.ndarray, voxel: float):
+    """The largest connected cluster of voxels two voxels or further outside the model, or None
+    when it holds under ``RESEED_FRACTION`` of the voxels."""
+    far = points[_outside(model, seg, points) > 2.0 * voxel]
+    if len(far) < RESEED_FRACTION * len(points):
+        return None
+    pairs = cKDTree(far).query_pairs(1.8 * voxel, output_type="ndarray")  # 26-neighbours on the lattice
+    A = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(far), len(far)))
+    _, lab = connected_components(A, directed=False)
+    C = far[lab == np.bincount(lab).argmax()]
+    return C if len(C) >= RESEED_FRACTION * len(points) else None
+
+
+def reaimed(model: KinematicModel, root, G, points, voxel: float, limbs: int = 2) -> list[np.ndarray]:
+    """Starts (global rotations) with one limb aimed, straight, at the largest unexplained cluster
+    of voxels: for each of the ``limbs`` limbs whose roots are nearest to it (and within reach),
+    both bodies along the direction from the root to the cluster's farthest point in reach."""
+    seg = _segments(model, root, G)
+    C = _unexplained_cluster(model, seg, points, voxel)
+    if C is None:
+        return []
+    near = []
+    for up, lo in LIMBS:
+        r = seg[up, 0]
+        reach = float(model.lengths[up] + model.lengths[lo])
+        dist = np.linalg.norm(C - r, axis=1)
+        if dist.min() <= reach:
+            near.append((float(dist.min()), up, lo, r, reach, dist))
+    out = []
+    for _, up, lo, r, reach, dist in sorted(near, key=lambda c: c[0])[:limbs]:
+        within = dist <= reach + voxel
+        p = C[within][np.argmax(dist[within])]
+        u = (p - r) / np.linalg.norm(p - r)
+        G2 = np.array(G, dtype=np.float64)
+        G2[up], G2[lo] = _turn(G2[up], u), _turn(G2[lo], u)
+        out.append(G2)
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class _Fit:
+    root: np.ndarray
+    G: np.ndarray
+    converged: bool
+    score: float
+
+
+def fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) -> tuple[int, int, int, int]:
+    """Fit the model into the voxels of filled frames, in place (``how`` set to 3 where fitted;
+    the module docstring says from where). In the proportional-model case (no frame measured)
+    the first frame with voxels is fitted from the given pose and every fit is kept. Returns
+    (frames fitted, fits that stopped before converging, fits not kept, fits run)."""
+    from ..refine import fit_poses
+    from ..refine.sdf import grid_shape, lattice_spacing
+
+    T = len(point_sets)
+    enough = np.array([len(p) >= cfg.min_points for p in point_sets])
+    todo = np.flatnonzero((how != 0) & enough)
+    if todo.size == 0:
+        return 0, 0, 0, 0
+    shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in todo]
+    shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
+    n_runs = 0
+
+    def once(k, r0, g0, c=cfg) -> _Fit:
+        nonlocal n_runs
+        n_runs += 1
+        L0 = np.asarray(_locals(np.asarray(g0)[None], model.parents))
+        r, g, _, ok = fit_poses(model, np.asarray(r0)[None], L0, [point_sets[k]], c, grid_at_least=shape)
+        return _Fit(r[0], g[0], bool(ok[0]), fit_score(model, r[0], g[0], point_sets[k], voxel))
+
+    def reaim(k, best: _Fit) -> _Fit:
+        """Re-aimed limbs while they gain."""
+        for _ in range(RESEED_ROUNDS):
+            tried = [once(k, best.root, g) for g in reaimed(model, best.root, best.G, point_sets[k], voxel)]
+            better = [f for f in tried if f.score < (1.0 - RESEED_GAIN) * best.score]
+            if not better:
+                break
+            best = min(better, key=lambda f: f.score)
+        return best
+
+    def tracked(src, k):  # the root follows the voxel centroid (both frames have voxels)
+        return root[src] + (centroids[k] - centroids[src]), G[src]
+
+    stopped = dropped = 0
+    seed = None
+
+    def keep(k, f: _Fit) -> bool:
+        nonlocal stopped, dropped
+        if seed is not None or misfit(model, f.root, f.G, point_sets[k], voxel) <= UNEXPLAINED_LIMIT:
+            root[k], G[k], how[k] = f.root, f.G, 3
+            stopped += int(not f.converged)
+            return True
+        dropped += 1
+        return False
+
+    # frames between posed frames: interpolated start, tracked forwards, then backwards
+    gap = np.flatnonzero((how == 1) & enough)
+    start = {int(k): (root[k].copy(), G[k].copy()) for k in gap}
+    best: dict[int, _Fit] = {}
+
+    def posed(j) -> bool:
+        return 0 <= j < T and enough[j] and (how[j] == 0 or j in best)
+
+    for k in gap:
+        fits = [once(k, *start[k])] + ([once(k, *tracked(k - 1, k))] if posed(k - 1) else [])
+        best[k] = reaim(k, min(fits, key=lambda f: f.score))
+        root[k], G[k] = best[k].root, best[k].G  # the next frame tracks from it
+    for k in gap[::-1]:
+        if posed(k + 1):
+            f = once(k, *tracked(k + 1, k))
+            if f.score < best[k].score:
+                best[k] = f
+                root[k], G[k] = f.root, f.G
+    for k in gap:
+        if not keep(k, best[k]):
+            root[k], G[k] = start[k]
+
+    measured = np.flatnonzero(np.isin(how, (0, 3)))  # measured or fitted from its own posture
+    if measured.size == 0:  # nothing measured (``prior``): the first frame with voxels, from the given pose
+        k = int(todo[0])
+        # from a standing pose the limbs may be far from their voxels, beyond the reach of the
+        # robust loss: first plain least squares without priors, then the configured fit
+        coarse = dataclasses.replace(cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+        f = once(k, root[k], G[k], coarse)
+        f = reaim(k, once(k, f.root, f.G))
+        root[k], G[k], how[k] = f.root, f.G, 0  # the seed the others start from (marked fitted below)
+        seed = k
+        stopped += int(not f.converged)
+        measured = np.array([k])
+    # frames before the first and after the last posed frame: tracked outwards
+    for run_ in (range(measured[-1] + 1, T, 1), range(measured[0] - 1, -1, -1)):
+        for k in run_:
+            src = k - run_.step
+            if how[k] != 2 or not enough[k] or how[src] not in (0, 3):
+                break  # a held frame without voxels ends the propagation: the rest stay held
+            if not keep(k, reaim(k, once(k, *tracked(src, k)))):
+                break
+    if seed is not None:
+        how[seed] = 3
+    return int(np.count_nonzero(how == 3)), stopped, dropped, n_runs

@@ -1,0 +1,86 @@
+"""Filling frames without a posture by fitting the sequence's model (``nssjax.sequence.fit``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_refine import _angles_deg, _model, _pose, _voxels
+
+from nssjax.kinematics.model import forward_kinematics, locals_from_globals
+from nssjax.kinematics.rotations import rotvec_to_matrix
+from nssjax.refine import RefineConfig, fit_poses
+from nssjax.sequence.fit import fit_filled, fit_score, reaimed
+
+VOXEL = 25.0
+ARM2 = (4, 5)
+
+
+def _raised(G: np.ndarray) -> np.ndarray:
+    """The pose with arm 2 raised out sideways, 45 degrees above the horizontal, elbow straight."""
+    G2 = G.copy()
+    for b in ARM2:  # the axis (column 2) along (1, 0, 1) / sqrt(2): 45 degrees about y from straight up
+        G2[b] = rotvec_to_matrix(np.array([0.0, np.radians(45.0), 0.0]))
+    return G2
+
+
+@pytest.fixture(scope="module")
+def frames():
+    model, (root, G) = _model(), _pose(None)
+    Gr = _raised(G)
+    seg = np.asarray(forward_kinematics(model, root, Gr))
+    assert seg[5, 1, 0] > seg[4, 0, 0] + 300 and seg[5, 1, 2] > seg[4, 0, 2] + 300  # out and up
+    return model, root, G, Gr, _voxels(model, root, Gr, VOXEL)
+
+
+def test_score_tells_the_true_pose_from_a_hidden_arm(frames):
+    model, root, G, Gr, V = frames
+    true = fit_score(model, root, Gr, V, VOXEL)
+    hanging = fit_score(model, root, G, V, VOXEL)
+    # the voxels lie inside the true pose's surface and its axis points within half a voxel
+    # diagonal of a voxel centre; the hanging arm leaves the raised arm's voxels unexplained
+    assert true < 0.9 * VOXEL
+    assert hanging > 1.5 * true
+    # reference: the same two means by brute force over a fine sampling of the model's axes
+    seg = np.asarray(forward_kinematics(model, root, G))
+    s = np.linspace(0, 1, 11)
+    axis = np.concatenate([a + s[:, None] * (b - a) for a, b in seg])
+    d_axis = np.minimum(np.linalg.norm(axis[:, None] - V[None], axis=-1).min(1), 8 * VOXEL)
+    rel = []
+    for (a, b), r in zip(seg, model.radii, strict=True):
+        t = np.clip((V - a) @ (b - a) / ((b - a) @ (b - a)), 0, 1)
+        rel.append(np.linalg.norm(V - (a + t[:, None] * (b - a)), axis=1) - r)
+    rel[1] = np.linalg.norm(V - seg[1, 1], axis=1) - model.radii[1]  # the head: a sphere
+    d_out = np.clip(np.min(rel, axis=0), 0, 8 * VOXEL)
+    assert hanging == pytest.approx(d_out.mean() + d_axis.mean(), rel=1e-9)
+
+
+def test_reaimed_points_a_limb_at_its_unexplained_voxels(frames):
+    model, root, G, Gr, V = frames
+    starts = reaimed(model, root, G, V, VOXEL)
+    assert starts, "the raised arm's voxels are an unexplained cluster"
+    true = np.asarray(forward_kinematics(model, root, Gr))
+    best = min(_angles_deg(np.asarray(forward_kinematics(model, root, g))[[5]], true[[5]])[0] for g in starts)
+    assert best < 20.0
+    assert reaimed(model, root, Gr, V, VOXEL) == []  # nothing unexplained: no new start
+
+
+def test_fill_recovers_an_arm_raised_between_two_postures(frames):
+    # frames 0 and 2 posed (arm hanging), frame 1 (no posture) with the arm raised: its
+    # interpolated start has the arm hanging, 135 degrees from its voxels
+    model, root, G, Gr, V = frames
+    V0 = _voxels(model, root, G, VOXEL)
+    cfg = RefineConfig(max_steps=100)
+    L = np.asarray(locals_from_globals(G[None], model.parents))
+    r1, g1, _, _ = fit_poses(model, root[None], L, [V], cfg)  # one fit from the interpolated start
+    true = np.asarray(forward_kinematics(model, root, Gr))
+    single = _angles_deg(np.asarray(forward_kinematics(model, r1[0], g1[0]))[[4, 5]], true[[4, 5]])
+    assert single.max() > 45.0  # the single fit does not find the arm (what the module is for)
+    roots, Gs = np.tile(root, (3, 1)), np.stack([G, G, G])
+    how = np.array([0, 1, 0], dtype=np.int8)
+    pts = [V0, V, V0]
+    n_fit, _, dropped, runs = fit_filled(model, roots, Gs, how, pts, np.array([p.mean(0) for p in pts]), cfg, VOXEL)
+    assert (n_fit, dropped) == (1, 0) and list(how) == [0, 3, 0]
+    assert runs >= 3  # interpolated, tracked forwards and backwards, and the re-aimed limbs
+    got = np.asarray(forward_kinematics(model, roots[1], Gs[1]))
+    assert _angles_deg(got, true).max() < 10.0
+    np.testing.assert_array_equal(Gs[0], G)  # posed frames untouched

@@ -87,10 +87,11 @@ class SequenceConfig:
         collapsed_torso: use the postures of frames whose torso curve collapsed into one
             branching node (``Posture.torso_seen`` False: the arms hanging straight down against
             the torso); off, they are filled like frames without a posture. Off by measurement
-            (capsule body, 25 mm, directly voxelized, 30 frames): CMU 10_01, whose arms hang down
-            from frame 1, goes 46.3 -> 41.1 mm with them, but 131_01 (a styled walk that turns
-            60 degrees between its few postures) 128.4 -> 188.8 mm: their labels are told only by
-            the hands and feet, and one frame's left and right came out swapped.
+            (capsule body, 25 mm, directly voxelized, 30 frames; with the fill fits of
+            ``sequence.fit``): CMU 10_01, whose arms hang down from frame 1, goes 39.8 -> 39.2 mm
+            with them, but 131_01 (a styled walk that turns 60 degrees between its few postures)
+            81.2 -> 112.8 mm: their labels are told only by the hands and feet, and one frame's
+            (28) left and right came out swapped. (Before those fits: 46.3 -> 41.1 and 128.4 -> 188.8.)
         fit_filled: fit the sequence's model into the voxels of frames without a posture
             (``Fill.FITTED``; from several starts, ``sequence.fit``), with this
             ``nssjax.refine.RefineConfig`` (True: its defaults); False or None leaves them

@@ -38,6 +38,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..kinematics.model import KinematicModel, forward_kinematics, locals_from_globals
+from ..kinematics.posture import BODIES, LIMB_LABELS
+from ..kinematics.rotations import rotation_between
 
 __all__ = [
     "RESEED_FRACTION", "RESEED_GAIN", "RESEED_ROUNDS", "UNEXPLAINED_LIMIT",
@@ -68,8 +70,8 @@ SCORE_CAP_VOXELS = 8.0
 """``fit_score`` counts each distance up to this many voxels (a limb in the wrong place costs
 its reach, not its distance to the far side of the volume)."""
 
-LIMBS = ((2, 3), (4, 5), (6, 7), (8, 9))
-"""(upper, lower) body of each limb of ``kinematics.BODIES``."""
+LIMBS = tuple((BODIES.index(f"{lab}_upper"), BODIES.index(f"{lab}_lower")) for lab in LIMB_LABELS[1:])
+"""(upper, lower) body of each limb (arms and legs) in ``kinematics.BODIES``."""
 
 
 def _segments(model: KinematicModel, root, G) -> np.ndarray:
@@ -109,18 +111,6 @@ def fit_score(model: KinematicModel, root, G, points: Float[np.ndarray, "N 3"], 
     return float(out.mean() + unsupported.mean())
 
 
-def _turn(Gb: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """``Gb`` turned by the smallest rotation that takes its axis (column 2) onto the unit ``u``."""
-    a = Gb[:, 2]
-    v = np.cross(a, u)
-    s, c = float(np.linalg.norm(v)), float(a @ u)
-    if s < 1e-9:
-        return Gb if c > 0 else np.diag([1.0, -1.0, -1.0]) @ Gb
-    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]) / s
-    ang = np.arctan2(s, c)
-    return (np.eye(3) + np.sin(ang) * K + (1.0 - np.cos(ang)) * K @ K) @ Gb
-
-
 def _unexplained_cluster(model: KinematicModel, seg: np.ndarray, points: np.ndarray, voxel: float):
     """The largest connected cluster of voxels two voxels or further outside the model, or None
     when it holds under ``RESEED_FRACTION`` of the voxels."""
@@ -155,7 +145,7 @@ def reaimed(model: KinematicModel, root, G, points, voxel: float, limbs: int = 2
         p = C[within][np.argmax(dist[within])]
         u = (p - r) / np.linalg.norm(p - r)
         G2 = np.array(G, dtype=np.float64)
-        G2[up], G2[lo] = _turn(G2[up], u), _turn(G2[lo], u)
+        G2[up], G2[lo] = rotation_between(G2[up][:, 2], u) @ G2[up], rotation_between(G2[lo][:, 2], u) @ G2[lo]
         out.append(G2)
     return out
 

@@ -84,3 +84,29 @@ def test_fill_recovers_an_arm_raised_between_two_postures(frames):
     got = np.asarray(forward_kinematics(model, roots[1], Gs[1]))
     assert _angles_deg(got, true).max() < 10.0
     np.testing.assert_array_equal(Gs[0], G)  # posed frames untouched
+
+
+def test_prepared_fields_give_the_same_fit(frames):
+    # fit_filled builds each frame's field once for all its starts (``fit_poses(prepared=)``):
+    # the fits must be those of building it per call, for a batch padded to a power of two too
+    from nssjax.errors import InvalidInputError
+    from nssjax.refine import make_frames
+
+    model, root, G, Gr, V = frames
+    V0 = _voxels(model, root, G, VOXEL)
+    cfg = RefineConfig(max_steps=30)
+    L = np.asarray(locals_from_globals(np.stack([G, Gr, G]), model.parents))
+    roots = np.stack([root, root + 20.0, root - 20.0])
+    pts = [V, V0, V]
+    want = fit_poses(model, roots, L, pts, cfg)
+    prepared = make_frames(np.zeros((3, 3)), np.tile(np.eye(3), (3, len(model.parents), 1, 1)), pts, cfg, "test")
+    got = fit_poses(model, roots, L, pts, cfg, prepared=prepared)
+    for a, b in zip(want, got, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+    # and the fields are the prepared ones: prepared from other voxels, frame 0 fits those
+    other = make_frames(np.zeros((3, 3)), np.tile(np.eye(3), (3, len(model.parents), 1, 1)), [V0] * 3, cfg, "test")
+    moved = fit_poses(model, roots, L, pts, cfg, prepared=other)[1]
+    assert _angles_deg(np.asarray(forward_kinematics(model, roots[0], moved[0])),
+                       np.asarray(forward_kinematics(model, roots[0], want[1][0]))).max() > 1.0  # fmt: skip
+    with pytest.raises(InvalidInputError, match="prepared frames for 3 frames, 2 point sets"):
+        fit_poses(model, roots[:2], L[:2], pts[:2], cfg, prepared=prepared)

@@ -281,6 +281,7 @@ def fit_poses(
     config: RefineConfig | None = None,
     *,
     grid_at_least=None,
+    prepared: Frame | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Poses of ``model`` fitted into frames' voxels, each frame on its own from ``(root0, local0)``:
     (root (T, 3), global rotations (T, B, 3, 3), iterations (T,), converged (T,)).
@@ -289,6 +290,10 @@ def fit_poses(
     sequence pass fitting a varying number of frames compiles a few times, not once per count;
     ``grid_at_least`` (``sdf.grid_shape``) gives calls on different frames one field shape.
     Every point set needs ``config.min_points`` points (else ``EmptyVolumeError``).
+
+    ``prepared``: these point sets' ``make_frames`` (leading axis T; its poses are ignored), for
+    callers that fit the same frames from several starts: the fields are built once, not per
+    call (building one takes a tenth to a third of a fit's time: 0.05-0.15 s of 0.5 s).
     """
     cfg = config or RefineConfig()
     T = len(point_sets)
@@ -299,11 +304,18 @@ def fit_poses(
     pad = [0] * (n - T)
     root0 = np.asarray(root0, dtype=np.float64)
     local0 = np.asarray(local0, dtype=np.float64)
-    pts = list(point_sets) + [point_sets[0]] * len(pad)
-    frames = make_frames(
-        np.concatenate([root0, root0[pad]]), np.concatenate([local0, local0[pad]]), pts, cfg, "fit",
-        grid_at_least=grid_at_least,
-    )  # fmt: skip
+    root0, local0 = np.concatenate([root0, root0[pad]]), np.concatenate([local0, local0[pad]])
+    if prepared is None:
+        pts = list(point_sets) + [point_sets[0]] * len(pad)
+        frames = make_frames(root0, local0, pts, cfg, "fit", grid_at_least=grid_at_least)
+    else:
+        if prepared.points.shape[0] != T:
+            raise InvalidInputError(f"fit_poses: prepared frames for {prepared.points.shape[0]} frames, {T} point sets")
+        idx = np.concatenate([np.arange(T), np.asarray(pad, dtype=int)])
+        dt = prepared.points.dtype
+        frames = jax.tree.map(lambda a: a[idx], prepared)._replace(
+            root0=jnp.asarray(root0, dtype=dt), local0=jnp.asarray(local0, dtype=dt)
+        )
     Y, steps, ok, _, _ = jax.block_until_ready(fit_frames(model, frames, cfg, None))
     root, G, _ = _poses(model, frames.root0, frames.local0, Y)
     G = nearest_rotation(np.asarray(G, dtype=np.float64)[:T])  # float32 solves leave ~1e-4 off orthogonal

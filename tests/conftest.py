@@ -11,6 +11,26 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
+
+def _pin_worker() -> None:
+    """Each pytest-xdist worker on a core of its own, when there are as many cores as workers
+    (``NSSJAX_TEST_PIN=0`` turns it off): two JAX processes whose thread pools share two cores
+    slow each other far beyond two-fold (a model fit 4.3x, experiments/results/concurrency_cpu.md;
+    pinned 1.0x). The whole suite on 2 cores: 608 s pinned, 824 s unpinned (same tree)."""
+    worker, count = os.environ.get("PYTEST_XDIST_WORKER", ""), os.environ.get("PYTEST_XDIST_WORKER_COUNT", "")
+    if not (worker.startswith("gw") and count.isdigit()) or os.environ.get("NSSJAX_TEST_PIN") == "0":
+        return
+    try:
+        cores = sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return
+    if int(count) <= len(cores):
+        share = len(cores) // int(count)
+        i = int(worker[2:])
+        os.sched_setaffinity(0, set(cores[i * share : (i + 1) * share]))
+
+
+_pin_worker()
 jax.config.update("jax_enable_x64", True)
 _cache = os.environ.get("NSSJAX_TEST_JAX_CACHE", str(Path(__file__).resolve().parent.parent / ".jax_cache"))
 jax.config.update("jax_compilation_cache_dir", _cache)

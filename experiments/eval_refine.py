@@ -150,6 +150,18 @@ def render(doc: dict) -> None:
 
 
 NOTES = [
+    "## Rerun 2026-12-19 01:09-01:22 UTC at abb7a6a, pinned to one core",
+    "",
+    "The table above: the sequence pass since fits filled frames from several starts (accuracy.md's",
+    "finding 14), and the run was pinned to a core of its own (`taskset -c 1`; the accuracy grid",
+    "ran pinned to the other). Every error is the same as at 2c9ab44 (2026-12-18 08:46 UTC) to 0.1",
+    "mm and 0.01 deg, 10_01's 'before' included (118.9 mm: its frames 1-9 are tracked out from frame",
+    "0, and the new starts gave the same fits there). Only the seconds moved: LM 5.86 -> 0.44 s a",
+    "frame, Gauss-Newton 6.31 -> 0.46, L-BFGS-B 0.10 -> 0.15. The earlier run shared both cores",
+    "with a grid cell, unpinned, and two JAX processes on two cores slow a fit 4.3x",
+    "(concurrency_cpu.md); L-BFGS-B's single dispatch suffered least. So LM and Gauss-Newton cost",
+    "3x L-BFGS-B a frame, not 60x.",
+    "",
     "## Since the sequence pass fits filled frames (numbers from the run of 2026-12-18 08:46 UTC at 2c9ab44)",
     "",
     "`run_sequence` now fits the model into every frame without a posture of its own",

@@ -88,25 +88,44 @@ def test_fill_recovers_an_arm_raised_between_two_postures(frames):
 
 def test_prepared_fields_give_the_same_fit(frames):
     # fit_filled builds each frame's field once for all its starts (``fit_poses(prepared=)``):
-    # the fits must be those of building it per call, for a batch padded to a power of two too
+    # the fit must be that of building it per call. One frame and the settings of the test
+    # above: no new compilation (a fit compiles in ~20 s)
     from nssjax.errors import InvalidInputError
     from nssjax.refine import make_frames
 
     model, root, G, Gr, V = frames
-    V0 = _voxels(model, root, G, VOXEL)
-    cfg = RefineConfig(max_steps=30)
-    L = np.asarray(locals_from_globals(np.stack([G, Gr, G]), model.parents))
-    roots = np.stack([root, root + 20.0, root - 20.0])
-    pts = [V, V0, V]
-    want = fit_poses(model, roots, L, pts, cfg)
-    prepared = make_frames(np.zeros((3, 3)), np.tile(np.eye(3), (3, len(model.parents), 1, 1)), pts, cfg, "test")
-    got = fit_poses(model, roots, L, pts, cfg, prepared=prepared)
+    cfg = RefineConfig(max_steps=100)
+    L = np.asarray(locals_from_globals(Gr[None], model.parents))
+    start = root[None] + 20.0
+    want = fit_poses(model, start, L, [V], cfg)
+    eye = np.tile(np.eye(3), (1, len(model.parents), 1, 1))
+    prepared = make_frames(np.zeros((1, 3)), eye, [V], cfg, "test")  # its pose is ignored
+    got = fit_poses(model, start, L, [V], cfg, prepared=prepared)
     for a, b in zip(want, got, strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
-    # and the fields are the prepared ones: prepared from other voxels, frame 0 fits those
-    other = make_frames(np.zeros((3, 3)), np.tile(np.eye(3), (3, len(model.parents), 1, 1)), [V0] * 3, cfg, "test")
-    moved = fit_poses(model, roots, L, pts, cfg, prepared=other)[1]
-    assert _angles_deg(np.asarray(forward_kinematics(model, roots[0], moved[0])),
-                       np.asarray(forward_kinematics(model, roots[0], want[1][0]))).max() > 1.0  # fmt: skip
-    with pytest.raises(InvalidInputError, match="prepared frames for 3 frames, 2 point sets"):
-        fit_poses(model, roots[:2], L[:2], pts[:2], cfg, prepared=prepared)
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
+    # and the field and points are the prepared ones: prepared from the voxels moved 100 mm,
+    # the fit differs (measured: the bodies 12-28 degrees off the fit above, the root held by its prior)
+    moved = make_frames(np.zeros((1, 3)), eye, [V + [100.0, 0.0, 0.0]], cfg, "test")
+    r, g, _, _ = fit_poses(model, start, L, [V], cfg, prepared=moved)
+    fit = np.asarray(forward_kinematics(model, want[0][0], want[1][0]))
+    assert _angles_deg(np.asarray(forward_kinematics(model, r[0], g[0])), fit).max() > 10.0
+    with pytest.raises(InvalidInputError, match="prepared frames for 1 frames, 2 point sets"):
+        fit_poses(model, np.tile(start, (2, 1)), np.tile(L, (2, 1, 1, 1)), [V, V], cfg, prepared=prepared)
+
+
+def test_the_side_label_does_not_compile_the_fit_again(frames):
+    """``arm1_side`` is pytree metadata of the model (a jit key); the solve never reads it."""
+    import dataclasses
+
+    from nssjax.refine.solve import fit_frames
+
+    model, root, G, Gr, V = frames
+    cfg = RefineConfig(max_steps=100)
+    L = np.asarray(locals_from_globals(G[None], model.parents))
+    a = fit_poses(model, root[None], L, [V], cfg)
+    n = fit_frames.jitted._cache_size()
+    for side in ("left", "right"):
+        b = fit_poses(dataclasses.replace(model, arm1_side=side), root[None], L, [V], cfg)
+        for x, y in zip(a, b, strict=True):
+            np.testing.assert_array_equal(x, y)
+    assert fit_frames.jitted._cache_size() == n

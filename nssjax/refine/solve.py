@@ -7,6 +7,7 @@ shape; the solution is differentiable with respect to the data by implicit diffe
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import warnings
 
@@ -37,6 +38,22 @@ def _jaxopt():
         warnings.filterwarnings("ignore", message=r".*jaxopt.*", category=DeprecationWarning)
         import jaxopt
     return jaxopt
+
+
+def _jit_per_setting(fn):
+    """``jit`` with the settings static, compiled once per setting and shape: the model's side
+    label (``arm1_side``, pytree metadata the solve never reads) is dropped before the call, so
+    that sequences whose sides are known and those whose sides are not share a compilation."""
+    jitted = jax.jit(fn, static_argnames=("cfg",))
+
+    @functools.wraps(fn)
+    def call(model: KinematicModel, *args, **kwargs):
+        if model.arm1_side is not None:
+            model = dataclasses.replace(model, arm1_side=None)
+        return jitted(model, *args, **kwargs)
+
+    call.jitted = jitted  # for ``lower`` / compilation counts
+    return call
 
 
 def _optx_solver(cfg: RefineConfig):
@@ -104,7 +121,7 @@ def _zeros(model: KinematicModel, frames: Frame, batched: bool) -> Array:
     return jnp.zeros(shape, dtype=frames.points.dtype)
 
 
-@functools.partial(jax.jit, static_argnames=("cfg",))
+@_jit_per_setting
 def fit_frame(
     model: KinematicModel, frame: Frame, cfg: RefineConfig, y0: Float[Array, " P"] | None = None
 ) -> tuple[Float[Array, " P"], Int[Array, ""], Bool[Array, ""], Float[Array, ""], Float[Array, ""]]:
@@ -113,14 +130,14 @@ def fit_frame(
     return _fit_one(model, frame, cfg, _zeros(model, frame, False) if y0 is None else y0)
 
 
-@functools.partial(jax.jit, static_argnames=("cfg",))
+@_jit_per_setting
 def fit_frames(model: KinematicModel, frames: Frame, cfg: RefineConfig, Y0: Float[Array, "T P"] | None = None):
     """``fit_frame`` batched over the leading axis of ``frames`` (each frame on its own)."""
     Y0 = _zeros(model, frames, True) if Y0 is None else Y0
     return jax.vmap(_fit_one, in_axes=(None, 0, None, 0))(model, frames, cfg, Y0)
 
 
-@functools.partial(jax.jit, static_argnames=("cfg",))
+@_jit_per_setting
 def fit_sequence(model: KinematicModel, frames: Frame, cfg: RefineConfig, Y0: Float[Array, "T P"] | None = None):
     """All frames in one least squares with the smoothness term: (increments (T, P), steps,
     converged, per-frame cost at ``Y0`` (T,), per-frame cost after (T,))."""
@@ -131,7 +148,7 @@ def fit_sequence(model: KinematicModel, frames: Frame, cfg: RefineConfig, Y0: Fl
     return Y, steps, ok, per(Y0, frames), per(Y, frames)
 
 
-@functools.partial(jax.jit, static_argnames=("cfg",))
+@_jit_per_setting
 def fit_shape(
     model: KinematicModel, frames: Frame, Y: Float[Array, "T P"], cfg: RefineConfig, s0: Float[Array, " 18"]
 ) -> tuple[Float[Array, " 18"], Int[Array, ""], Bool[Array, ""]]:

@@ -66,10 +66,10 @@ def test_run_writes_bvh_summary_and_figures(tmp_path, capsys):
     folder.mkdir()
     for t in (0, 1, 2):
         save_volume(folder / f"f{t:03d}.npz", seq.volumes[t])
-    assert main(["run", str(folder), "-o", str(tmp_path / "f.bvh"), "--quiet", "--refine", "lbfgsb"]) == 0
+    assert main(["run", str(folder), "-o", str(tmp_path / "f.bvh"), "--quiet", "--refine", "gauss_newton"]) == 0
     captured = capsys.readouterr()
     assert "using 10 Hz" in captured.err and read_bvh(tmp_path / "f.bvh").n_frames == 3
-    assert "refined with lbfgsb" in captured.out
+    assert "refined with gauss_newton" in captured.out  # (lbfgsb: test_eval_accuracy; its fit compiles in ~55 s)
 
 
 def nssjax_ball(v):

@@ -67,13 +67,22 @@ def blob_graph(vol):
     return g
 
 
-@pytest.mark.parametrize("method", ["relax", "gauss_seidel"])
-@given(vol=blobs)
-def test_iterative_kernels_equal_scipy_on_blobs(method, vol):
+def _iterative_equals_scipy(method: str, vol) -> None:
     g = blob_graph(vol)
     ref = scipy_all_pairs(g)
     for dtype in ("float64", "float32"):
         assert_close(all_pairs(g, method=method, dtype=dtype), ref, dtype)
+
+
+@given(vol=blobs)
+def test_gauss_seidel_equals_scipy_on_blobs(vol):
+    _iterative_equals_scipy("gauss_seidel", vol)
+
+
+@settings(max_examples=8)  # the coloured relaxation compiles per colour layout (~6 s a blob)
+@given(vol=blobs)
+def test_relaxation_equals_scipy_on_blobs(vol):
+    _iterative_equals_scipy("relax", vol)
 
 
 @settings(max_examples=12)

@@ -1,17 +1,16 @@
-"""The volume's signed distance field (``nssjax.refine.sdf``): flat, padded storage sampled in JAX."""
+"""The volume's signed distance field (``nssjax.refine.sdf``): built with SciPy, sampled in JAX."""
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from nssjax.refine.sdf import PAD_VOXELS, field_cells, grid_shape, sample_sdf, signed_distance_grid, stack_sdfs
+from nssjax.refine.sdf import BUCKET, PAD_VOXELS, grid_shape, sample_sdf, signed_distance_grid, stack_sdfs
 
 
 def _blob(rng, spacing: float, n: int = 300) -> np.ndarray:
@@ -31,18 +30,16 @@ def _reference(grid, origin, spacing, pts) -> np.ndarray:
 
 @settings(max_examples=15)
 @given(seed=st.integers(0, 10_000), spacing=st.sampled_from([20.0, 25.0, 50.0]))
-def test_flat_field_equals_scipy_trilinear_on_the_3d_grid(seed, spacing):
+def test_sampling_equals_scipy_trilinear_inside_and_beyond_the_grid(seed, spacing):
     rng = np.random.default_rng(seed)
     sets = [_blob(rng, spacing), _blob(rng, spacing, 80)]
-    flat, shapes, origins, spacings = stack_sdfs(sets, [spacing, spacing])
+    grids, origins, spacings = stack_sdfs(sets, [spacing, spacing])  # on the larger one's shape
     for t, P in enumerate(sets):
-        grid, origin, s = signed_distance_grid(P, spacing)
-        assert tuple(shapes[t]) == grid.shape == grid_shape(P, spacing)
+        grid, origin, s = grids[t], origins[t], spacings[t]
         lo, hi = origin - 3 * s, origin + (np.array(grid.shape) + 2) * s  # inside and beyond the grid
         q = rng.uniform(lo, hi, size=(400, 3))
         q[:20] = P[:20]  # exactly on voxel centres (the lattice points)
-        sdf = (jnp.asarray(flat[t]), jnp.asarray(shapes[t]), jnp.asarray(origins[t]), spacings[t])
-        got = sample_sdf(sdf, jnp.asarray(q))
+        got = sample_sdf((jnp.asarray(grid), jnp.asarray(origin), s), jnp.asarray(q))
         np.testing.assert_allclose(np.asarray(got), _reference(grid, origin, s, q), rtol=1e-10, atol=1e-9)
 
 
@@ -51,40 +48,39 @@ def test_field_is_the_signed_distance_to_the_voxels():
     voxel; at a voxel's centre it is negative."""
     rng = np.random.default_rng(1)
     P = _blob(rng, 25.0)
-    flat, shapes, origins, spacings = stack_sdfs([P], [25.0])
-    sdf = (jnp.asarray(flat[0]), jnp.asarray(shapes[0]), jnp.asarray(origins[0]), spacings[0])
-    cells = origins[0] + np.indices(shapes[0]).reshape(3, -1).T * 25.0  # the grid's own points
+    grid, origin, s = signed_distance_grid(P)
+    assert s == 25.0
+    cells = origin + np.indices(grid.shape).reshape(3, -1).T * s  # the grid's own points
     d, _ = cKDTree(P).query(cells)
     free = d > 0
-    got = np.asarray(sample_sdf(sdf, jnp.asarray(cells)))
+    got = np.asarray(sample_sdf((jnp.asarray(grid), jnp.asarray(origin), s), jnp.asarray(cells)))
     np.testing.assert_allclose(got[free], d[free] - 12.5, atol=1e-9)
     assert np.all(got[~free] < 0)
 
 
-def test_fields_of_different_extents_share_one_padded_length():
+def test_stacked_fields_share_one_bucketed_shape():
     rng = np.random.default_rng(2)
     a, b = _blob(rng, 25.0, 400), _blob(rng, 25.0, 60)
-    flat, shapes, _, _ = stack_sdfs([a, None, b], [25.0, 1.0, 25.0])
-    n = [int(np.prod(s)) for s in shapes]
-    K = flat.shape[1]
-    assert K == field_cells(shapes[0]) and K & (K - 1) == 0 and max(n) <= K < 2 * max(n)
-    assert n[1] == 8 and np.all(flat[1] == 1e4)  # no voxels: an all-far field
-    assert np.all(flat[2, n[2] :] == 1e4)  # padding past a smaller grid
-    assert stack_sdfs([b], [25.0], cells_at_least=K)[0].shape[1] == K
+    grids, origins, spacings = stack_sdfs([a, None, b], [25.0, 1.0, 25.0])
+    shape = tuple(int(max(d)) for d in zip(grid_shape(a, 25.0), grid_shape(b, 25.0), strict=True))
+    assert grids.shape == (3, *shape) and all(n % BUCKET == 0 for n in shape)
+    assert np.all(grids[1] == 1e4)  # no voxels: an all-far field
+    own, o, _ = signed_distance_grid(b, 25.0)  # b on its own smaller grid: the same field where both exist
+    np.testing.assert_allclose(origins[2], o)
+    sl = tuple(slice(0, n) for n in own.shape)
+    inside = own < 3 * 25.0  # near the voxels the larger grid's extra padding changes nothing
+    np.testing.assert_allclose(grids[2][sl][inside], own[inside], atol=1e-9)
+    bigger = tuple(n + BUCKET for n in shape)
+    assert stack_sdfs([b], [25.0], at_least=bigger)[0].shape[1:] == bigger
     assert min(grid_shape(a, 25.0)) >= 1 + 2 * PAD_VOXELS
-
-
-@pytest.mark.parametrize("n, want", [(1, 2), (2, 2), (3, 4), (8, 8), (9, 16), (100_000, 131_072)])
-def test_field_cells_is_the_next_power_of_two(n, want):
-    assert field_cells((n,)) == want
 
 
 def test_gradient_matches_finite_differences():
     """The fit differentiates the field through the sample points: float64, central differences."""
     rng = np.random.default_rng(3)
     P = _blob(rng, 25.0)
-    flat, shapes, origins, spacings = stack_sdfs([P], [25.0])
-    sdf = (jnp.asarray(flat[0]), jnp.asarray(shapes[0]), jnp.asarray(origins[0]), spacings[0])
+    grid, origin, s = signed_distance_grid(P)
+    sdf = (jnp.asarray(grid), jnp.asarray(origin), s)
     q = jnp.asarray(P[:30] + rng.uniform(3.0, 9.0, size=(30, 3)))  # inside cells, off the cell faces
     g = np.asarray(jax.grad(lambda x: jnp.sum(sample_sdf(sdf, x)))(q))
     h = 1e-4

@@ -116,21 +116,17 @@ def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False):
 
 
 def make_frames(
-    root0, local0, point_sets, cfg: RefineConfig, what: str, *, allow_empty: bool = False,
-    cells_at_least: int | None = None,
+    root0, local0, point_sets, cfg: RefineConfig, what: str, *, allow_empty: bool = False, grid_at_least=None
 ) -> Frame:
     """Batched ``Frame`` (leading axis T) of initial poses and point sets, with their fields
-    (flat, padded to a common power-of-two length of at least ``cells_at_least``)."""  # fmt: skip
+    (on a common grid of at least the shape ``grid_at_least``)."""
     PM = [_points(p, cfg, f"{what} frame {t}", allow_empty=allow_empty) for t, p in enumerate(point_sets)]
     full = [f for f, _, _ in PM]
     spacings = [lattice_spacing(f) if f is not None else 1.0 for f in full]
-    grid, shape, origin, spacing = stack_sdfs(full, spacings, cells_at_least)
+    grid, origin, spacing = stack_sdfs(full, spacings, at_least=grid_at_least)
     dt = _dtype()
-    f = lambda a: jnp.asarray(np.asarray(a, dtype=np.float64), dtype=dt)  # noqa: E731
-    return Frame(
-        f(root0), f(local0), f([p for _, p, _ in PM]), f([m for _, _, m in PM]), f(grid),
-        jnp.asarray(shape, dtype=jnp.int32), f(origin), f(spacing),
-    )  # fmt: skip
+    arrays = (root0, local0, [p for _, p, _ in PM], [m for _, _, m in PM], grid, origin, spacing)
+    return Frame(*(jnp.asarray(np.asarray(a, dtype=np.float64), dtype=dt) for a in arrays))
 
 
 def _check_pose(model: KinematicModel, root, G, what: str) -> tuple[np.ndarray, np.ndarray]:
@@ -284,7 +280,7 @@ def fit_poses(
     point_sets: Sequence,
     config: RefineConfig | None = None,
     *,
-    cells_at_least: int | None = None,
+    grid_at_least=None,
     prepared: Frame | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Poses of ``model`` fitted into frames' voxels, each frame on its own from ``(root0, local0)``:
@@ -292,7 +288,7 @@ def fit_poses(
 
     The frames are padded to a power of two (copies of the first, dropped after), so that a
     sequence pass fitting a varying number of frames compiles a few times, not once per count;
-    ``cells_at_least`` (``sdf.field_cells``) gives calls on different frames one field length.
+    ``grid_at_least`` (``sdf.grid_shape``) gives calls on different frames one field shape.
     Every point set needs ``config.min_points`` points (else ``EmptyVolumeError``).
 
     ``prepared``: these point sets' ``make_frames`` (leading axis T; its poses are ignored), for
@@ -311,7 +307,7 @@ def fit_poses(
     root0, local0 = np.concatenate([root0, root0[pad]]), np.concatenate([local0, local0[pad]])
     if prepared is None:
         pts = list(point_sets) + [point_sets[0]] * len(pad)
-        frames = make_frames(root0, local0, pts, cfg, "fit", cells_at_least=cells_at_least)
+        frames = make_frames(root0, local0, pts, cfg, "fit", grid_at_least=grid_at_least)
     else:
         if prepared.points.shape[0] != T:
             raise InvalidInputError(f"fit_poses: prepared frames for {prepared.points.shape[0]} frames, {T} point sets")

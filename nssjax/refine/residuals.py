@@ -28,7 +28,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Float, Int
+from jaxtyping import Array, Float
 
 from ..kinematics.model import KinematicModel
 from .config import RefineConfig
@@ -59,8 +59,7 @@ class Frame(NamedTuple):
     local0: Float[Array, "B 3 3"]  # the initial local rotations
     points: Float[Array, "N 3"]  # voxel points (mm), subsampled or padded
     mask: Float[Array, " N"]  # 1 for a point, 0 for padding
-    sdf: Float[Array, " K"]  # the volume's signed distance field (mm; ``refine.sdf``), flat, padded
-    sdf_shape: Int[Array, " 3"]  # its grid shape (X, Y, Z), X * Y * Z <= K
+    sdf: Float[Array, "X Y Z"]  # the volume's signed distance field (mm; ``refine.sdf``)
     sdf_origin: Float[Array, " 3"]  # world position (mm) of the field's voxel (0, 0, 0)
     sdf_spacing: Float[Array, ""]  # the field's voxel size (mm)
 
@@ -86,7 +85,7 @@ def frame_residuals(
         caps = _caps(model.parents, cfg.caps)
         if caps:
             s = jnp.concatenate([s, cap_samples(seg, G, radii, caps, cfg.samples_around)])
-        v = sample_sdf((frame.sdf, frame.sdf_shape, frame.sdf_origin, frame.sdf_spacing), s)
+        v = sample_sdf((frame.sdf, frame.sdf_origin, frame.sdf_spacing), s)
         w = jnp.sqrt(cfg.volume_weight / s.shape[0])
         parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(v - slack, cfg.hinge_mm), 0.0))
     trunk = jnp.arange(y.shape[0]) < 6  # the root's shift and the torso's rotation

@@ -164,15 +164,15 @@ def fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) ->
     the first frame with voxels is fitted from the given pose and every fit is kept. Returns
     (frames fitted, fits that stopped before converging, fits not kept, fits run)."""
     from ..refine import fit_poses, make_frames
-    from ..refine.sdf import field_cells, grid_shape, lattice_spacing
+    from ..refine.sdf import grid_shape, lattice_spacing
 
     T = len(point_sets)
     enough = np.array([len(p) >= cfg.min_points for p in point_sets])
     todo = np.flatnonzero((how != 0) & enough)
     if todo.size == 0:
         return 0, 0, 0, 0
-    # one field length for every fit: one compilation
-    cells = max(field_cells(grid_shape(point_sets[k], lattice_spacing(point_sets[k]))) for k in todo)
+    shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in todo]
+    shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
     n_runs = 0
     fields: dict = {}  # a frame's points and field, built once for all its starts
 
@@ -182,7 +182,7 @@ def fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) ->
         L0 = np.asarray(_locals(np.asarray(g0)[None], model.parents))
         key = (k, c.n_points, c.min_points, c.seed)  # what make_frames reads of the settings
         if key not in fields:
-            fields[key] = make_frames(np.asarray(r0)[None], L0, [point_sets[k]], c, "fit", cells_at_least=cells)
+            fields[key] = make_frames(np.asarray(r0)[None], L0, [point_sets[k]], c, "fit", grid_at_least=shape)
         r, g, _, ok = fit_poses(model, np.asarray(r0)[None], L0, [point_sets[k]], c, prepared=fields[key])
         return _Fit(r[0], g[0], bool(ok[0]), fit_score(model, r[0], g[0], point_sets[k], voxel))
 

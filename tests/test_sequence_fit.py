@@ -109,6 +109,14 @@ def test_prepared_fields_give_the_same_fit(frames):
     r, g, _, _ = fit_poses(model, start, L, [V], cfg, prepared=moved)
     fit = np.asarray(forward_kinematics(model, want[0][0], want[1][0]))
     assert _angles_deg(np.asarray(forward_kinematics(model, r[0], g[0])), fit).max() > 10.0
+    # three frames, padded to a batch of four inside fit_poses (one more compilation: batch 4)
+    V0 = _voxels(model, root, G, VOXEL)
+    pts, roots = [V, V0, V], np.stack([root, root + 20.0, root - 20.0])
+    L3 = np.asarray(locals_from_globals(np.stack([G, Gr, G]), model.parents))
+    want3 = fit_poses(model, roots, L3, pts, cfg)
+    prep3 = make_frames(np.zeros((3, 3)), np.tile(np.eye(3), (3, len(model.parents), 1, 1)), pts, cfg, "test")
+    for a, b in zip(want3, fit_poses(model, roots, L3, pts, cfg, prepared=prep3), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
     with pytest.raises(InvalidInputError, match="prepared frames for 1 frames, 2 point sets"):
         fit_poses(model, np.tile(start, (2, 1)), np.tile(L, (2, 1, 1, 1)), [V, V], cfg, prepared=prepared)
 

@@ -1,6 +1,7 @@
 """Volume capture: calibrated cameras, silhouettes and look-up-table voxel carving.
 
-``Camera``/``Rig`` (cameras.py), camera files (formats.py), OpenCV calibration
+``Camera``/``Rig`` (cameras.py), camera files (formats.py), other tools' calibration
+files (rigfiles.py), OpenCV calibration
 (calibration.py), background subtraction (silhouettes.py), carving in JAX with a NumPy
 reference (carving.py), video frames (video.py); the ``nssjax capture`` command (cli.py).
 """
@@ -27,6 +28,15 @@ from .formats import (
     write_camera,
     write_rig,
 )
+from .rigfiles import (
+    detect_rig_format,
+    fit_rig_to_videos,
+    read_easymocap,
+    read_qualisys,
+    read_toml_rig,
+    write_easymocap,
+    write_toml_rig,
+)
 from .silhouettes import BackgroundModel, SilhouetteSettings, clean_mask
 from .video import iter_frames, read_frames, video_info
 
@@ -34,7 +44,8 @@ __all__ = [
     "BackgroundModel", "BoardView", "Camera", "Carver", "CarveSettings", "CarvingLUT",
     "CharucoBoard", "Chessboard", "ExtrinsicsResult", "IntrinsicsResult", "PoseResult", "Rig",
     "SilhouetteSettings", "VoxelGrid", "calibrate_extrinsics", "calibrate_intrinsics",
-    "carve_reference", "clean_mask", "estimate_pose", "iter_frames", "read_board_file",
-    "read_camera", "read_frames", "read_intrinsics", "read_projection_matrices", "read_rig",
-    "video_info", "write_camera", "write_rig",
+    "carve_reference", "clean_mask", "detect_rig_format", "estimate_pose", "fit_rig_to_videos",
+    "iter_frames", "read_board_file", "read_camera", "read_easymocap", "read_frames", "read_intrinsics",
+    "read_projection_matrices", "read_qualisys", "read_rig", "read_toml_rig", "video_info", "write_camera",
+    "write_easymocap", "write_rig", "write_toml_rig",
 ]  # fmt: skip

@@ -228,11 +228,29 @@ def write_rig(path: str | os.PathLike, rig: Rig) -> Path:
     return p
 
 
-def read_rig(path: str | os.PathLike, *, image_sizes=None) -> Rig:
-    """Read a rig file (see the module docstring) or a folder of per-camera folders."""
+def read_rig(path: str | os.PathLike, *, image_sizes=None, unit: str | None = None) -> Rig:
+    """Read a rig file (see the module docstring) or a folder of per-camera folders.
+
+    Also reads the formats of :mod:`nssjax.capture.rigfiles` (chosen by
+    :func:`~nssjax.capture.rigfiles.detect_rig_format`): Pose2Sim / Anipose / FreeMoCap
+    ``.toml``, Qualisys ``.qca.txt`` and EasyMocap folders (intri.yml + extri.yml).
+    ``unit`` is the length unit of a TOML or EasyMocap file (default metres); the other
+    formats are in mm.
+    """
+    from .rigfiles import detect_rig_format, read_easymocap, read_qualisys, read_toml_rig
+
     p = Path(path)
-    if not p.exists():
-        raise DataNotFoundError(f"rig {p} does not exist")
+    fmt = detect_rig_format(p)
+    if unit is not None and fmt not in ("toml", "easymocap"):
+        raise InvalidInputError(f"{p}: unit= applies to TOML and EasyMocap rigs; this {fmt} rig is in mm")
+    if fmt in ("toml", "qualisys", "easymocap"):
+        if fmt == "toml":
+            rig = read_toml_rig(p, unit=unit or "m")
+        elif fmt == "qualisys":
+            rig = read_qualisys(p)
+        else:
+            rig = read_easymocap(p if p.is_dir() else p.parent, unit=unit or "m")
+        return rig if image_sizes is None else rig.with_image_sizes(image_sizes)
     if p.is_dir():
         files = sorted(q for q in p.glob("*/config.*") if q.suffix.lower() in _FS_SUFFIXES)
         if not files:

@@ -1,20 +1,29 @@
-"""``nssjax capture RIG VIDEOS... --background BGS... --bounds ... -o volumes.npz``.
+"""``nssjax capture RIG VIDEOS... [--masks D... | --background BG...] [--bounds ...] -o volumes.npz``.
 
-Reads a rig (a rig file or a folder of per-camera folders with config.xml), one video per
-camera in the rig's order and one empty-scene video per camera, fits a background model per
-camera, carves every selected frame on the grid of ``--bounds`` at ``--voxel-mm`` and writes
-the sequence with :func:`nssjax.io.save_sequence`.
+Reads a rig (any rig file :func:`nssjax.capture.formats.read_rig` accepts), one video file or
+image folder per camera in the rig's order, and makes one silhouette per camera and frame:
+from ``--masks`` (a folder of per-frame mask images per camera, from any segmenter), from
+``--background`` (one empty-scene video per camera and a background model), or, with
+neither, by the plate-free method (:func:`nssjax.capture.plate_free.plate_free_masks`). Without
+``--bounds`` the capture volume is found from the silhouettes of a few frames
+(:func:`nssjax.capture.bounds.auto_bounds`) and printed for reuse. Every selected frame is carved
+on the grid at ``--voxel-mm`` and the sequence is written with :func:`nssjax.io.save_sequence`,
+with its capture record (rig, videos, frame indices, mask folders) for ``nssjax run --overlay``.
+
+Exit status: 0 done, 1 an error nssjax explains (bad input, unreadable files), 2 a usage error
+(argparse). Diagnostics go to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import NssjaxError
+from ..errors import InvalidInputError, NssjaxError
 
 __all__ = ["add_parser", "main"]
 
@@ -40,113 +49,273 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "capture",
         help="carve voxel volumes from calibrated multi-camera videos",
         description=(
-            "Background subtraction and look-up-table voxel carving of every frame: a voxel is "
-            "occupied when at least K of the cameras that see it (default: all) put it inside "
-            "their silhouette. Writes a (T, X, Y, Z) volume sequence .npz for `nssjax run`."
+            "Silhouettes (from mask folders, an empty-scene video per camera, or by default the plate-free "
+            "method) and look-up-table voxel carving of every selected frame: a voxel is occupied when at "
+            "least K of the cameras that see it (default: all) put it inside their silhouette. Writes a "
+            "(T, X, Y, Z) volume sequence .npz with its capture record, for `nssjax run`."
         ),
     )
-    p.add_argument("rig", type=Path, help="rig file (.yml/.xml) or folder of camN/config.xml")
-    p.add_argument("videos", type=Path, nargs="+", help="one video per camera, in the rig's order")
     p.add_argument(
-        "--background", type=Path, nargs="+", required=True, help="one empty-scene video per camera"
+        "rig", type=Path, help="rig file (TOML, .qca.txt, EasyMocap, .yml/.xml) or folder of camN/config.xml"
     )
+    p.add_argument("videos", type=Path, nargs="+", help="one video file or image folder per camera, in the rig's order")
+    sil = p.add_mutually_exclusive_group()
+    sil.add_argument(
+        "--masks",
+        type=Path,
+        nargs="+",
+        metavar="DIR",
+        help="one folder of per-frame mask images per camera (image i = frame i; nonzero = person)",
+    )
+    sil.add_argument("--background", type=Path, nargs="+", metavar="BG", help="one empty-scene video per camera")
     p.add_argument(
-        "--bounds", type=float, nargs=6, required=True, metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
-        help="capture volume in world mm (lower and upper corner)",
+        "--bounds",
+        type=float,
+        nargs=6,
+        default=None,
+        metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
+        help="capture volume in world mm (lower and upper corner); default: found from the silhouettes",
     )
+    p.add_argument("--bounds-frames", type=int, default=5, help="frames whose silhouettes find the bounds")
+    p.add_argument("--scale", type=float, default=None, help="the videos are the calibrated images resized by this")
     p.add_argument("--voxel-mm", type=float, default=50.0, help="voxel edge in mm (paper: 50)")
     p.add_argument("-k", type=int, default=None, help="silhouettes that must agree (default: all that see)")
     p.add_argument("--min-views", type=int, default=2, help="cameras that must see a voxel")
     p.add_argument("--frames", type=_slice, default=slice(None), help="START:STOP[:STEP] of the videos")
     p.add_argument("--background-frames", type=int, default=25, help="empty-scene frames to model")
-    p.add_argument("--method", choices=("median", "mog2", "knn"), default="median")
+    p.add_argument("--method", choices=("median", "mog2", "knn"), default="median", help="background model")
     p.add_argument("--fps", type=float, default=None, help="frame rate stored (default: the video's / step)")
     p.add_argument("-o", "--output", type=Path, required=True, help="output .npz")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
-    return p
+    return p  # fmt: skip
+
+
+def _say(msg: str) -> None:
+    print(f"nssjax capture: {msg}", file=sys.stderr)
 
 
 def _err(msg: str) -> int:
     print(f"nssjax capture: error: {msg}", file=sys.stderr)
-    return 2
+    return 1
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run ``nssjax capture``; returns the exit status (0 ok, 2 bad input, 1 failure)."""
-    from .._progress import progress
-    from ..io import save_sequence
-    from ..io.atomic import check_output_path
-    from .carving import Carver, CarveSettings, VoxelGrid
-    from .formats import read_rig
-    from .silhouettes import BackgroundModel, SilhouetteSettings
-    from .video import iter_frames, video_info
-
+    """Run ``nssjax capture``; returns the exit status (0 ok, 1 an error nssjax explains)."""
     try:
-        if args.output.suffix != ".npz":
-            return _err(f"output {args.output} must end in .npz")
-        check_output_path(args.output)
-        rig = read_rig(args.rig)
-        n = len(rig)
-        if len(args.videos) != n:
-            return _err(f"the rig has {n} cameras ({', '.join(rig.names)}) but {len(args.videos)} videos were given")
-        if len(args.background) != n:
-            return _err(f"the rig has {n} cameras but {len(args.background)} background videos were given")
-        for path in [*args.videos, *args.background]:
-            if not path.is_file():
-                return _err(f"video {path} does not exist")
-        if not (np.isfinite(args.voxel_mm) and args.voxel_mm > 0):
-            return _err(f"--voxel-mm must be a positive number of mm, got {args.voxel_mm}")
-        if args.background_frames < 1:
-            return _err("--background-frames must be at least 1")
-        infos = [video_info(v) for v in args.videos]
-        sizes = []
-        for cam, info, v in zip(rig, infos, args.videos, strict=True):
-            if cam.image_size is not None and tuple(cam.image_size) != tuple(info.size):
-                return _err(f"{v} is {info.size[0]}x{info.size[1]} but camera {cam.name} is calibrated for "
-                            f"{cam.image_size[0]}x{cam.image_size[1]}")
-            sizes.append(info.size)
-        rig = rig.with_image_sizes(sizes)
-        lo, hi = np.asarray(args.bounds[:3]), np.asarray(args.bounds[3:])
-        grid = VoxelGrid.from_bounds(lo, hi, args.voxel_mm)
-        if grid.n_voxels > 200_000_000:
-            return _err(f"the grid has {grid.n_voxels:,} voxels; use a larger --voxel-mm or smaller --bounds")
-        settings = CarveSettings(k=args.k, min_views=args.min_views)
-        sil = SilhouetteSettings(method=args.method)
-        models = []
-        for bg in args.background:
-            nb = video_info(bg).n_frames
-            # the container's count can exceed the decodable frames: stay a few frames short
-            last = max(nb - 3, 1)
-            idx = np.unique(np.linspace(0, last - 1, min(args.background_frames, last)).astype(int))
-            models.append(BackgroundModel.fit((f for _, f in iter_frames(bg, idx)), sil))
-        carver = Carver(rig, grid, settings)
-        stop = min(i.n_frames for i in infos)
-        wanted = range(*args.frames.indices(stop))
-        if len(wanted) == 0:
-            return _err(f"--frames selects no frame of videos with {stop} frames")
-        readers = [iter_frames(v, wanted) for v in args.videos]
-        volumes = []
-        batch: list[list[np.ndarray]] = []
-        for frames in progress(zip(*readers, strict=False), total=len(wanted), label="carving",
-                               enabled=not args.quiet):
-            batch.append([m.mask(f) for m, (_, f) in zip(models, frames, strict=True)])
-            if len(batch) == carver.batch:
-                volumes += carver.carve([np.stack(c) for c in zip(*batch, strict=True)])
-                batch = []
-        if batch:
-            volumes += carver.carve([np.stack(c) for c in zip(*batch, strict=True)])
-        if not volumes:
-            return _err("no frame could be read from the videos")
-        if len(volumes) < len(wanted):
-            print(f"nssjax capture: warning: the videos end after {len(volumes)} of the "
-                  f"{len(wanted)} selected frames", file=sys.stderr)
-        step = args.frames.step or 1
-        fps = args.fps if args.fps is not None else (infos[0].fps / step if infos[0].fps > 0 else None)
-        save_sequence(args.output, volumes, fps=fps)
-        occ = [v.n_occupied for v in volumes]
-        print(f"wrote {args.output}: {len(volumes)} frames of {grid.shape} voxels at {args.voxel_mm:g} mm, "
-              f"occupied {min(occ)}..{max(occ)}", file=sys.stderr)
-        return 0
+        return _capture(args)
     except NssjaxError as exc:
         return _err(str(exc))
+
+
+def _fit_rig(rig, sizes: list[tuple[int, int]], scale: float | None):
+    """The rig at the videos' image sizes: a few pixels off the calibration is a warning (on
+    stderr), a real mismatch an error (:func:`nssjax.capture.rigfiles.fit_rig_to_videos`)."""
+    from .rigfiles import fit_rig_to_videos
+
+    fitted, warnings = fit_rig_to_videos(rig, sizes, scale=scale)
+    for w in warnings:
+        _say(f"warning: {w}")
+    return fitted
+
+
+def _check_paths(args, n: int, names: list[str]) -> None:
+    if len(args.videos) != n:
+        raise InvalidInputError(
+            f"the rig has {n} cameras ({', '.join(names)}) but {len(args.videos)} videos were given"
+        )
+    for what, paths in (("background videos", args.background), ("mask folders", args.masks)):
+        if paths is not None and len(paths) != n:
+            raise InvalidInputError(f"the rig has {n} cameras ({', '.join(names)}) but {len(paths)} {what} were given")
+    for path in [*args.videos, *(args.background or [])]:
+        if not path.exists():
+            raise InvalidInputError(f"video {path} does not exist")
+    for path in args.masks or []:
+        if not path.is_dir():
+            raise InvalidInputError(f"mask folder {path} does not exist or is not a folder")
+
+
+def _spread(wanted: Sequence[int], k: int) -> list[int]:
+    """``k`` frames spread evenly over the selection (all when it has fewer)."""
+    pos = np.unique(np.linspace(0, len(wanted) - 1, min(k, len(wanted))).round().astype(int))
+    return [wanted[i] for i in pos]
+
+
+def _capture(args: argparse.Namespace) -> int:
+    from .._progress import progress
+    from ..io.atomic import check_output_path
+    from ..io.volumes import CaptureRecord, save_sequence
+    from .carving import Carver, CarveSettings, VoxelGrid
+    from .formats import read_rig
+    from .masks import image_files, source_info
+
+    if args.output.suffix != ".npz":
+        raise InvalidInputError(f"output {args.output} must end in .npz")
+    check_output_path(args.output)
+    if not (np.isfinite(args.voxel_mm) and args.voxel_mm > 0):
+        raise InvalidInputError(f"--voxel-mm must be a positive number of mm, got {args.voxel_mm}")
+    if args.scale is not None and not (np.isfinite(args.scale) and args.scale > 0):
+        raise InvalidInputError(f"--scale must be a positive factor, got {args.scale}")
+    if args.background_frames < 1:
+        raise InvalidInputError("--background-frames must be at least 1")
+    if args.bounds_frames < 1:
+        raise InvalidInputError("--bounds-frames must be at least 1")
+    settings = CarveSettings(k=args.k, min_views=args.min_views)
+    rig = read_rig(args.rig)
+    n = len(rig)
+    _check_paths(args, n, rig.names)
+    infos = [source_info(v) for v in args.videos]
+    rig = _fit_rig(rig, [i.size for i in infos], args.scale)
+    stop = min(i.n_frames for i in infos)
+    if args.masks is not None:
+        counts = [len(image_files(d, what="mask folder")) for d in args.masks]
+        if min(counts) < stop:
+            _say(f"the mask folders hold {min(counts)} images for videos of {stop} frames: frames past "
+                 f"{min(counts) - 1} have no mask")  # fmt: skip
+            stop = min(counts)
+    wanted = range(*args.frames.indices(stop))
+    if len(wanted) == 0:
+        raise InvalidInputError(f"--frames selects no frame of videos with {stop} frames")
+    bounds = None if args.bounds is None else (np.asarray(args.bounds[:3]), np.asarray(args.bounds[3:]))
+    if bounds is not None and np.any(bounds[1] <= bounds[0]):
+        raise InvalidInputError(f"--bounds: the upper corner must exceed the lower, got {args.bounds}")
+
+    if args.masks is not None:
+        stream, masks_at = _from_masks(args.masks, infos)
+    elif args.background is not None:
+        stream, masks_at = _from_background(args, infos, rig)
+    else:
+        stream, masks_at = _plate_free(args, rig, wanted, bounds)
+
+    if bounds is None:
+        bounds = _auto_bounds(rig, masks_at, _spread(wanted, args.bounds_frames))
+    grid = VoxelGrid.from_bounds(*bounds, args.voxel_mm)
+    if grid.n_voxels > 200_000_000:
+        raise InvalidInputError(f"the grid has {grid.n_voxels:,} voxels; use a larger --voxel-mm or smaller --bounds")
+    carver = Carver(rig, grid, settings)
+    volumes = []
+    batch: list[list[np.ndarray]] = []
+    for frame_masks in progress(stream(wanted), total=len(wanted), label="carving", enabled=not args.quiet):
+        batch.append(frame_masks)
+        if len(batch) == carver.batch:
+            volumes += carver.carve([np.stack(c) for c in zip(*batch, strict=True)])
+            batch = []
+    if batch:
+        volumes += carver.carve([np.stack(c) for c in zip(*batch, strict=True)])
+    if not volumes:
+        raise InvalidInputError("no frame could be read from the videos")
+    if len(volumes) < len(wanted):
+        _say(f"warning: the videos end after {len(volumes)} of the {len(wanted)} selected frames")
+    step = args.frames.step or 1
+    fps = args.fps if args.fps is not None else (infos[0].fps / step if infos[0].fps > 0 else None)
+    if fps is None:
+        _say("warning: the frame rate is unknown (image folders); `nssjax run` will need --fps")
+    record = CaptureRecord(
+        rig,
+        tuple(str(v.resolve()) for v in args.videos),
+        np.asarray(wanted[: len(volumes)]),
+        None if args.masks is None else tuple(str(d.resolve()) for d in args.masks),
+    )
+    save_sequence(args.output, volumes, fps=fps, capture=record)
+    occ = [v.n_occupied for v in volumes]
+    _say(f"wrote {args.output}: {len(volumes)} frames of {grid.shape} voxels at {args.voxel_mm:g} mm, "
+         f"occupied {min(occ)}..{max(occ)}")  # fmt: skip
+    return 0
+
+
+MaskStream = Callable[[Sequence[int]], Iterator[list[np.ndarray]]]
+MasksAt = Callable[[Sequence[int]], list[np.ndarray]]
+
+
+def _from_masks(folders: list[Path], infos) -> tuple[MaskStream, MasksAt]:
+    """Silhouettes read from one mask folder per camera."""
+    from .masks import image_files, read_mask
+
+    files = [image_files(d, what="mask folder") for d in folders]
+    sizes = [i.size for i in infos]
+    for f, s in zip(files, sizes, strict=True):
+        read_mask(f[0], size=s)  # a mask of the wrong size is an error before any work
+
+    def masks_at(idx):
+        return [np.stack([read_mask(f[i], size=s) for i in idx]) for f, s in zip(files, sizes, strict=True)]
+
+    def stream(wanted):
+        for i in wanted:
+            yield [read_mask(f[i], size=s) for f, s in zip(files, sizes, strict=True)]
+
+    return stream, masks_at
+
+
+def _from_background(args, infos, rig) -> tuple[MaskStream, MasksAt]:
+    """Silhouettes from one empty-scene video per camera and a background model."""
+    from .masks import iter_source_frames, source_info
+    from .silhouettes import BackgroundModel, SilhouetteSettings
+
+    sil = SilhouetteSettings(method=args.method)
+    models = []
+    for bg, info, cam in zip(args.background, infos, rig, strict=True):
+        bg_info = source_info(bg)
+        if tuple(bg_info.size) != tuple(info.size):
+            raise InvalidInputError(
+                f"background {bg} is {bg_info.size[0]}x{bg_info.size[1]} but camera {cam.name}'s video is "
+                f"{info.size[0]}x{info.size[1]}"
+            )
+        # the container's count can exceed the decodable frames: stay a few frames short
+        last = max(bg_info.n_frames - 3, 1)
+        idx = np.unique(np.linspace(0, last - 1, min(args.background_frames, last)).astype(int))
+        models.append(BackgroundModel.fit((f for _, f in iter_source_frames(bg, idx)), sil))
+
+    def masks_at(idx):
+        return [
+            np.stack([m.mask(f) for _, f in iter_source_frames(v, idx)])
+            for m, v in zip(models, args.videos, strict=True)
+        ]
+
+    def stream(wanted):
+        readers = [iter_source_frames(v, wanted) for v in args.videos]
+        for frames in zip(*readers, strict=False):
+            yield [m.mask(f) for m, (_, f) in zip(models, frames, strict=True)]
+
+    return stream, masks_at
+
+
+def _plate_free(args, rig, wanted, bounds) -> tuple[MaskStream, MasksAt]:
+    """Silhouettes without an empty-scene video: the plate-free method on the selected frames."""
+    try:
+        from .plate_free import plate_free_masks
+    except ImportError:
+        raise InvalidInputError(
+            "without --masks or --background the silhouettes come from the plate-free method "
+            "(nssjax.capture.plate_free), which this installation lacks: pass --masks or --background"
+        ) from None
+    from .masks import iter_source_frames
+
+    frames = [np.stack([f for _, f in iter_source_frames(v, wanted)]) for v in args.videos]
+    t = min(len(f) for f in frames)
+    frames = [f[:t] for f in frames]
+    _say(f"plate-free silhouettes of {t} frames x {len(frames)} cameras")
+    masks = plate_free_masks(rig, frames, bounds=bounds)
+    where = {w: i for i, w in enumerate(wanted[:t])}
+
+    def masks_at(idx):
+        return [m[[where[i] for i in idx]] for m in masks]
+
+    def stream(wanted):
+        for i in wanted:
+            if i not in where:
+                return
+            yield [m[where[i]] for m in masks]
+
+    return stream, masks_at
+
+
+def _auto_bounds(rig, masks_at: MasksAt, frames: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds from the silhouettes of ``frames``, rounded out to whole mm and printed for reuse."""
+    from .bounds import auto_bounds
+
+    lo, hi = auto_bounds(rig, masks_at(frames))
+    lo, hi = np.floor(lo), np.ceil(hi)
+    text = " ".join(f"{v:.0f}" for v in (*lo, *hi))
+    _say(f"bounds found from the silhouettes of frames {', '.join(map(str, frames))} "
+         f"({(hi - lo).round().astype(int).tolist()} mm); to reuse them: --bounds {text}")  # fmt: skip
+    return lo, hi

@@ -35,6 +35,10 @@ class Config:
             pruned, each at most ``nss.max_pruned_fraction`` of the voxels; the branching nodes
             joined by the shortest trunk merged) and the posture retried; the result keeps that
             curve, with a warning, only where a posture comes of it.
+        ghost_threshold: ``nssjax.run(..., cameras=rig)`` removes, least exclusive first, limbs
+            whose exclusivity (the share of their projection, in their best camera, that no other
+            part of the hull covers; ``skeleton.ghosts``) is below this: ghosts of the visual
+            hull. Chosen by leave-one-clip-out (``experiments/eval_ghosts.py``).
     """
 
     connectivity: int = 26
@@ -46,6 +50,7 @@ class Config:
     dtype: str = "float32"
     nss: NSSConfig = field(default_factory=NSSConfig)
     retry_topology: bool = True
+    ghost_threshold: float = 0.4
 
     def __post_init__(self):
         if self.epsilon_mm is None and self.connectivity not in (6, 18, 26):
@@ -64,6 +69,9 @@ class Config:
             raise InvalidInputError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
         if not isinstance(self.nss, NSSConfig):
             raise InvalidInputError(f"nss must be an NSSConfig, got {type(self.nss).__name__}")
+        g = self.ghost_threshold
+        if isinstance(g, bool) or not isinstance(g, int | float) or not 0.0 <= g <= 1.0:
+            raise InvalidInputError(f"ghost_threshold must be a number in [0, 1], got {g!r}")
         if not isinstance(self.retry_topology, bool):
             raise InvalidInputError(f"retry_topology must be True or False, got {self.retry_topology!r}")
 

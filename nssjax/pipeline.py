@@ -20,6 +20,7 @@ from .kinematics.posture import LIMB_LABELS, frame_lengths
 from .kinematics.posture import posture as _posture
 from .manifold.isomap import Embedding, isomap
 from .manifold.neighbours import Graph, Neighbours, neighbour_graph
+from .skeleton.ghosts import GhostReport, find_ghost_limbs
 from .skeleton.nss import nss_skeleton
 from .skeleton.refine import SkeletonCurve
 from .skeleton.tree import ShellTree
@@ -73,6 +74,7 @@ class Result:
     posture: object | None = None  # kinematics.Posture when the curve has a human's five limbs, else None
     refinement: object | None = None  # refine.RefineReport when run(..., refine=) refined the posture
     posture_error: str | None = None  # why a curve (status OK) got no posture
+    ghosts: GhostReport | None = None  # run(..., cameras=): the ghost-limb test on the first curve
 
     @property
     def ok(self) -> bool:
@@ -143,7 +145,21 @@ def _status(curve: SkeletonCurve) -> Status:
     return Status.NO_LIMBS
 
 
-def run(volume: Volume, config: Config | None = None, *, throw: bool = True, refine=None) -> Result:
+def footprints(cameras, points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's pixel ``(C, N, 2)`` in each camera and the projected half-size ``(C, N)`` of a
+    voxel of ``voxel_mm`` there (NaN where the camera does not see it); ``cameras`` is a
+    ``nssjax.capture.Rig`` or any sequence of its cameras."""
+    uv = np.full((len(cameras), len(points), 2), np.nan)
+    radius = np.full((len(cameras), len(points)), np.nan)
+    for c, cam in enumerate(cameras):
+        p, seen = cam.project_visible(points)
+        depth = cam.to_camera(points)[:, 2]
+        uv[c, seen] = p[seen]
+        radius[c, seen] = 0.5 * voxel_mm * float(np.sqrt(cam.K[0, 0] * cam.K[1, 1])) / depth[seen]
+    return uv, radius
+
+
+def run(volume: Volume, config: Config | None = None, *, throw: bool = True, refine=None, cameras=None) -> Result:
     """Skeleton curve of one voxel volume by Isomap and nonlinear spherical shells.
 
     Assumes nothing about the body: a volume with k limbs gives a curve with k limbs. With
@@ -152,6 +168,12 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
     ``nssjax.refine.RefineConfig``) polishes the posture, when there is one, against the
     voxels (``nssjax.refine.refine_posture``; ``Result.refinement`` its report).
 
+    ``cameras`` (the ``nssjax.capture.Rig`` the volume was carved with) turns on the ghost test
+    (``skeleton.ghosts``): limbs of the first curve that no camera sees apart from the rest of
+    the hull (exclusivity below ``Config.ghost_threshold``) are ghosts of the visual hull; their
+    voxels leave the volume and NSS runs again on the rest (``Result.volume`` is then the
+    cleaned volume, ``Result.ghosts`` the test's report).
+
     Example:
         >>> import nssjax, nssjax.synth
         >>> result = nssjax.run(nssjax.synth.demo_volume(50.0))
@@ -159,6 +181,45 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
         ('OK', 5)
     """
     cfg = config or Config()
+    if cameras is None:
+        return _run(volume, cfg, throw=throw, refine=refine)
+    t0 = time.perf_counter()
+    first = _run(volume, dataclasses.replace(cfg, retry_topology=False), throw=throw, refine=None)
+    if first.skeleton is None or not first.skeleton.limbs:
+        return first
+    curve, emb = first.skeleton, first.embedding
+    points = volume.points()[emb.point_indices]
+    t = time.perf_counter()
+    uv, radius = footprints(cameras, points, float(np.max(volume.voxel_size)))
+    labels = np.asarray(curve.branch)[np.asarray(curve.point_node)]
+    report = find_ghost_limbs(uv, radius, labels, curve.n_limbs, cfg.ghost_threshold)
+    t_ghosts = time.perf_counter() - t
+    if report.removed:
+        drop = np.isin(labels, report.removed)
+        occ = volume.occupancy.copy()
+        idx = volume.indices()[emb.point_indices[drop]]
+        occ[idx[:, 0], idx[:, 1], idx[:, 2]] = False
+        cleaned = dataclasses.replace(volume, occupancy=occ)
+        final = _run(cleaned, cfg, throw=throw, refine=refine)
+        shares = ", ".join(f"{x:.2f}" for x in report.removed_exclusivity)
+        note = (
+            f"the ghost test removed {len(report.removed)} of {curve.n_limbs} limbs ({int(drop.sum())} voxels) that no "
+            f"camera sees apart from the rest of the hull (exclusivity {shares} < {cfg.ghost_threshold:g}): ghosts of "
+            "the visual hull"
+        )
+        warnings = (note, *final.warnings)
+    elif refine is not None or (cfg.retry_topology and first.posture is None and first.status is Status.OK):
+        final = _run(volume, cfg, throw=throw, refine=refine)
+        warnings = final.warnings
+    else:
+        final, warnings = first, first.warnings
+    timings = dict(final.timings)
+    timings["ghosts"] = t_ghosts
+    timings["total"] = time.perf_counter() - t0
+    return dataclasses.replace(final, ghosts=report, warnings=tuple(warnings), timings=MappingProxyType(timings))
+
+
+def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     warnings: list[str] = []

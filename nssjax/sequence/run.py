@@ -167,12 +167,12 @@ def _why_filled(res) -> str | None:
     )
 
 
-def _frames(volumes, cfg: Config, show: bool) -> list:
+def _frames(volumes, cfg: Config, show: bool, cameras=None) -> list:
     results = []
     for t, v in enumerate(_progress(volumes, label="nssjax run", enabled=show)):
         if not isinstance(v, Volume):
             raise InvalidInputError(f"frame {t} is a {type(v).__name__}, not an nssjax.Volume")
-        results.append(run(v, cfg, throw=False))
+        results.append(run(v, cfg, throw=False, cameras=cameras))
     return results
 
 
@@ -185,6 +185,7 @@ def run_sequence(
     keep_results: bool = True,
     progress: bool = False,
     refine=None,
+    cameras=None,
 ) -> Motion:
     """One kinematic motion for a sequence of voxel volumes captured at ``fps`` Hz.
 
@@ -196,7 +197,9 @@ def run_sequence(
     frame shows at least three limbs; otherwise (or without ``fit_filled``) it raises
     TopologyNotFoundError. ``refine`` (a ``nssjax.refine.RefineConfig``) polishes every frame's
     pose against its voxels afterwards (``nssjax.refine.refine_motion``; filled frames that
-    get fitted become ``Fill.FITTED``, ``timings["refine"]`` the seconds).
+    get fitted become ``Fill.FITTED``, ``timings["refine"]`` the seconds). ``cameras`` (the
+    ``nssjax.capture.Rig`` the volumes were carved with) removes ghost limbs of the visual hull
+    from every frame before its posture and its fit (``nssjax.run``'s ghost test).
 
     Example:
         >>> import nssjax, nssjax.synth as S
@@ -215,7 +218,7 @@ def run_sequence(
         raise InvalidInputError("run_sequence needs at least one volume")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    results = _frames(vols, cfg, progress)
+    results = _frames(vols, cfg, progress, cameras)
     timings["frames"] = time.perf_counter() - t0
     T = len(vols)
     warnings: list[str] = []

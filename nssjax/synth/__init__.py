@@ -4,7 +4,7 @@ MakeHuman body (``synth.makehuman``), voxelization, an artifact model and virtua
 from .artifacts import ArtifactModel
 from .body import body_capsules, pose_joints, rest_joints, rotation_matrix
 from .bvh_body import bvh_motion
-from .cameras import render_capsules, render_mesh, render_silhouettes, three_sided_rig
+from .cameras import render_capsules, render_mesh, render_silhouettes, ring_rig, three_sided_rig
 from .groundtruth import (
     SynthFrame,
     SynthSequence,
@@ -19,7 +19,7 @@ from .skeleton import JOINTS, LIMBS, PARTS, Proportions
 from .voxelize import Grid, grid_for_bounds, voxelize_capsules
 
 __all__ = [
-    "ArtifactModel", "bvh_motion", "render_capsules", "render_mesh", "render_silhouettes", "three_sided_rig",
+    "ArtifactModel", "bvh_motion", "render_capsules", "render_mesh", "render_silhouettes", "ring_rig", "three_sided_rig",
     "Capsules", "Grid", "JOINTS", "JointMotion", "LIMBS", "PARTS",
     "PROCEDURAL_MOTIONS", "Proportions", "SynthFrame", "SynthSequence", "body_capsules",
     "demo_volume", "grid_for_bounds", "jumping_jacks", "pose_joints", "rest_joints",

@@ -30,6 +30,7 @@ from .shapes import Capsules
 __all__ = [
     "look_at",
     "three_sided_rig",
+    "ring_rig",
     "pixel_rays",
     "render_capsules",
     "render_mesh",
@@ -103,6 +104,34 @@ def three_sided_rig(
         d = np.zeros(5) if dist is None else np.asarray(dist, dtype=np.float64)
         cams.append(Camera(K, d, R, t, (w, h), name=f"cam{i + 1}"))
     return Rig(tuple(cams))
+
+
+def ring_rig(
+    centre,
+    n: int = 4,
+    *,
+    distance_mm: float = 4000.0,
+    height_mm: float = 1900.0,
+    image_size: tuple[int, int] = (360, 640),
+    focal_px: float | None = None,
+) -> Rig:
+    """``n`` cameras around ``centre`` (world mm) at azimuths 45 + k 360/n degrees,
+    ``distance_mm`` away at ``height_mm``, each aimed at ``centre``: the layout of a lab rig
+    such as the shared 4-camera recording's (portrait 1080 x 1920 cameras 3.5-4.5 m away at
+    1.7-2.1 m, f = 1680 px; the default is that rig at a third of its resolution)."""
+    c = np.asarray(centre, dtype=np.float64).reshape(3)
+    w, h = (int(s) for s in image_size)
+    if n < 1 or w < 1 or h < 1 or not distance_mm > 0:
+        raise InvalidInputError(f"ring_rig needs n >= 1, a positive image size and distance; got {n}, {image_size}")
+    f = 1680.0 * h / 1920.0 if focal_px is None else float(focal_px)
+    K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1.0]])
+    cams = []
+    for i in range(n):
+        a = np.pi / 4 + 2 * np.pi * i / n
+        pos = np.array([c[0] + distance_mm * np.cos(a), c[1] + distance_mm * np.sin(a), height_mm])
+        R, t = look_at(pos, c)
+        cams.append(Camera(K, np.zeros(5), R, t, (w, h), name=f"ring{i + 1}"))
+    return Rig.of(cams)
 
 
 @functools.lru_cache(maxsize=8)

@@ -114,25 +114,42 @@ def _load_frames(path: Path, voxel_mm: float | None):
     return load_sequence(path, voxel_size=vs), sequence_fps(path)
 
 
+OUTPUT_FORMATS = {".bvh": "BVH motion (rotations of the normalized model)", ".trc": "TRC markers (Pose2Sim names)"}
+
+
 def _run_parser(sub) -> None:
     p = sub.add_parser(
         "run",
-        help="volumes to motion: NSS skeleton curves, the sequence pass and a BVH file",
+        help="volumes to motion: NSS skeleton curves, the sequence pass, BVH and TRC files",
         description=(
             "Run nssjax on a volume file (.npz/.npy), a sequence file (T x X x Y x Z .npz, e.g. from `nssjax synth` "
-            "or `nssjax capture`) or a folder of frame files (sorted by name), and write the motion as BVH. "
-            "Prints a per-frame summary: which frames had their own posture and why the others were filled."
+            "or `nssjax capture`) or a folder of frame files (sorted by name), and write the motion as BVH and/or "
+            "TRC (-o once per file; the format from the extension). Prints a per-frame summary: which frames had "
+            "their own posture and why the others were filled."
         ),
     )
     p.add_argument("input", type=Path, help="volume file, sequence file or folder of frames")
-    p.add_argument("-o", "--output", type=Path, required=True, help="BVH file to write")
+    p.add_argument(
+        "-o", "--output", type=Path, action="append", required=True, metavar="FILE",
+        help="output file, .bvh (rotations) or .trc (Pose2Sim-named joint markers); may be given more than once",
+    )  # fmt: skip
     p.add_argument("--fps", type=float, default=None, help="capture rate in Hz (default: the file's, else 10)")
     p.add_argument("--voxel-mm", type=float, default=None, help="voxel edge in mm for files that store none (.npy)")
     p.add_argument("--channel-order", default="ZXY", help="BVH rotation channel order (default ZXY)")
-    p.add_argument("--units", choices=["mm", "cm", "m"], default="mm", help="BVH length unit")
-    p.add_argument("--up", choices=["z", "y"], default="z", help="up axis of the BVH world (volumes are Z up)")
+    p.add_argument(
+        "--units", choices=["mm", "cm", "m"], default=None, help="length unit of the files (default: BVH mm, TRC m)"
+    )
+    p.add_argument(
+        "--up", choices=["z", "y"], default="z",
+        help="up axis of the files' world (volumes are Z up); y: BVH (X, Z, -Y), TRC as Pose2Sim (Y, Z, X)",
+    )  # fmt: skip
     p.add_argument("--cutoff-hz", type=float, default=None, help="low-pass cutoff (default min(6, 0.3 fps); 0: off)")
     p.add_argument("--figures", type=Path, default=None, help="also write the paper's figures and an animation here")
+    p.add_argument(
+        "--overlay", type=Path, default=None, metavar="DIR",
+        help="draw the skeleton over each camera's frames (a PNG sheet and an MP4 per camera) into DIR; "
+        "needs a sequence written by `nssjax capture`",
+    )  # fmt: skip
     p.add_argument(
         "--refine", nargs="?", const="lm", default=None, choices=["lm", "gauss_newton", "dogleg", "lbfgsb"],
         help="polish every frame's pose by fitting the model to its voxels (solver; default lm)",
@@ -141,13 +158,50 @@ def _run_parser(sub) -> None:
     p.set_defaults(func=_run_main)
 
 
-def _run_main(args) -> int:
+def _check_outputs(outputs: list[Path]) -> list[Path]:
+    """Every output has a known extension, names a distinct file, and its folder is writable."""
     from .io.atomic import check_output_path
+
+    known = " or ".join(OUTPUT_FORMATS)
+    for out in outputs:
+        if out.suffix.lower() not in OUTPUT_FORMATS:
+            raise NssjaxError(f"--output {out}: unknown format {out.suffix or '(no extension)'!r}; name a {known} file")
+    resolved = [o.resolve() for o in outputs]
+    if len(set(resolved)) != len(resolved):
+        raise NssjaxError(f"--output names the same file twice: {[str(o) for o in outputs]}")
+    return [check_output_path(o) for o in outputs]
+
+
+def _check_overlay(args):
+    """The input's capture record (with its videos present) and the overlay folder, before any work."""
+    from .errors import InvalidInputError
+    from .io.volumes import load_capture
+
+    if args.input.is_dir() or not args.input.exists():
+        raise InvalidInputError(f"--overlay needs a sequence file written by `nssjax capture`, got {args.input}")
+    capture = load_capture(args.input)
+    if capture is None:
+        raise InvalidInputError(
+            f"--overlay: {args.input} has no capture record (the rig and videos it was carved from); "
+            "only sequences written by `nssjax capture` have one"
+        )
+    for v in [*capture.videos, *(capture.masks or ())]:
+        if not Path(v).exists():
+            raise InvalidInputError(f"--overlay: {v}, recorded in {args.input}, does not exist (moved?)")
+    if args.overlay.exists() and not args.overlay.is_dir():
+        raise InvalidInputError(f"--overlay {args.overlay} is a file; name a folder")
+    args.overlay.mkdir(parents=True, exist_ok=True)
+    return capture
+
+
+def _run_main(args) -> int:
+    import warnings
+
+    from .io.trc import write_trc
     from .sequence import Fill, SequenceConfig, run_sequence
 
-    if args.output.suffix.lower() != ".bvh":
-        raise NssjaxError(f"--output must name a .bvh file, got {args.output}")
-    check_output_path(args.output)
+    outputs = _check_outputs(args.output)
+    capture = _check_overlay(args) if args.overlay is not None else None
     vols, stored_fps = _load_frames(args.input, args.voxel_mm)
     fps = args.fps if args.fps is not None else (stored_fps or 10.0)
     if args.fps is None and stored_fps is None:
@@ -160,21 +214,36 @@ def _run_main(args) -> int:
     motion = run_sequence(
         vols, fps=fps, sequence=SequenceConfig(cutoff_hz=args.cutoff_hz), progress=not args.quiet, refine=refine
     )
-    path = motion.to_bvh(args.output, channel_order=args.channel_order, units=args.units, up=args.up)
+    written = []
+    for out in outputs:
+        if out.suffix.lower() == ".bvh":
+            units = args.units or "mm"
+            written.append(motion.to_bvh(out, channel_order=args.channel_order, units=units, up=args.up))
+        else:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                written.append(write_trc(out, motion, units=args.units or "m", up=args.up))
+            for w in caught:
+                print(f"nssjax run: warning: {w.message}", file=sys.stderr)
     for t, (f, why) in enumerate(zip(motion.fill, motion.reasons, strict=True)):
         if f is not Fill.MEASURED:
             print(f"  frame {t:4d}: {f.name.lower():12s} {why}")
     for w in motion.warnings:
-        print(f"  warning: {w}")
+        print(f"nssjax run: warning: {w}", file=sys.stderr)
     print(f"{args.input}: {motion.summary()}")
     if "refine" in motion.timings:
         print(f"refined with {args.refine} in {motion.timings['refine']:.1f} s")
-    print(f"wrote {path}")
+    print(f"wrote {', '.join(map(str, written))}")
     if args.figures is not None:
         from .demo import write_motion_figures
 
-        figs = write_motion_figures(motion, args.figures, args.output.stem)
+        figs = write_motion_figures(motion, args.figures, outputs[0].stem)
         print(f"wrote {len(figs)} figures to {args.figures}")
+    if capture is not None:
+        from .viz.overlay import draw_overlays
+
+        files = draw_overlays(motion, capture, args.overlay)
+        print(f"wrote {len(files)} overlay files to {args.overlay}")
     return 0
 
 

@@ -83,6 +83,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--min-views", type=int, default=2, help="cameras that must see a voxel")
     p.add_argument("--frames", type=_slice, default=slice(None), help="START:STOP[:STEP] of the videos")
     p.add_argument("--background-frames", type=int, default=25, help="empty-scene frames to model")
+    p.add_argument(
+        "--plate-free-frames", type=int, default=30, metavar="N",
+        help="plate-free default: frames spread over the whole video that teach it the background, besides "
+        "the selected ones (default 30)",
+    )  # fmt: skip
     p.add_argument("--method", choices=("median", "mog2", "knn"), default="median", help="background model")
     p.add_argument("--fps", type=float, default=None, help="frame rate stored (default: the video's / step)")
     p.add_argument("-o", "--output", type=Path, required=True, help="output .npz")
@@ -160,6 +165,8 @@ def _capture(args: argparse.Namespace) -> int:
         raise InvalidInputError("--background-frames must be at least 1")
     if args.bounds_frames < 1:
         raise InvalidInputError("--bounds-frames must be at least 1")
+    if args.plate_free_frames < 0:
+        raise InvalidInputError("--plate-free-frames must be >= 0")
     settings = CarveSettings(k=args.k, min_views=args.min_views)
     rig = read_rig(args.rig)
     n = len(rig)
@@ -185,7 +192,7 @@ def _capture(args: argparse.Namespace) -> int:
     elif args.background is not None:
         stream, masks_at = _from_background(args, infos, rig)
     else:
-        stream, masks_at = _plate_free(args, rig, wanted, bounds)
+        stream, masks_at = _plate_free(args, rig, wanted, stop, bounds)
 
     if bounds is None:
         bounds = _auto_bounds(rig, masks_at, _spread(wanted, args.bounds_frames))
@@ -218,6 +225,9 @@ def _capture(args: argparse.Namespace) -> int:
     )
     save_sequence(args.output, volumes, fps=fps, capture=record)
     occ = [v.n_occupied for v in volumes]
+    empty = sum(1 for o in occ if o == 0)
+    if empty:
+        _say(f"warning: {empty} of {len(occ)} frames carved no voxel: check the silhouettes, the bounds and -k")
     _say(f"wrote {args.output}: {len(volumes)} frames of {grid.shape} voxels at {args.voxel_mm:g} mm, "
          f"occupied {min(occ)}..{max(occ)}")  # fmt: skip
     return 0
@@ -279,8 +289,10 @@ def _from_background(args, infos, rig) -> tuple[MaskStream, MasksAt]:
     return stream, masks_at
 
 
-def _plate_free(args, rig, wanted, bounds) -> tuple[MaskStream, MasksAt]:
-    """Silhouettes without an empty-scene video: the plate-free method on the selected frames."""
+def _plate_free(args, rig, wanted, stop: int, bounds) -> tuple[MaskStream, MasksAt]:
+    """Silhouettes without an empty-scene video: the plate-free method on the selected frames and
+    ``--plate-free-frames`` more spread over the video (a pixel's background is learnt from the
+    frames where the subject is elsewhere: a few frames close together cannot teach it)."""
     try:
         from .plate_free import plate_free_masks
     except ImportError:
@@ -290,12 +302,14 @@ def _plate_free(args, rig, wanted, bounds) -> tuple[MaskStream, MasksAt]:
         ) from None
     from .masks import iter_source_frames
 
-    frames = [np.stack([f for _, f in iter_source_frames(v, wanted)]) for v in args.videos]
+    extra = np.linspace(0, stop - 1, min(args.plate_free_frames, stop)).round().astype(int)
+    used = sorted(set(wanted) | set(extra.tolist()))
+    frames = [np.stack([f for _, f in iter_source_frames(v, used)]) for v in args.videos]
     t = min(len(f) for f in frames)
     frames = [f[:t] for f in frames]
-    _say(f"plate-free silhouettes of {t} frames x {len(frames)} cameras")
+    _say(f"plate-free silhouettes: {t} frames x {len(frames)} cameras ({len(wanted)} selected)")
     masks = plate_free_masks(rig, frames, bounds=bounds)
-    where = {w: i for i, w in enumerate(wanted[:t])}
+    where = {w: i for i, w in enumerate(used[:t])}
 
     def masks_at(idx):
         return [m[[where[i] for i in idx]] for m in masks]

@@ -1,0 +1,155 @@
+"""The command line end to end on the shared real recording (pose2sim_balancing: 4 portrait
+cameras, Pose2Sim's TOML calibration, MediaPipe person masks): ``nssjax capture`` with
+``--masks`` and found bounds, then ``nssjax run`` to BVH + TRC with overlays; and the
+``run`` options that must fail before any work.
+
+Three frames (20, 40, 60: each has a posture of its own, so no model fit has to compile) at
+50 mm keep it to about 40 s on one core, most of it compiling the per-frame pipeline.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+
+import cv2
+import numpy as np
+import pytest
+
+from nssjax.cli import main
+
+FRAMES = "20:61:20"
+
+
+def _main(*argv) -> tuple[int, str, str]:
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main([str(a) for a in argv])
+    return rc, out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def recording(shared_data):
+    root = shared_data / "multiview" / "pose2sim_balancing"
+    cams = [f"cam0{c}" for c in range(1, 5)]
+    return (
+        root / "calibration" / "Calib_qualisys.toml",
+        [root / "videos" / f"{c}.mp4" for c in cams],
+        [root / "masks_mediapipe_pose" / c for c in cams],
+    )
+
+
+@pytest.fixture(scope="module")
+def captured(recording, tmp_path_factory):
+    toml, videos, masks = recording
+    d = tmp_path_factory.mktemp("real_cli")
+    out = d / "x.npz"
+    rc, stdout, stderr = _main("capture", toml, *videos, "--masks", *masks, "--voxel-mm", 50, "--frames", FRAMES,
+                               "--quiet", "-o", out)  # fmt: skip
+    return d, out, rc, stdout, stderr
+
+
+def test_capture_with_masks_and_found_bounds(captured, recording):
+    from nssjax.io import load_sequence
+    from nssjax.io.volumes import load_capture
+
+    _, out, rc, stdout, stderr = captured
+    _, videos, masks = recording
+    assert rc == 0, stderr
+    assert stdout == ""  # diagnostics on stderr
+    # cam01/cam02 are 1080 wide, calibrated at 1088: accepted with a warning
+    assert "warning: camera 'cam_01'" in stderr and "warning: camera 'cam_02'" in stderr
+    assert "--bounds " in stderr and "frames 20, 40, 60" in stderr
+    vols = load_sequence(out)
+    assert len(vols) == 3 and all(v.voxel_size[0] == 50.0 for v in vols)
+    assert all(700 < v.n_occupied < 2000 for v in vols), [v.n_occupied for v in vols]
+    rec = load_capture(out)
+    assert rec.videos == tuple(str(v.resolve()) for v in videos)
+    assert rec.masks == tuple(str(m.resolve()) for m in masks)
+    np.testing.assert_array_equal(rec.frame_indices, [20, 40, 60])
+    assert [c.image_size for c in rec.rig] == [(1080, 1920), (1080, 1920), (1088, 1920), (1088, 1920)]
+
+
+def test_run_writes_bvh_trc_and_overlays(captured):
+    from nssjax.io.bvh import read_bvh
+    from nssjax.io.volumes import load_capture
+
+    d, out, rc, _, _ = captured
+    assert rc == 0
+    bvh, trc, overlay = d / "x.bvh", d / "x.trc", d / "overlay"
+    rc, stdout, stderr = _main("run", out, "-o", bvh, "-o", trc, "--units", "mm", "--up", "z", "--overlay", overlay,
+                               "--quiet")  # fmt: skip
+    assert rc == 0, stderr
+    assert "3 measured" in stdout and "wrote" in stdout
+    assert "warning" not in stdout  # warnings go to stderr
+    assert read_bvh(bvh).n_frames == 3
+    with open(trc, newline="") as f:
+        rows = list(csv.reader(f, delimiter="\t"))
+    assert rows[2][4] == "mm" and int(rows[2][2]) == 3
+    names = [n for n in rows[3][2:] if n]
+    assert names[:2] == ["Head", "Neck"] and "RKnee" in names and "LWrist" in names
+    pos = np.array([[float(v) for v in r[2:]] for r in rows[5:]]).reshape(3, len(names), 3)
+    # every marker lies inside every camera's image, and the head above the ankles (he leans far
+    # over in frame 40: the head 1.0 m up, the free ankle 0.4 m)
+    for cam in load_capture(out).rig:
+        for t in range(3):
+            assert cam.sees(pos[t]).all(), (cam.name, t)
+    ankles = pos[:, [names.index("RAnkle"), names.index("LAnkle")], 2]
+    assert np.all(pos[:, 0, 2] > ankles.max(axis=1) + 400.0) and np.all(pos[:, 0, 2] > ankles.min(axis=1) + 800.0)
+    files = sorted(p.name for p in overlay.iterdir())
+    assert files == sorted(f"cam_0{c}_overlay.{e}" for c in range(1, 5) for e in ("png", "mp4"))
+    sheet = cv2.imread(str(overlay / "cam_01_overlay.png"))
+    assert sheet is not None and sheet.shape[0] == 480  # three 270 x 480 tiles in one row
+    assert sheet.shape[1] == 3 * 270
+
+
+def test_capture_refuses_masks_of_another_size(recording, tmp_path):
+    toml, videos, masks = recording
+    # cam01's 1080-wide masks given for cam03 (1088 wide)
+    rc, _, stderr = _main("capture", toml, *videos, "--masks", masks[0], masks[1], masks[0], masks[3],
+                          "--voxel-mm", 50, "-o", tmp_path / "x.npz")  # fmt: skip
+    assert rc == 1
+    assert "is 1080x1920 but its video is 1088x1920" in stderr
+    rc, _, stderr = _main("capture", toml, *videos, "--masks", *masks[:3], "-o", tmp_path / "x.npz")
+    assert rc == 1 and "but 3 mask folders were given" in stderr
+    assert not (tmp_path / "x.npz").exists()
+
+
+def test_run_checks_outputs_and_overlay_before_any_work(tmp_path):
+    from nssjax.io import save_sequence
+    from nssjax.types import Volume
+
+    occ = np.zeros((8, 8, 8), bool)
+    src = save_sequence(tmp_path / "plain.npz", [Volume(occ, 50.0)], fps=10.0)
+    for argv, message in [
+        (["-o", tmp_path / "x.bvh", "-o", tmp_path / "x.csv"], "unknown format '.csv'"),
+        (["-o", tmp_path / "x.bvh", "-o", tmp_path / "x.bvh"], "the same file twice"),
+        (["-o", tmp_path / "no" / "x.trc"], "does not exist"),
+        (["-o", tmp_path / "x.trc", "--overlay", tmp_path / "ov"], "has no capture record"),
+    ]:
+        rc, stdout, stderr = _main("run", src, *argv, "--quiet")
+        assert rc == 1, stderr
+        assert message in stderr and stderr.startswith("nssjax run: error:")
+        assert "nssjax run" not in stdout  # nothing ran
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.npz"]
+    with pytest.raises(SystemExit) as exc:  # argparse usage errors stay 2
+        main(["run", str(src), "-o", str(tmp_path / "x.trc"), "--units", "inch"])
+    assert exc.value.code == 2
+
+
+def test_capture_plate_free_default(captured, recording):
+    """Without --masks or --background the plate-free method makes the silhouettes."""
+    pytest.importorskip("nssjax.capture.plate_free", reason="nssjax.capture.plate_free is not in this tree yet")
+    from nssjax.io.volumes import load_capture
+
+    d, _, _, _, _ = captured
+    toml, videos, _ = recording
+    out = d / "plate_free.npz"
+    rc, stdout, stderr = _main("capture", toml, *videos, "--voxel-mm", 50, "--frames", FRAMES,
+                               "--plate-free-frames", 12, "--quiet", "-o", out)  # fmt: skip
+    assert rc == 0, stderr
+    assert "plate-free silhouettes" in stderr and stdout == ""
+    rec = load_capture(out)
+    assert rec.masks is None
+    np.testing.assert_array_equal(rec.frame_indices, [20, 40, 60])

@@ -50,7 +50,7 @@ class Config:
     dtype: str = "float32"
     nss: NSSConfig = field(default_factory=NSSConfig)
     retry_topology: bool = True
-    ghost_threshold: float = 0.4
+    ghost_threshold: float = 0.3
 
     def __post_init__(self):
         if self.epsilon_mm is None and self.connectivity not in (6, 18, 26):

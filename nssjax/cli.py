@@ -151,6 +151,10 @@ def _run_parser(sub) -> None:
         "needs a sequence written by `nssjax capture`",
     )  # fmt: skip
     p.add_argument(
+        "--no-ghosts", action="store_true",
+        help="keep limbs no camera confirms (default: a sequence from `nssjax capture` drops ghost limbs of the hull)",
+    )  # fmt: skip
+    p.add_argument(
         "--refine", nargs="?", const="lm", default=None, choices=["lm", "gauss_newton", "dogleg", "lbfgsb"],
         help="polish every frame's pose by fitting the model to its voxels (solver; default lm)",
     )  # fmt: skip
@@ -172,14 +176,19 @@ def _check_outputs(outputs: list[Path]) -> list[Path]:
     return [check_output_path(o) for o in outputs]
 
 
-def _check_overlay(args):
-    """The input's capture record (with its videos present) and the overlay folder, before any work."""
-    from .errors import InvalidInputError
+def _capture_record(path: Path):
+    """The capture record of a sequence file (``nssjax capture`` writes one), else None."""
     from .io.volumes import load_capture
 
-    if args.input.is_dir() or not args.input.exists():
-        raise InvalidInputError(f"--overlay needs a sequence file written by `nssjax capture`, got {args.input}")
-    capture = load_capture(args.input)
+    if path.is_dir() or path.suffix != ".npz" or not path.exists():
+        return None
+    return load_capture(path)
+
+
+def _check_overlay(args, capture):
+    """The capture record (with its videos present) and the overlay folder, before any work."""
+    from .errors import InvalidInputError
+
     if capture is None:
         raise InvalidInputError(
             f"--overlay: {args.input} has no capture record (the rig and videos it was carved from); "
@@ -201,7 +210,9 @@ def _run_main(args) -> int:
     from .sequence import Fill, SequenceConfig, run_sequence
 
     outputs = _check_outputs(args.output)
-    capture = _check_overlay(args) if args.overlay is not None else None
+    capture = _capture_record(args.input)
+    if args.overlay is not None:
+        _check_overlay(args, capture)
     vols, stored_fps = _load_frames(args.input, args.voxel_mm)
     fps = args.fps if args.fps is not None else (stored_fps or 10.0)
     if args.fps is None and stored_fps is None:
@@ -211,9 +222,15 @@ def _run_main(args) -> int:
         from .refine import RefineConfig
 
         refine = RefineConfig(solver=args.refine)
+    cameras = None
+    if capture is not None and not args.no_ghosts:
+        cameras = capture.rig
+        print(f"nssjax run: ghost limbs tested against the {len(cameras)} cameras of the capture record",
+              file=sys.stderr)  # fmt: skip
     motion = run_sequence(
-        vols, fps=fps, sequence=SequenceConfig(cutoff_hz=args.cutoff_hz), progress=not args.quiet, refine=refine
-    )
+        vols, fps=fps, sequence=SequenceConfig(cutoff_hz=args.cutoff_hz), progress=not args.quiet, refine=refine,
+        cameras=cameras,
+    )  # fmt: skip
     written = []
     for out in outputs:
         if out.suffix.lower() == ".bvh":
@@ -239,7 +256,7 @@ def _run_main(args) -> int:
 
         figs = write_motion_figures(motion, args.figures, outputs[0].stem)
         print(f"wrote {len(figs)} figures to {args.figures}")
-    if capture is not None:
+    if args.overlay is not None:
         from .viz.overlay import draw_overlays
 
         files = draw_overlays(motion, capture, args.overlay)

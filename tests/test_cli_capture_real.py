@@ -3,8 +3,10 @@ cameras, Pose2Sim's TOML calibration, MediaPipe person masks): ``nssjax capture`
 ``--masks`` and found bounds, then ``nssjax run`` to BVH + TRC with overlays; and the
 ``run`` options that must fail before any work.
 
-Three frames (20, 40, 60: each has a posture of its own, so no model fit has to compile) at
-50 mm keep it to about 40 s on one core, most of it compiling the per-frame pipeline.
+Three frames (20, 40, 60) at 50 mm keep it short: with ``--no-ghosts`` each has a posture of its
+own, so no model fit has to compile (the default ghost-limb test, tests/test_ghosts.py, rejects
+frame 40 of these three and the fill fit costs another ~60 s of compiling); about 30 s cold on
+one core, most of it compiling the per-frame pipeline.
 """
 
 from __future__ import annotations
@@ -79,8 +81,9 @@ def test_run_writes_bvh_trc_and_overlays(captured):
     assert rc == 0
     bvh, trc, overlay = d / "x.bvh", d / "x.trc", d / "overlay"
     rc, stdout, stderr = _main("run", out, "-o", bvh, "-o", trc, "--units", "mm", "--up", "z", "--overlay", overlay,
-                               "--quiet")  # fmt: skip
+                               "--no-ghosts", "--quiet")  # fmt: skip
     assert rc == 0, stderr
+    assert "ghost limbs" not in stderr
     assert "3 measured" in stdout and "wrote" in stdout
     assert "warning" not in stdout  # warnings go to stderr
     assert read_bvh(bvh).n_frames == 3
@@ -139,7 +142,9 @@ def test_run_checks_outputs_and_overlay_before_any_work(tmp_path):
 
 
 def test_capture_plate_free_default(captured, recording):
-    """Without --masks or --background the plate-free method makes the silhouettes."""
+    """Without --masks or --background the plate-free method makes the silhouettes: the plumbing
+    only (the three selected frames alone, ~20 s; what the method finds is its own tests' business:
+    with 12 more frames to learn the background from it takes ~60 s)."""
     pytest.importorskip("nssjax.capture.plate_free", reason="nssjax.capture.plate_free is not in this tree yet")
     from nssjax.io.volumes import load_capture
 
@@ -147,9 +152,9 @@ def test_capture_plate_free_default(captured, recording):
     toml, videos, _ = recording
     out = d / "plate_free.npz"
     rc, stdout, stderr = _main("capture", toml, *videos, "--voxel-mm", 50, "--frames", FRAMES,
-                               "--plate-free-frames", 12, "--quiet", "-o", out)  # fmt: skip
+                               "--plate-free-frames", 0, "--quiet", "-o", out)  # fmt: skip
     assert rc == 0, stderr
-    assert "plate-free silhouettes" in stderr and stdout == ""
+    assert "plate-free silhouettes: 3 frames x 4 cameras" in stderr and stdout == ""
     rec = load_capture(out)
     assert rec.masks is None
     np.testing.assert_array_equal(rec.frame_indices, [20, 40, 60])

@@ -1,0 +1,481 @@
+"""Silhouettes without an empty-scene plate: the subject's own hull tells the background.
+
+Real recordings rarely have an empty-scene video; the subject is in every frame, so a per-pixel
+temporal median puts whatever he holds still (torso, standing leg) into the background.
+:func:`plate_free_masks` learns each pixel's background only from the frames where the
+subject's visual hull does not cover it (DESIGN.md section 5):
+
+1. frames are shrunk to ``scale`` of their size (the working resolution);
+2. a first foreground from the temporal median of the frames (what moves);
+3. iterate: carve the masks (look-up-table carving, at least ``min_views`` silhouettes of
+   the cameras that see a voxel), keep the subject's component (the largest of each frame);
+   project it into every camera, dilated by ``cover_margin_px``; in the first iteration the
+   projection's convex hull, since limbs that moved surround the torso that did not; a pixel's
+   background is the median of the frames it is not covered in (pixels covered in fewer than
+   ``min_free_frames`` frames are inpainted from their neighbours, ``cv2.inpaint``);
+   re-segment; clean; stop when less than ``tolerance`` of the mask pixels change;
+4. the last masks keep only foreground inside the dilated projection of the subject's hull
+   (``support_margin_px``), which drops people and objects the other cameras do not confirm;
+5. back to full resolution: the background is re-estimated at full size in a band of
+   ``refine_band_px`` around the upsampled mask, which is segmented again there.
+
+Segmentation (per pixel, colours as BGR float): the brightness distortion
+``a = <I, B> / <B, B>`` and the colour distortion ``cd = |I - a B|`` (Horprasert et al., 1999).
+A pixel is foreground when ``cd`` exceeds ``chroma_threshold`` or the brightness difference
+``|a - 1| |B|`` exceeds ``value_threshold``, unless it is a shadow (Cucchiara et al., 2001:
+``a`` within ``shadow_ratio`` and ``cd <= shadow_chroma``); both thresholds grow by
+``noise_factor`` times the pixel's own noise (median deviation of its background frames).
+
+Shapes: ``frames`` per camera ``(T, H, W, 3)`` uint8 BGR at the camera's image size;
+masks per camera ``(T, H, W)`` bool, True on the subject.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from jaxtyping import Bool, UInt8
+from scipy import ndimage as ndi
+
+from ..errors import InvalidInputError
+from .bounds import auto_bounds, scaled_rig
+from .cameras import Rig
+from .carving import Carver, CarveSettings, VoxelGrid
+
+__all__ = ["PlateFreeSettings", "PlateFreeResult", "plate_free", "plate_free_masks"]
+
+
+@dataclass(frozen=True)
+class PlateFreeSettings:
+    """Settings of :func:`plate_free_masks` (see the module docstring; pixel sizes are at the
+    working resolution unless named ``full``)."""
+
+    scale: float = 0.25
+    voxel_mm: float = 25.0
+    min_views: int | None = None  # None: all cameras but one (at least 2)
+    max_iterations: int = 5
+    tolerance: float = 0.01
+    cover_margin_px: int = 3
+    envelope_px: int = 10
+    support_margin_px: int = 2
+    min_free_frames: int = 2
+    blur_px: int = 3
+    chroma_threshold: float = 14.0
+    value_threshold: float = 30.0
+    noise_factor: float = 2.5
+    shadow_ratio: tuple[float, float] = (0.5, 0.97)
+    shadow_chroma: float = 12.0
+    kernel_px: int = 3
+    min_area_frac: float = 0.002
+    hole_area_frac: float = 0.002
+    refine_band_px: int = 0  # 0: no full-size pass (measured neither way yet)
+
+    def __post_init__(self):
+        def bad(name, why):
+            raise InvalidInputError(f"PlateFreeSettings.{name} {why}, got {getattr(self, name)!r}")
+
+        if not 0 < self.scale <= 1:
+            bad("scale", "must be in (0, 1]")
+        if not self.voxel_mm > 0:
+            bad("voxel_mm", "must be > 0 (mm)")
+        if self.min_views is not None and self.min_views < 1:
+            bad("min_views", "must be >= 1 or None")
+        if self.max_iterations < 1:
+            bad("max_iterations", "must be >= 1")
+        if not 0 <= self.tolerance < 1:
+            bad("tolerance", "must be in [0, 1)")
+        for name in ("cover_margin_px", "envelope_px", "support_margin_px", "blur_px", "kernel_px", "refine_band_px"):
+            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 0:
+                bad(name, "must be an integer >= 0")
+        if self.min_free_frames < 1:
+            bad("min_free_frames", "must be >= 1")
+        for name in ("chroma_threshold", "value_threshold", "noise_factor", "shadow_chroma"):
+            if not getattr(self, name) >= 0:
+                bad(name, "must be >= 0")
+        lo, hi = self.shadow_ratio
+        if not 0 < lo < hi <= 1:
+            bad("shadow_ratio", "must be (lo, hi) with 0 < lo < hi <= 1")
+        for name in ("min_area_frac", "hole_area_frac"):
+            if not 0 <= getattr(self, name) < 1:
+                bad(name, "must be in [0, 1)")
+
+
+@dataclass(frozen=True, eq=False)
+class PlateFreeResult:
+    """What :func:`plate_free` found: ``masks`` per camera (T, H, W) bool at full size;
+    ``backgrounds`` per camera (h, w, 3) uint8 at the working resolution; ``inpainted`` per
+    camera the fraction of its pixels covered in too many frames (inpainted); ``bounds`` the
+    capture box used (world mm); ``changed`` per iteration the changed fraction of mask pixels;
+    ``seconds`` per stage."""
+
+    masks: list[np.ndarray]
+    backgrounds: list[np.ndarray]
+    inpainted: list[float]
+    bounds: tuple[np.ndarray, np.ndarray]
+    changed: list[float]
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def iterations(self) -> int:
+        return len(self.changed)
+
+
+def _check(rig: Rig, frames) -> list[np.ndarray]:
+    if len(frames) != len(rig):
+        raise InvalidInputError(f"{len(frames)} frame stacks for the rig's {len(rig)} cameras")
+    out, t = [], None
+    for cam, f in zip(rig, frames, strict=True):
+        f = np.asarray(f)
+        w, h = cam._size()
+        if f.ndim != 4 or f.shape[1:] != (h, w, 3):
+            raise InvalidInputError(
+                f"frames of camera {cam.name!r} have shape {f.shape}; expected (T, {h}, {w}, 3) BGR"
+            )
+        if f.dtype != np.uint8:
+            raise InvalidInputError(f"frames of camera {cam.name!r} must be uint8, got {f.dtype}")
+        if t is not None and f.shape[0] != t:
+            raise InvalidInputError(
+                f"camera {cam.name!r} has {f.shape[0]} frames, the first camera {t}: "
+                "pass the same frames of every camera"
+            )
+        t = f.shape[0]
+        out.append(f)
+    if t < 3:
+        raise InvalidInputError(f"plate-free silhouettes need at least 3 frames per camera, got {t}")
+    return out
+
+
+def _disk(r: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def _masked_median(stack: np.ndarray, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel median (over frames where ``free``) and median absolute deviation of the
+    colour: ``stack`` (T, N, 3) float32, ``free`` (T, N) bool -> (N, 3), (N,)."""
+    x = np.where(free[..., None], stack, np.nan)
+    with np.errstate(all="ignore"), _quiet():
+        med = np.nanmedian(x, axis=0)
+        dev = np.nanmedian(np.linalg.norm(x - med[None], axis=-1), axis=0)
+    return med, dev
+
+
+class _quiet:
+    def __enter__(self):
+        import warnings
+
+        self._w = warnings.catch_warnings()
+        self._w.__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+
+    def __exit__(self, *exc):
+        self._w.__exit__(*exc)
+
+
+def _background(stack: np.ndarray, cover: np.ndarray, s: PlateFreeSettings):
+    """stack (T, H, W, 3) float32, cover (T, H, W) bool -> background (H, W, 3), noise (H, W),
+    inpainted (H, W) bool (pixels covered in too many frames)."""
+    t, h, w, _ = stack.shape
+    free = ~cover.reshape(t, -1)
+    n_free = free.sum(axis=0)
+    bg, dev = _masked_median(stack.reshape(t, -1, 3), free)
+    hole = n_free < s.min_free_frames
+    bg = bg.reshape(h, w, 3)
+    dev = dev.reshape(h, w)
+    hole = hole.reshape(h, w)
+    if hole.any():
+        fill = np.nan_to_num(bg, nan=0.0)
+        img = np.clip(fill, 0, 255).astype(np.uint8)
+        r = max(3, int(round(0.01 * max(h, w))))
+        bg = cv2.inpaint(img, hole.astype(np.uint8), r, cv2.INPAINT_TELEA).astype(np.float32)
+        dev = np.where(hole, np.nanmedian(dev[~hole]) if (~hole).any() else 0.0, dev)
+    return bg.astype(np.float32), dev.astype(np.float32), hole
+
+
+def _foreground(frame: np.ndarray, bg: np.ndarray, noise: np.ndarray, s: PlateFreeSettings) -> np.ndarray:
+    """Raw foreground of one frame (H, W, 3) float32 against bg (H, W, 3): see the docstring."""
+    bb = np.sum(bg * bg, axis=-1) + 25.0
+    a = np.sum(frame * bg, axis=-1) / bb
+    cd = np.linalg.norm(frame - a[..., None] * bg, axis=-1)
+    dv = np.abs(a - 1.0) * np.sqrt(bb)
+    extra = s.noise_factor * noise
+    shadow = (a >= s.shadow_ratio[0]) & (a <= s.shadow_ratio[1]) & (cd <= s.shadow_chroma + extra)
+    return (cd > s.chroma_threshold + extra) | ((dv > s.value_threshold + extra) & ~shadow)
+
+
+def _clean(mask: np.ndarray, support: np.ndarray | None, s: PlateFreeSettings) -> np.ndarray:
+    """Opening and closing, components too small or off the hull's support dropped, small
+    holes filled."""
+    m = mask.astype(np.uint8)
+    h, w = m.shape
+    if s.kernel_px > 0:
+        k = _disk(max(1, s.kernel_px // 2))
+        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
+        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k, iterations=2)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n > 1:
+        keep = stats[:, cv2.CC_STAT_AREA] >= s.min_area_frac * h * w
+        if support is not None:
+            touched = np.bincount(labels[support], minlength=n) > 0
+            keep &= touched
+        keep[0] = False
+        m = keep[labels]
+    else:
+        m = m > 0
+    if s.hole_area_frac > 0:
+        holes = ~m
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
+        small = stats[:, cv2.CC_STAT_AREA] < s.hole_area_frac * h * w
+        border = np.unique(np.r_[labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+        small[border] = False
+        small[0] = False  # label 0: the mask itself
+        m = m | (small[labels] & holes)
+    return m
+
+
+def _subject(occ: np.ndarray, shape) -> np.ndarray:
+    """The largest 26-connected component of each frame's occupancy (T, V) -> (T, V)."""
+    out = np.zeros_like(occ)
+    for i, o in enumerate(occ):
+        lab, n = ndi.label(o.reshape(shape), np.ones((3, 3, 3)))
+        if n:
+            sizes = np.bincount(lab.ravel())
+            sizes[0] = 0
+            out[i] = (lab == int(np.argmax(sizes))).ravel()
+    return out
+
+
+def _project(rig: Rig, grid: VoxelGrid, occ: np.ndarray, margin: int, convex: bool) -> list[np.ndarray]:
+    """Per camera the (T, h, w) image of each frame's voxels, each voxel drawn as a disk of its
+    projected radius, dilated by ``margin`` px (or the convex hull of the projections)."""
+    centres = grid.centres()
+    half = 0.87 * float(np.max(grid.voxel_size))
+    out = []
+    for cam in rig:
+        w, h = cam.image_size
+        img = np.zeros((len(occ), h, w), dtype=bool)
+        for i, o in enumerate(occ):
+            pts = centres[o]
+            if len(pts) == 0:
+                continue
+            uv, seen = cam.project_visible(pts)
+            uv = uv[seen]
+            if len(uv) == 0:
+                continue
+            depth = cam.to_camera(pts[seen])[:, 2]
+            r = float(np.median(half * cam.K[0, 0] / depth))
+            canvas = np.zeros((h, w), dtype=np.uint8)
+            if convex:
+                hull = cv2.convexHull(np.round(uv).astype(np.int32))
+                cv2.fillConvexPoly(canvas, hull, 1)
+                rr = int(np.ceil(r)) + margin
+            else:
+                col_row = np.floor(uv + 0.5).astype(int)
+                canvas[col_row[:, 1], col_row[:, 0]] = 1
+                rr = int(np.ceil(r)) + margin
+            if rr > 0:
+                canvas = cv2.dilate(canvas, _disk(rr))
+            img[i] = canvas > 0
+        out.append(img)
+    return out
+
+
+def _project_boxes(rig: Rig, grid: VoxelGrid, occ: np.ndarray, grow_mm: float) -> list[np.ndarray]:
+    """Per camera the (T, h, w) image of each frame's voxel bounding box grown by ``grow_mm``
+    (a 5x5x5 lattice of the box projected, its convex hull filled)."""
+    centres = grid.centres()
+    z_range = (centres[0, 2] - grid.voxel_size[2] / 2, centres[-1, 2] + grid.voxel_size[2] / 2)
+    g = np.linspace(0.0, 1.0, 5)
+    lattice = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
+    boxes = []
+    for o in occ:
+        pts = centres[o]
+        if len(pts) == 0:
+            boxes.append(None)
+            continue
+        lo, hi = pts.min(axis=0) - grow_mm, pts.max(axis=0) + grow_mm
+        lo[2], hi[2] = z_range  # the whole height: the part that moved may be one limb
+        boxes.append(lo + lattice * (hi - lo))
+    out = []
+    for cam in rig:
+        w, h = cam.image_size
+        img = np.zeros((len(occ), h, w), dtype=bool)
+        for i, box in enumerate(boxes):
+            if box is None:
+                continue
+            if np.any(cam.to_camera(box)[:, 2] <= 1e-6):
+                img[i] = True
+                continue
+            uv = np.clip(cam.project(box), -4 * max(w, h), 5 * max(w, h))
+            canvas = np.zeros((h, w), dtype=np.uint8)
+            cv2.fillConvexPoly(canvas, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
+            img[i] = canvas > 0
+        out.append(img)
+    return out
+
+
+def _small(frames: np.ndarray, size: tuple[int, int], blur: int) -> np.ndarray:
+    out = np.empty((len(frames), size[1], size[0], 3), dtype=np.float32)
+    for i, f in enumerate(frames):
+        g = cv2.resize(f, size, interpolation=cv2.INTER_AREA) if f.shape[1::-1] != size else f
+        if blur > 1:
+            g = cv2.GaussianBlur(g, (blur | 1, blur | 1), 0)
+        out[i] = g
+    return out
+
+
+def plate_free_masks(
+    rig: Rig,
+    frames: Sequence[UInt8[np.ndarray, "T H W 3"]],
+    *,
+    bounds=None,
+    settings: PlateFreeSettings = PlateFreeSettings(),
+) -> list[Bool[np.ndarray, "T H W"]]:
+    """Per camera the subject's silhouettes ``(T, H, W)`` bool, learned without an empty plate.
+
+    Args:
+        rig: the cameras (image sizes set, equal to the frames').
+        frames: per camera the selected frames ``(T, H, W, 3)`` uint8 BGR, the same T frames
+            of every camera (synchronized), at least 3.
+        bounds: ``(lower, upper)`` world mm of the capture volume, or None to find it with
+            :func:`~nssjax.capture.bounds.auto_bounds` from the first foreground.
+        settings: see :class:`PlateFreeSettings`.
+
+    :func:`plate_free` returns the same masks with the backgrounds, bounds and timings.
+    """
+    return plate_free(rig, frames, bounds=bounds, settings=settings).masks
+
+
+def plate_free(
+    rig: Rig,
+    frames: Sequence[UInt8[np.ndarray, "T H W 3"]],
+    *,
+    bounds=None,
+    settings: PlateFreeSettings = PlateFreeSettings(),
+) -> PlateFreeResult:
+    """:func:`plate_free_masks` with what it found on the way (a :class:`PlateFreeResult`)."""
+    s = settings
+    if not isinstance(s, PlateFreeSettings):
+        raise InvalidInputError(f"settings must be a PlateFreeSettings, got {type(s).__name__}")
+    frames = _check(rig, frames)
+    seconds: dict[str, float] = {}
+    clock = time.perf_counter()
+
+    def lap(name):
+        nonlocal clock
+        now = time.perf_counter()
+        seconds[name] = seconds.get(name, 0.0) + now - clock
+        clock = now
+
+    n = len(rig)
+    min_views = s.min_views if s.min_views is not None else max(2, n - 1)
+    if min_views > n:
+        raise InvalidInputError(f"PlateFreeSettings.min_views={min_views} exceeds the rig's {n} cameras")
+    small_rig = scaled_rig(rig, s.scale)
+    stacks = [_small(f, cam.image_size, s.blur_px) for f, cam in zip(frames, small_rig, strict=True)]
+    lap("resize")
+
+    # 1. the first foreground: against the temporal median of all frames
+    masks = []
+    for st in stacks:
+        bg, noise, _ = _background(st, np.zeros(st.shape[:3], dtype=bool), s)
+        masks.append(np.stack([_clean(_foreground(f, bg, noise, s), None, s) for f in st]))
+    lap("first_foreground")
+
+    if bounds is None:
+        bounds = auto_bounds(small_rig, masks, voxel_mm=max(100.0, 2 * s.voxel_mm), min_views=min_views)
+    lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in bounds)
+    grid = VoxelGrid.from_bounds(lo, hi, s.voxel_mm)
+    carver = Carver(small_rig, grid, CarveSettings(k=min_views, min_views=min_views))
+    lap("bounds_and_lut")
+
+    changes: list[float] = []
+    unknown = [np.zeros(m.shape[1:], dtype=bool) for m in masks]
+    occ_all = carver.carve_occupancy(masks)
+    if not occ_all.any():
+        raise InvalidInputError(
+            f"the first foreground (what moves) carves no voxel in {lo.round().tolist()} .. {hi.round().tolist()} mm "
+            f"with {min_views} views: the subject holds still in every frame, or the bounds miss him"
+        )
+    for it in range(s.max_iterations):
+        # carving reads pixels without a background (unknown) as inside: they carve nothing
+        occ = _subject(carver.carve_occupancy([m | u[None] for m, u in zip(masks, unknown, strict=True)]), grid.shape)
+        lap("carve")
+        if it == 0:  # the moving parts' hull (all components) surrounds what held still
+            cover = _project(small_rig, grid, occ_all, s.envelope_px, convex=True)
+        else:
+            cover = _project(small_rig, grid, occ, s.cover_margin_px, convex=False)
+        support = _project(small_rig, grid, occ, s.support_margin_px, convex=False)
+        lap("project")
+        new, backgrounds = [], []
+        for c, st in enumerate(stacks):
+            bg, noise, hole = _background(st, cover[c], s)
+            unknown[c] = hole
+            backgrounds.append(np.clip(bg, 0, 255).astype(np.uint8))
+            new.append(
+                np.stack(
+                    [_clean(_foreground(f, bg, noise, s) & ~hole, sp, s) for f, sp in zip(st, support[c], strict=True)]
+                )
+            )
+        lap("segment")
+        total = max(1, sum(int(np.count_nonzero(m)) for m in new))
+        changes.append(sum(int(np.count_nonzero(a != b)) for a, b in zip(new, masks, strict=True)) / total)
+        masks = new
+        if changes[-1] < s.tolerance:
+            break
+    # the last masks: foreground the subject's hull supports; pixels without a background
+    # take the hull's projection (the other cameras decide)
+    either = [m | u[None] for m, u in zip(masks, unknown, strict=True)]
+    occ = _subject(carver.carve_occupancy(either), grid.shape)
+    support = _project(small_rig, grid, occ, s.support_margin_px, convex=False)
+    strict_carver = Carver(small_rig, grid, CarveSettings(k=None, min_views=min_views), lut=carver.lut)
+    tight = _project(small_rig, grid, _subject(strict_carver.carve_occupancy(either), grid.shape), 0, convex=False)
+    masks = [
+        np.stack([_clean((m & sp) | (u & tp), sp, s) for m, sp, tp in zip(mm, ss, ts, strict=True)])
+        for mm, u, ss, ts in zip(masks, unknown, support, tight, strict=True)
+    ]
+    holes = [float(u.mean()) for u in unknown]
+    lap("carve")
+
+    out = [
+        _refine_full(f, masks[c], cover[c] | support[c], cam.image_size, s)
+        for c, (cam, f) in enumerate(zip(rig, frames, strict=True))
+    ]
+    lap("full_resolution")
+    return PlateFreeResult(out, backgrounds, holes, (lo, hi), changes, seconds)
+
+
+def _refine_full(frames: np.ndarray, masks: np.ndarray, cover: np.ndarray, size, s: PlateFreeSettings) -> np.ndarray:
+    """Upsample the working-resolution masks; re-segment a band around their edges at full
+    size against a full-size background from the frames the (upsampled) cover leaves free."""
+    w, h = size
+    t = len(frames)
+    up = np.stack([cv2.resize(m.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR) > 0.5 for m in masks])
+    if s.refine_band_px == 0 or s.scale == 1:
+        return up
+    band_r = int(round(s.refine_band_px / s.scale)) if s.scale < 1 else s.refine_band_px
+    k = _disk(max(1, int(round(band_r))))
+    bands = np.stack([(cv2.dilate(m.astype(np.uint8), k) > 0) & ~(cv2.erode(m.astype(np.uint8), k) > 0) for m in up])
+    anyband = bands.any(axis=0)
+    idx = np.flatnonzero(anyband)
+    if len(idx) == 0:
+        return up
+    cov = np.stack([cv2.resize(c.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0 for c in cover])
+    blur = max(1, int(round(s.blur_px / s.scale))) if s.blur_px > 1 else 0
+    pix = np.empty((t, len(idx), 3), dtype=np.float32)
+    for i, f in enumerate(frames):
+        g = cv2.GaussianBlur(f, (blur | 1, blur | 1), 0) if blur > 1 else f
+        pix[i] = g.reshape(-1, 3)[idx]
+    free = ~cov.reshape(t, -1)[:, idx]
+    bg, dev = _masked_median(pix, free)
+    ok = free.sum(axis=0) >= s.min_free_frames
+    out = up.copy()
+    for i in range(t):
+        sel = bands[i].ravel()[idx] & ok
+        fg = _foreground(pix[i][sel][None], bg[sel][None], dev[sel][None], s)[0]
+        flat = out[i].reshape(-1)
+        flat[idx[sel]] = fg
+    return np.stack([_clean(m, u, s) for m, u in zip(out, up, strict=True)])

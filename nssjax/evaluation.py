@@ -18,9 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from .geometry import segment_distance
 from .skeleton.refine import SkeletonCurve
 from .synth.groundtruth import SynthFrame
-from .synth.shapes import segment_distance
 from .synth.skeleton import LIMBS, PARTS
 
 __all__ = ["CurveScore", "LimbScore", "SkeletonScore", "sample_segments", "score_curve", "score_skeleton"]

@@ -78,7 +78,7 @@ import numpy as np
 from jaxtyping import Float, Int
 
 from ..errors import InvalidInputError, TopologyNotFoundError
-from ..synth.shapes import segment_distance
+from ..geometry import segment_distance
 from ..types import frozen
 from .rotations import frame_from_z_axis, local_rotations
 

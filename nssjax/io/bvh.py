@@ -20,6 +20,7 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import BVHParseError, DataNotFoundError, InvalidInputError
+from ..kinematics.rotations import _order, euler_to_matrix, matrix_to_euler, unwrap_euler
 from .atomic import atomic_open
 
 __all__ = [
@@ -306,27 +307,6 @@ def read_bvh(path: str | os.PathLike) -> BVH:
     return parse_bvh(text, path=str(p))
 
 
-def _axis_rotation(axis: str, radians: np.ndarray) -> np.ndarray:
-    c, s = np.cos(radians), np.sin(radians)
-    o, z = np.ones_like(c), np.zeros_like(c)
-    if axis == "X":
-        m = [[o, z, z], [z, c, -s], [z, s, c]]
-    elif axis == "Y":
-        m = [[c, z, s], [z, o, z], [-s, z, c]]
-    else:
-        m = [[c, -s, z], [s, c, z], [z, z, o]]
-    return np.moveaxis(np.array(m), (0, 1), (-2, -1))
-
-
-def euler_to_matrix(degrees: Float[np.ndarray, "... 3"], order: str) -> Float[np.ndarray, "... 3 3"]:
-    """Intrinsic rotation ``R = R_{order[0]} R_{order[1]} R_{order[2]}``; angles (degrees) in that order."""
-    deg = np.asarray(degrees, dtype=np.float64)
-    R = np.broadcast_to(np.eye(3), deg.shape[:-1] + (3, 3)).copy()
-    for k, axis in enumerate(order):
-        R = R @ _axis_rotation(axis, np.radians(deg[..., k]))
-    return R
-
-
 def forward_kinematics(bvh: BVH, frames=None) -> FK:
     """Global joint positions and rotations for the given frames (all by default)."""
     motion = bvh.motion if frames is None else bvh.motion[np.asarray(frames)]
@@ -523,8 +503,6 @@ def bvh_from_rotations(
     frames (no 360 jumps). ``end_sites`` maps joint names to End Site offsets (in that joint's
     frame). Joints are put in depth-first order (``bvh.index(name)`` finds them).
     """
-    from ..kinematics.rotations import _order, matrix_to_euler, unwrap_euler  # kinematics imports this module
-
     _order(channel_order)
     if isinstance(frame_time, bool) or not isinstance(frame_time, (int, float, np.floating)):
         raise InvalidInputError(f"frame_time must be a positive number of seconds, got {frame_time!r}")

@@ -10,7 +10,7 @@ Vocabulary and shapes:
 - Euler angles ``(..., 3)``: **degrees**, with a BVH channel order string such as ``"ZXY"``,
   one of the six Tait-Bryan orders ``XYZ XZY YXZ YZX ZXY ZYX``, composed intrinsically:
   ``"ZXY"`` means ``R = Rz(a) @ Rx(b) @ Ry(c)`` with the angles ``(a, b, c)`` in that order
-  (``nssjax.io.bvh.euler_to_matrix``; SciPy's upper-case ``as_euler("ZXY")``). The middle
+  (``euler_to_matrix``; SciPy's upper-case ``as_euler("ZXY")``). The middle
   angle lies in [-90, 90]; at +-90 (gimbal lock) the first and third axes coincide, and
   ``matrix_to_euler`` gives the whole rotation about them to the first angle (third = 0).
 
@@ -25,7 +25,6 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import InvalidInputError
-from ..io.bvh import euler_to_matrix
 
 __all__ = [
     "EULER_ORDERS",
@@ -49,6 +48,27 @@ __all__ = [
 
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _ORTHO_ATOL = 1e-4  # largest |R^T R - I| entry accepted as a rotation (float32 products stay far below)
+
+
+def _axis_rotation(axis: str, radians: np.ndarray) -> np.ndarray:
+    c, s = np.cos(radians), np.sin(radians)
+    o, z = np.ones_like(c), np.zeros_like(c)
+    if axis == "X":
+        m = [[o, z, z], [z, c, -s], [z, s, c]]
+    elif axis == "Y":
+        m = [[c, z, s], [z, o, z], [-s, z, c]]
+    else:
+        m = [[c, -s, z], [s, c, z], [z, z, o]]
+    return np.moveaxis(np.array(m), (0, 1), (-2, -1))
+
+
+def euler_to_matrix(degrees: Float[np.ndarray, "... 3"], order: str) -> Float[np.ndarray, "... 3 3"]:
+    """Intrinsic rotation ``R = R_{order[0]} R_{order[1]} R_{order[2]}``; angles (degrees) in that order."""
+    deg = np.asarray(degrees, dtype=np.float64)
+    R = np.broadcast_to(np.eye(3), deg.shape[:-1] + (3, 3)).copy()
+    for k, axis in enumerate(order):
+        R = R @ _axis_rotation(axis, np.radians(deg[..., k]))
+    return R
 
 
 def _array(x, name: str, tail: tuple[int, ...], *, finite: bool = True) -> tuple[np.ndarray, type]:

@@ -8,14 +8,12 @@ Vocabulary and shapes (all lengths in millimetres, world frame right-handed):
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from jaxtyping import Bool, Float, Int
 
-from .errors import DataNotFoundError, EmptyVolumeError, InvalidInputError
+from .errors import EmptyVolumeError, InvalidInputError
 
 __all__ = ["Volume", "as_points", "frozen"]
 
@@ -203,24 +201,3 @@ class Volume:
         i = idx[inside]
         occ[i[:, 0], i[:, 1], i[:, 2]] = True
         return cls(occ, vs, org)
-
-    # -- files ---------------------------------------------------------------------------
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write ``.npz`` (occupancy, voxel size, origin) or ``.npy`` (occupancy only), atomically."""
-        from .io.volumes import save_volume
-
-        return save_volume(path, self)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike, *, voxel_size=None, origin=None) -> Volume:
-        """Read a volume written by :meth:`save` (``.npy`` needs ``voxel_size``)."""
-        from .io.volumes import load_volume
-
-        return load_volume(path, voxel_size=voxel_size, origin=origin)
-
-
-def _exists(path: str | os.PathLike) -> Path:
-    p = Path(path)
-    if not p.exists():
-        raise DataNotFoundError(f"{p} does not exist")
-    return p

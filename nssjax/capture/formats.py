@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import DataNotFoundError, InvalidInputError
 from ..io.atomic import atomic_open
+from ._filestorage import _FS_SUFFIXES, _open_storage, _storage_text
 from .cameras import Camera, Rig
 
 __all__ = [
@@ -42,42 +43,6 @@ _K_KEYS = ("CameraMatrix", "camera_matrix", "cameraMatrix", "K", "intrinsic_matr
 _D_KEYS = ("DistortionCoeffs", "distortion_coefficients", "distCoeffs", "dist", "D")
 _R_KEYS = ("Rotation", "rotation", "rvec", "R", "rotation_vector")
 _T_KEYS = ("Translation", "translation", "tvec", "T", "translation_vector")
-_FS_SUFFIXES = (".xml", ".yml", ".yaml", ".json")
-_XML_HEADER = '<?xml version="1.0"?>\n'
-
-
-def _exists(path) -> Path:
-    p = Path(path)
-    if not p.exists():
-        raise DataNotFoundError(f"camera file {p} does not exist")
-    if p.is_dir():
-        raise InvalidInputError(f"{p} is a folder; give a camera file (.xml, .yml, .yaml, .json)")
-    return p
-
-
-def _open_storage(path) -> tuple[Path, cv2.FileStorage]:
-    p = _exists(path)
-    if p.suffix.lower() not in _FS_SUFFIXES:
-        raise InvalidInputError(
-            f"{p}: camera files are OpenCV FileStorage {', '.join(_FS_SUFFIXES)}; got '{p.suffix}'"
-        )
-    text = p.read_text(encoding="utf-8", errors="replace")
-    if p.suffix.lower() == ".xml" and not text.lstrip().startswith("<?xml"):
-        if "<opencv_storage>" not in text:
-            raise InvalidInputError(f"{p}: not an OpenCV FileStorage XML file (no <opencv_storage>)")
-        # uu_4cam's intrinsics.xml: FileStorage refuses XML without the header line.
-        text = _XML_HEADER + text.lstrip()
-    try:
-        fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
-    except cv2.error as exc:
-        raise InvalidInputError(f"{p}: OpenCV cannot parse this FileStorage file ({exc})") from exc
-    except SystemError as exc:  # OpenCV's Python binding reports some parse errors like this
-        raise InvalidInputError(f"{p}: OpenCV cannot parse this FileStorage file") from exc
-    if not fs.isOpened():
-        raise InvalidInputError(f"{p}: OpenCV cannot open this FileStorage file")
-    return p, fs
-
-
 def _node(fs: cv2.FileStorage, keys) -> cv2.FileNode | None:
     for k in keys:
         n = fs.getNode(k)
@@ -166,14 +131,6 @@ def read_camera(
         return Camera(K, dist, rvec, tvec, image_size if image_size is not None else size, name=name)
     except InvalidInputError as exc:
         raise InvalidInputError(f"{p}: {exc}") from exc
-
-
-def _storage_text(suffix: str, write) -> str:
-    fs = cv2.FileStorage(
-        "out" + suffix, cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY
-    )
-    write(fs)
-    return fs.releaseAndGetString()
 
 
 def _check_suffix(p: Path) -> str:

@@ -39,6 +39,7 @@ import numpy as np
 
 from ..errors import DataNotFoundError, InvalidInputError
 from ..io.atomic import atomic_open
+from ._filestorage import _open_storage, _storage_text
 from .cameras import Camera, Rig
 
 __all__ = [
@@ -357,8 +358,6 @@ def read_easymocap(
 
     ``unit`` is the length unit of ``T_<name>`` (EasyMocap works in metres).
     """
-    from .formats import _open_storage
-
     ip, ep = _easymocap_paths(intri_path, extri_path)
     mm = _unit_mm(unit, str(ep))
     _, fi = _open_storage(ip)
@@ -422,8 +421,6 @@ def write_easymocap(path: str | os.PathLike, rig: Rig, *, unit: str = "m") -> tu
 
     Image sizes go in as ``W_<name>``/``H_<name>`` (EasyMocap ignores them). Returns both paths.
     """
-    from .formats import _storage_text
-
     folder = Path(path)
     if not folder.is_dir():
         raise InvalidInputError(f"{folder}: give an existing folder for intri.yml and extri.yml")

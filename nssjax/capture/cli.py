@@ -80,7 +80,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--scale", type=float, default=None, help="the videos are the calibrated images resized by this")
     p.add_argument("--voxel-mm", type=float, default=50.0, help="voxel edge in mm (paper: 50)")
     p.add_argument("-k", type=int, default=None, help="silhouettes that must agree (default: all that see)")
-    p.add_argument("--min-views", type=int, default=2, help="cameras that must see a voxel")
+    p.add_argument(
+        "--min-views", type=int, default=None,
+        help="cameras that must see a voxel (default: all but one, at least 2: a voxel that only two of four "
+        "cameras see is a wedge that two silhouettes alone bound)",
+    )  # fmt: skip
     p.add_argument("--frames", type=_slice, default=slice(None), help="START:STOP[:STEP] of the videos")
     p.add_argument("--background-frames", type=int, default=25, help="empty-scene frames to model")
     p.add_argument(
@@ -167,9 +171,11 @@ def _capture(args: argparse.Namespace) -> int:
         raise InvalidInputError("--bounds-frames must be at least 1")
     if args.plate_free_frames < 0:
         raise InvalidInputError("--plate-free-frames must be >= 0")
-    settings = CarveSettings(k=args.k, min_views=args.min_views)
     rig = read_rig(args.rig)
     n = len(rig)
+    if args.min_views is not None and not 1 <= args.min_views <= n:
+        raise InvalidInputError(f"--min-views must be between 1 and the rig's {n} cameras, got {args.min_views}")
+    settings = CarveSettings(k=args.k, min_views=args.min_views if args.min_views is not None else max(2, n - 1))
     _check_paths(args, n, rig.names)
     infos = [source_info(v) for v in args.videos]
     rig = _fit_rig(rig, [i.size for i in infos], args.scale)

@@ -60,7 +60,6 @@ __all__ = [
     "from_sources",
     "reference_all_pairs",
     "relax_all_pairs",
-    "gauss_seidel_all_pairs",
     "floyd_warshall_all_pairs",
 ]
 
@@ -164,17 +163,6 @@ def _run_relax(graph: Graph, n_pad: int, dt, sources, chunk: int, check_every: i
 
 
 # -- block Gauss-Seidel ----------------------------------------------------------------------
-def gauss_seidel_all_pairs(
-    graph: Graph, *, dtype=jnp.float32, group: int = 16, chunk: int | None = None
-) -> tuple[jax.Array, dict]:
-    """All-pairs distances ``(n_pad, n_pad)`` (padded, graph order; rows/cols >= N are +inf)
-    by block Gauss-Seidel passes (``_gauss_seidel.py``) and stats (``sweeps``: the most passes
-    any chunk needed; ``minplus_ops``: (min,+) pairs evaluated by the group updates computed,
-    neighbour slots and closures)."""
-    R, pos, stats = _gauss_seidel_sweep_order(graph, dtype, group, chunk)
-    return unpermute(R, pos), stats
-
-
 def _gauss_seidel_sweep_order(graph: Graph, dtype, group: int = 16, chunk: int | None = None):
     """``(R, pos, stats)``: the padded distances in sweep order, ``D[i, j] = R[pos[i], pos[j]]``
     (``pos`` ``(n_pad,)``, the identity on padding, so ``R``'s first N rows are the real ones)."""

@@ -119,8 +119,9 @@ def choose(ex, ghost) -> float:
     return float(np.median(GRID[best]))
 
 
-def real_clip(thr, voxel) -> dict:
-    """Limb counts and postures on the shared recording at ``thr`` (carved with its masks)."""
+def real_volumes(voxel) -> tuple[list, object]:
+    """The shared recording's frames 0:100:3 carved from its shared masks (at least 3 of 4 views,
+    a hand-set box around the subject), and its rig."""
     import cv2
 
     from nssjax.capture import Carver, CarveSettings, VoxelGrid, read_rig
@@ -139,7 +140,12 @@ def real_clip(thr, voxel) -> dict:
         for c in range(1, 5)
     ]
     grid = VoxelGrid.from_bounds([-2200, -1200, -100], [200, 1200, 2400], voxel)
-    vols = Carver(rig, grid, CarveSettings(min_views=3)).carve(masks)
+    return Carver(rig, grid, CarveSettings(min_views=3)).carve(masks), rig
+
+
+def real_clip(thr, voxel) -> dict:
+    """Limb counts and postures on the shared recording at ``thr`` (carved with its masks)."""
+    vols, rig = real_volumes(voxel)
     counts, postures, before = [], 0, []
     cfg = nssjax.Config(ghost_threshold=thr)
     for v in vols:

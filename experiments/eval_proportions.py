@@ -8,9 +8,10 @@ branching node down: the torso grows and the legs shrink, and right postures get
 Samples: every frame whose first curve (after the ghost test, for carved frames) gives a posture
 before the proportion rule, with its truth: *right* when its head lies within 250 mm of the true
 head, its chest nearer the true neck than the true pelvis and its pelvis nearer the true pelvis
-than the true neck, and each leg's tip within 300 mm of an ankle. Clips: the capsule body on the
-shared BVH clips and the procedural motions, voxelized directly and carved by 4 cameras around
-it (``synth.ring_rig``, the shared recording's layout). The shared real recording (34 frames,
+than the true neck, and each leg's tip within 300 mm of an ankle. Clips: the capsule body and the
+MakeHuman mesh on the shared BVH clips and the procedural motions, voxelized directly, carved by
+4 cameras around it (``synth.ring_rig``, the shared recording's layout) and by the accuracy
+harness's 8-camera three-sided rig. The shared real recording (34 frames,
 25 mm, its shared masks) has no joint truth: its frames get the upright truth (head above the
 chest, chest above the pelvis, both leg tips below the pelvis), scored as one held-out clip.
 
@@ -101,25 +102,8 @@ def _samples(vols, truth, rig) -> list[dict]:
 
 
 def _real(voxel) -> list[dict]:
-    import cv2
-
-    from nssjax.capture import Carver, CarveSettings, VoxelGrid, read_rig
-
-    D = EA.SHARED / "multiview" / "pose2sim_balancing"
-    rig = read_rig(D / "calibration" / "Calib_qualisys.toml")
-    sizes = []
-    for n in range(1, 5):
-        cap = cv2.VideoCapture(str(D / "videos" / f"cam0{n}.mp4"))
-        sizes.append((int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))))
-        cap.release()
-    rig = rig.with_image_sizes(sizes)
-    frames = range(0, 100, 3)
-    masks = [
-        np.stack([cv2.imread(str(D / "masks_mediapipe_pose" / f"cam0{c}" / f"{f:04d}.png"), 0) > 0 for f in frames])
-        for c in range(1, 5)
-    ]
-    grid = VoxelGrid.from_bounds([-2200, -1200, -100], [200, 1200, 2400], voxel)
-    return _samples(Carver(rig, grid, CarveSettings(min_views=3)).carve(masks), None, rig)
+    vols, rig = EG.real_volumes(voxel)
+    return _samples(vols, None, rig)
 
 
 def balanced(acc: np.ndarray, right: np.ndarray) -> float:
@@ -140,6 +124,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=8)
     ap.add_argument("--voxel-mm", type=float, default=25.0)
+    ap.add_argument("--bodies", nargs="+", default=["capsules", "makehuman"], choices=["capsules", "makehuman"])
+    ap.add_argument(
+        "--rigs", nargs="+", default=["direct", "ring4", "8"],
+        help="direct: voxelized; ring4: 4 cameras around (synth.ring_rig); N: the harness's N-camera three-sided rig",
+    )  # fmt: skip
     ap.add_argument("--json", type=Path, default=HERE / "results" / "proportions.json")
     ap.add_argument("--md", type=Path, default=HERE / "results" / "proportions.md")
     args = ap.parse_args(argv)
@@ -149,18 +138,31 @@ def main(argv=None) -> int:
     for name in ("waving", "walking", "jumping_jacks"):
         motions[name] = lambda name=name: S.PROCEDURAL_MOTIONS[name](n_frames=args.frames, fps=10.0)
     clips: dict[str, list[dict]] = {}
-    for name, make in motions.items():
-        try:
-            seq, sources = EA.synthesize(make(), "capsules", args.voxel_mm, None)
-        except Exception as exc:  # a clip that does not map is reported, not fatal
-            print(f"{name}: skipped ({exc})", flush=True)
-            continue
-        truth = [f.joints for f in seq.frames]
-        clips[f"{name} (direct)"] = _samples(seq.volumes, truth, None)
-        rig = EG.ring_rig(seq, 4)
-        clips[f"{name} (ring4)"] = _samples(EG.carved(seq, sources, rig, args.voxel_mm), truth, rig)
-        print(name, {k: len(v) for k, v in clips.items() if k.startswith(name)}, f"{time.perf_counter() - t0:.0f} s",
-              flush=True)  # fmt: skip
+    mh = None
+    if "makehuman" in args.bodies:
+        from nssjax.synth.makehuman import load_makehuman
+
+        mh = load_makehuman()
+    for body in args.bodies:
+        for name, make in motions.items():
+            try:
+                seq, sources = EA.synthesize(make(), body, args.voxel_mm, None, mh)
+            except Exception as exc:  # a clip that does not map is reported, not fatal
+                print(f"{name} {body}: skipped ({exc})", flush=True)
+                continue
+            truth = [f.joints for f in seq.frames]
+            for kind in args.rigs:
+                key = f"{name}, {body} ({kind})"
+                if kind == "direct":
+                    clips[key] = _samples(seq.volumes, truth, None)
+                elif kind == "ring4":
+                    rig = EG.ring_rig(seq, 4)
+                    clips[key] = _samples(EG.carved(seq, sources, rig, args.voxel_mm), truth, rig)
+                else:
+                    rig = EA.rig_for(seq, int(kind))
+                    clips[key] = _samples(EA.carved_volumes(seq, sources, int(kind), args.voxel_mm, None), truth, rig)
+                print(key, len(clips[key]), sum(not s["right"] for s in clips[key]), "wrong",
+                      f"{time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
     clips["pose2sim_balancing (real, upright truth)"] = _real(args.voxel_mm)
     rows = []
     names = list(clips)
@@ -202,8 +204,8 @@ def main(argv=None) -> int:
         f"- held-out balanced accuracy: mean **{summary['held_out_mean']:.3f}** (worst clip "
         f"{summary['held_out_min']:.3f}); at the old ratio {cur:g}: mean {summary['current_mean']:.3f}",
         "",
-        "| held-out clip | postures | right | ratio (other clips) | held-out bal. acc. | right refused | wrong accepted "
-        f"| at {cur:g}: bal. acc. | right refused | wrong accepted |",
+        "| held-out clip | postures | right | ratio (other clips) | held-out bal. acc. | right refused | "
+        f"wrong accepted | at {cur:g}: bal. acc. | right refused | wrong accepted |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:

@@ -94,16 +94,16 @@ def limb_exclusivity(
             continue
         cell = max(CELL_PX_MIN, float(np.median(r[ok])) / 2.0)
         ids, owner = _cells(uv[c, use][ok], r[ok], cell)
-        owner_lab = lab[ok][owner]
-        # distinct (cell, voxel) pairs count once per voxel; a cell's total is its covering voxels
-        _, inv = np.unique(ids, return_inverse=True)
-        total = np.bincount(inv)
-        for k in range(n_limbs):
-            sel = owner_lab == k
-            if not sel.any():
-                continue
-            cells_k, count_k = np.unique(inv[sel], return_counts=True)
-            out[c, k] = float(np.mean(total[cells_k] == count_k))
+        owner_lab = lab[ok][owner] + 1  # 0 = trunk
+        # each (cell, voxel) pair once: a cell's total is how many voxels cover it, and a
+        # (cell, label) pair is exclusive when that label's voxels are all of them (cells are
+        # flat ids in the discs' bounding box, so counts are dense)
+        total = np.bincount(ids)
+        per = np.bincount(ids * (n_limbs + 1) + owner_lab, minlength=total.size * (n_limbs + 1))
+        per = per.reshape(total.size, n_limbs + 1)[:, 1:]
+        covered = np.count_nonzero(per, axis=0)
+        exclusive = np.count_nonzero((per > 0) & (per == total[:, None]), axis=0)
+        out[c] = np.divide(exclusive, covered, out=np.zeros(n_limbs), where=covered > 0)
     return out
 
 

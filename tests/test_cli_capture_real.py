@@ -3,10 +3,10 @@ cameras, Pose2Sim's TOML calibration, MediaPipe person masks): ``nssjax capture`
 ``--masks`` and found bounds, then ``nssjax run`` to BVH + TRC with overlays; and the
 ``run`` options that must fail before any work.
 
-Three frames (20, 40, 60) at 50 mm keep it short: with ``--no-ghosts`` each has a posture of its
-own, so no model fit has to compile (the default ghost-limb test, tests/test_ghosts.py, rejects
-frame 40 of these three and the fill fit costs another ~60 s of compiling); about 30 s cold on
-one core, most of it compiling the per-frame pipeline.
+Three frames (20, 40, 60) at 50 mm keep it short. ``run`` runs as users run it, with the ghost-limb
+test against the capture record's cameras (tests/test_ghosts.py): frame 40 of these three is then
+filled by a model fit, whose compilation costs ~60 s more; the recovered joints of the frames with
+a posture of their own must project inside every camera's person mask.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -81,10 +82,10 @@ def test_run_writes_bvh_trc_and_overlays(captured):
     assert rc == 0
     bvh, trc, overlay = d / "x.bvh", d / "x.trc", d / "overlay"
     rc, stdout, stderr = _main("run", out, "-o", bvh, "-o", trc, "--units", "mm", "--up", "z", "--overlay", overlay,
-                               "--no-ghosts", "--quiet")  # fmt: skip
+                               "--quiet")  # fmt: skip
     assert rc == 0, stderr
-    assert "ghost limbs" not in stderr
-    assert "3 measured" in stdout and "wrote" in stdout
+    assert "ghost limbs tested against the 4 cameras" in stderr
+    assert "measured" in stdout and "wrote" in stdout
     assert "warning" not in stdout  # warnings go to stderr
     assert read_bvh(bvh).n_frames == 3
     with open(trc, newline="") as f:
@@ -98,6 +99,20 @@ def test_run_writes_bvh_trc_and_overlays(captured):
     for cam in load_capture(out).rig:
         for t in range(3):
             assert cam.sees(pos[t]).all(), (cam.name, t)
+    # the frames with a posture of their own: their joints inside every camera's person mask
+    # (grown by 40 px, ~100 mm at the cameras' 4 m: the joint error of a 50 mm hull)
+    filled = {int(line.split()[1].rstrip(":")) for line in stdout.splitlines() if line.strip().startswith("frame")}
+    measured = [t for t in range(3) if t not in filled]
+    assert measured, stdout
+    rec = load_capture(out)
+    inside = []
+    for c, cam in enumerate(rec.rig):
+        for t in measured:
+            mask = cv2.imread(str(Path(rec.masks[c]) / f"{rec.frame_indices[t]:04d}.png"), 0) > 0
+            grown = cv2.dilate(mask.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (81, 81))) > 0
+            uv = np.round(cam.project(pos[t])).astype(int)
+            inside += list(grown[uv[:, 1].clip(0, mask.shape[0] - 1), uv[:, 0].clip(0, mask.shape[1] - 1)])
+    assert np.mean(inside) >= 0.9, f"{np.mean(inside):.2f} of the measured joints inside the masks"
     ankles = pos[:, [names.index("RAnkle"), names.index("LAnkle")], 2]
     assert np.all(pos[:, 0, 2] > ankles.max(axis=1) + 400.0) and np.all(pos[:, 0, 2] > ankles.min(axis=1) + 800.0)
     files = sorted(p.name for p in overlay.iterdir())

@@ -303,7 +303,7 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
                 "so the posture's arm joints are those of the parts seen (forearms, hands); Posture.arms_seen is False"
             )
         if refine is not None and body is not None:
-            from .refine import refine_posture
+            from .sequence.refinement import refine_posture
 
             t = time.perf_counter()
             body, report = refine_posture(body, volume.points(), refine)

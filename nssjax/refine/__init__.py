@@ -3,6 +3,10 @@ surface to the voxels (least squares with optimistix; bounded with jaxopt).
 
 >>> from nssjax.refine import RefineConfig, refine_motion
 >>> # motion = refine_motion(nssjax.run_sequence(volumes, fps=10), RefineConfig(solver="lm"))
+
+``refine_posture``, ``refine_motion`` and ``refine_motion_with_report`` refine the sequence stage's
+results and live in ``nssjax.sequence.refinement`` (above this package); they are re-exported
+here on first use, so that importing ``nssjax.refine`` does not import the sequence stage.
 """
 
 from .api import (
@@ -11,9 +15,6 @@ from .api import (
     fit_poses,
     make_frames,
     refine_frame,
-    refine_motion,
-    refine_motion_with_report,
-    refine_posture,
 )
 from .config import SOLVERS, RefineConfig
 from .model import body_distances, body_distances_reference, exp_so3, model_distance, pose_from_increment
@@ -40,3 +41,13 @@ __all__ = [
     "refine_posture",
     "solve_frame",
 ]
+
+_SEQUENCE_LEVEL = ("refine_motion", "refine_motion_with_report", "refine_posture")
+
+
+def __getattr__(name: str):
+    if name in _SEQUENCE_LEVEL:
+        from ..sequence import refinement
+
+        return getattr(refinement, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

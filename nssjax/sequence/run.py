@@ -374,7 +374,7 @@ def run_sequence(
     )
     if refine is None:
         return motion
-    from ..refine import refine_motion
+    from .refinement import refine_motion
 
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
 

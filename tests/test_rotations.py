@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import nssjax
-from nssjax.io.bvh import euler_to_matrix
 from nssjax.kinematics import rotations as rot
+from nssjax.kinematics.rotations import euler_to_matrix
 
 ORDERS = rot.EULER_ORDERS
 _quat = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1)
@@ -78,16 +78,12 @@ def test_rotvec_against_scipy(axis, angle):
     np.testing.assert_allclose(rot.quaternion_to_rotvec(q), v, atol=1e-12)
 
 
-def test_rotvec_small_angles_and_moved_function():
+def test_rotvec_small_angles():
     for angle in (0.0, 1e-14, 1e-9, 1e-7, 1e-5):
         v = np.array([0.3, -0.4, 0.5]) / np.sqrt(0.5) * angle
         np.testing.assert_allclose(rot.quaternion_to_rotvec(rot.rotvec_to_quaternion(v)), v, rtol=1e-12, atol=1e-300)
         np.testing.assert_allclose(rot.rotvec_to_matrix(v), Rotation.from_rotvec(v).as_matrix(), atol=1e-15)
         np.testing.assert_allclose(rot.matrix_to_rotvec(Rotation.from_rotvec(v).as_matrix()), v, atol=1e-15)
-    from nssjax.synth import rotation_matrix
-    from nssjax.synth.body import rotation_matrix as from_body
-
-    assert rotation_matrix is rot.rotvec_to_matrix and from_body is rot.rotvec_to_matrix
 
 
 @pytest.mark.parametrize("order", ORDERS)

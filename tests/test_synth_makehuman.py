@@ -10,8 +10,8 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from nssjax.errors import DataNotFoundError
+from nssjax.kinematics.rotations import rotvec_to_matrix
 from nssjax.synth import JOINTS, PARTS, Grid, SynthSequence, grid_for_bounds, waving
-from nssjax.synth.body import rotation_matrix
 from nssjax.synth.bvh_body import bvh_motion
 from nssjax.synth.makehuman import (
     ENV_VAR,
@@ -123,7 +123,7 @@ def test_identity_pose_reproduces_rest(body):
 
 
 def test_rigid_target_moves_body_rigidly(body):
-    R = rotation_matrix(np.array([0.2, -0.3, 1.1]))
+    R = rotvec_to_matrix(np.array([0.2, -0.3, 1.1]))
     t = np.array([300.0, -150.0, 40.0])
     posed = pose_makehuman(body, body.joints @ R.T + t, root_scale=1.0)
     np.testing.assert_allclose(posed.vertices, body.vertices @ R.T + t, rtol=0, atol=1e-6)

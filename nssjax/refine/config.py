@@ -119,6 +119,7 @@ class RefineConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
                 raise InvalidInputError(f"RefineConfig.{name} must be a positive number, got {v!r}")
+        # zero allowed: with prior_mm == smoothness_mm == 0 the solver's damping still regularizes unseen directions
         for name in (
             "slack_voxels", "robust_mm", "volume_weight", "prior_mm", "trunk_prior_mm", "smoothness_mm",
             "shape_prior_mm",
@@ -126,5 +127,3 @@ class RefineConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not (np.isfinite(v) and v >= 0):
                 raise InvalidInputError(f"RefineConfig.{name} must be a non-negative number, got {v!r}")
-        if self.prior_mm == 0 and self.smoothness_mm == 0:
-            pass  # allowed: the solver's damping still regularizes unseen directions

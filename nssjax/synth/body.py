@@ -11,11 +11,10 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import Float
 
-from ..kinematics.rotations import rotvec_to_matrix as rotation_matrix  # moved; kept importable here
 from .shapes import Capsules
 from .skeleton import JOINT_PARENTS, JOINTS, PARTS, Proportions, joint_index
 
-__all__ = ["rest_joints", "pose_joints", "body_capsules", "rotation_matrix"]
+__all__ = ["rest_joints", "pose_joints", "body_capsules"]
 
 _PARENT_IDX = np.array(
     [-1 if JOINT_PARENTS[j] is None else JOINTS.index(JOINT_PARENTS[j]) for j in JOINTS]

@@ -13,7 +13,8 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import InvalidInputError
-from .body import pose_joints, rotation_matrix
+from ..kinematics.rotations import rotvec_to_matrix
+from .body import pose_joints
 from .skeleton import JOINTS, Proportions
 
 __all__ = ["JointMotion", "standing", "waving", "walking", "jumping_jacks", "PROCEDURAL_MOTIONS"]
@@ -52,11 +53,11 @@ def _identity(T: int) -> np.ndarray:
 
 
 def _rx(deg):
-    return rotation_matrix(np.stack([np.radians(deg), 0 * deg, 0 * deg], -1))
+    return rotvec_to_matrix(np.stack([np.radians(deg), 0 * deg, 0 * deg], -1))
 
 
 def _ry(deg):
-    return rotation_matrix(np.stack([0 * deg, np.radians(deg), 0 * deg], -1))
+    return rotvec_to_matrix(np.stack([0 * deg, np.radians(deg), 0 * deg], -1))
 
 
 def _set(R, name, M):

@@ -20,7 +20,6 @@ __all__ = [
     "Proportions",
     "BVH_NAME_MAPS",
     "joint_index",
-    "part_index",
 ]
 
 JOINTS: tuple[str, ...] = (
@@ -77,10 +76,6 @@ LIMBS: tuple[Limb, ...] = (
 
 def joint_index(name: str) -> int:
     return JOINTS.index(name)
-
-
-def part_index(name: str) -> int:
-    return PARTS.index(name)
 
 
 @dataclass(frozen=True)

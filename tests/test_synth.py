@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 from scipy import ndimage
 
@@ -18,10 +18,13 @@ from nssjax.synth.skeleton import JOINTS, LIMBS, PARTS
     st.floats(20, 200), st.floats(5, 60),
     st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 0.1),
 )  # fmt: skip
+@example(45.0, 28.765801724716436, [0.0, 0.0, 1.0])  # axis on the grid: -3.1% at radius / 8
 def test_capsule_voxel_count_matches_analytic_volume(length, radius, direction):
     d = np.asarray(direction) / np.linalg.norm(direction)
     caps = S.Capsules(np.zeros((1, 3)), d[None] * length, [radius], [0], ("part",))
-    voxel = radius / 8.0
+    # 12 voxels a radius: a capsule whose axis lies on the grid counts lattice points of a disc,
+    # whose error (Gauss's circle problem) reached 3.1% at 8 voxels a radius
+    voxel = radius / 12.0
     vol, labels = S.voxelize_capsules(caps, voxel)
     measured = vol.n_occupied * voxel**3
     assert measured == pytest.approx(caps.volume_mm3()[0], rel=0.03)

@@ -75,6 +75,7 @@ class Result:
     refinement: object | None = None  # refine.RefineReport when run(..., refine=) refined the posture
     posture_error: str | None = None  # why a curve (status OK) got no posture
     ghosts: GhostReport | None = None  # run(..., cameras=): the ghost-limb test on the first curve
+    refused_posture: object | None = None  # the posture the proportion rule refused (a start for the sequence's fits)
 
     @property
     def ok(self) -> bool:
@@ -263,13 +264,14 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
         status = _status(curve)
         body = None
         why = None
+        refused = None
         if status is Status.OK:
             t = time.perf_counter()
             try:
                 body = _posture(_Partial(emb, curve))
                 why = _human_proportions(body)
                 if why is not None:
-                    body, why = None, f"posture refused: {why}"
+                    refused, body, why = body, None, f"posture refused: {why}"
             except TopologyNotFoundError as exc:
                 body, why = None, str(exc)  # not a human's five limbs: the sequence pass fills the frame
             if body is None and cfg.retry_topology and _retry_worthy(curve, cfg.nss):
@@ -317,6 +319,7 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
     return Result(
         volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings), posture=body,
         refinement=report, posture_error=None if body is not None else why,
+        refused_posture=refused if body is None else None,
     )  # fmt: skip
 
 

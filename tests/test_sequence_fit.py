@@ -137,3 +137,31 @@ def test_the_side_label_does_not_compile_the_fit_again(frames):
         for x, y in zip(a, b, strict=True):
             np.testing.assert_array_equal(x, y)
     assert fit_frames.jitted._cache_size() == n
+
+
+def test_a_refused_posture_is_one_more_start_kept_only_where_it_explains_better(frames):
+    # frame 1 follows the last posed frame (held: tracked outwards from frame 0, arm hanging) and
+    # its voxels have the arm raised; ``extra`` is the start a refused posture gives
+    model, root, G, Gr, V = frames
+    V0 = _voxels(model, root, G, VOXEL)
+    cfg = RefineConfig(max_steps=100)
+    pts = [V0, V]
+    cen = np.array([p.mean(0) for p in pts])
+
+    def fill(extra):
+        roots, Gs = np.tile(root, (2, 1)), np.stack([G, G])
+        how = np.array([0, 2], dtype=np.int8)
+        n_fit, _, _, runs = fit_filled(model, roots, Gs, how, pts, cen, cfg, VOXEL, extra=extra)
+        assert n_fit == 1 and list(how) == [0, 3]
+        return roots[1], Gs[1], runs
+
+    r_a, g_a, runs_a = fill(None)
+    r_b, g_b, runs_b = fill({1: (root, Gr)})  # the true pose as the refused posture's start
+    true = np.asarray(forward_kinematics(model, root, Gr))
+    assert _angles_deg(np.asarray(forward_kinematics(model, r_b, g_b)), true).max() < 10.0
+    assert fit_score(model, r_b, g_b, V, VOXEL) <= fit_score(model, r_a, g_a, V, VOXEL) + 1e-6
+    assert runs_b >= 2
+    # a start that explains the voxels worse than the tracked one is not taken: the same fill as without it
+    r_c, g_c, _ = fill({1: (root + np.array([0.0, 0.0, 400.0]), G)})
+    np.testing.assert_allclose(r_c, r_a, atol=1e-9)
+    np.testing.assert_allclose(g_c, g_a, atol=1e-9)

@@ -158,11 +158,17 @@ class _Fit:
     score: float
 
 
-def fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) -> tuple[int, int, int, int]:
+def fit_filled(
+    model, root, G, how, point_sets, centroids, cfg, voxel: float, extra: dict | None = None
+) -> tuple[int, int, int, int]:
     """Fit the model into the voxels of filled frames, in place (``how`` set to 3 where fitted;
-    the module docstring says from where). In the proportional-model case (no frame measured)
-    the first frame with voxels is fitted from the given pose and every fit is kept. Returns
-    (frames fitted, fits that stopped before converging, fits not kept, fits run)."""
+    the module docstring says from where). ``extra`` maps a frame to one more start ``(root,
+    G)``: the model posed from a posture the proportion rule refused, which may still be the
+    frame's pose (merged thighs lengthen the torso), and is kept only where it explains the
+    voxels best. In the proportional-model case (no frame measured) the first frame with voxels
+    is fitted from the given pose and every fit is kept. Returns (frames fitted, fits that
+    stopped before converging, fits not kept, fits run)."""
+    extra = extra or {}
     from ..refine import fit_poses, make_frames
     from ..refine.sdf import grid_shape, lattice_spacing
 
@@ -221,6 +227,7 @@ def fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) ->
 
     for k in gap:
         fits = [once(k, *start[k])] + ([once(k, *tracked(k - 1, k))] if posed(k - 1) else [])
+        fits += [once(k, *extra[k])] if k in extra else []
         best[k] = reaim(k, min(fits, key=lambda f: f.score))
         root[k], G[k] = best[k].root, best[k].G  # the next frame tracks from it
     for k in gap[::-1]:
@@ -251,7 +258,8 @@ def fit_filled(model, root, G, how, point_sets, centroids, cfg, voxel: float) ->
             src = k - run_.step
             if how[k] != 2 or not enough[k] or how[src] not in (0, 3):
                 break  # a held frame without voxels ends the propagation: the rest stay held
-            if not keep(k, reaim(k, once(k, *tracked(src, k)))):
+            fits = [once(k, *tracked(src, k))] + ([once(k, *extra[k])] if k in extra else [])
+            if not keep(k, reaim(k, min(fits, key=lambda f: f.score))):
                 break
     if seed is not None:
         how[seed] = 3

@@ -305,7 +305,10 @@ def run_sequence(
     timings["model"] = time.perf_counter() - t
     if fit_cfg is not None:
         t = time.perf_counter()
-        n_fit, n_stopped, n_dropped, _ = fit_filled(model, root, G, how, point_sets, centroids, fit_cfg, voxel)
+        extra = _refused_starts(model, results, postures, root, G, how, seq_cfg.limb_pose)
+        n_fit, n_stopped, n_dropped, _ = fit_filled(
+            model, root, G, how, point_sets, centroids, fit_cfg, voxel, extra=extra
+        )
         for k in np.flatnonzero(how == 3):
             fill[k] = Fill.FITTED
         for k in np.flatnonzero(partial & (how == 1)):  # fit not kept: the pose from its own posture
@@ -377,6 +380,31 @@ def run_sequence(
     from .refinement import refine_motion
 
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
+
+
+def _refused_starts(model, results, postures, root, G, how, limb_pose) -> dict:
+    """One more fit start for each filled frame whose posture the proportion rule refused: the
+    model posed from it, with the arm and leg labels (four orders) whose joints lie nearest the
+    frame's interpolated or held pose (the sequence's labels)."""
+    out = {}
+    for k, res in enumerate(results):
+        P0 = getattr(res, "refused_posture", None)
+        if P0 is None or postures[k] is not None or how[k] == 0:
+            continue
+        ref = joint_positions(np.asarray(_fk(model, root[k], G[k])))
+        a1, a2, l1, l2 = (P0.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
+        best = None
+        for order in ((a1, a2, l1, l2), (a2, a1, l1, l2), (a1, a2, l2, l1), (a2, a1, l2, l1)):
+            try:
+                r, g = pose_model(model, posture(res, limb_order=order), limb_pose)
+            except NssjaxError:
+                continue
+            d = float(np.nansum(np.linalg.norm(joint_positions(np.asarray(_fk(model, r, g))) - ref, axis=-1)))
+            if best is None or d < best[0]:
+                best = (d, r, g)
+        if best is not None:
+            out[k] = (best[1], best[2])
+    return out
 
 
 def _points(res) -> np.ndarray:

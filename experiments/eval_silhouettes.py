@@ -1,12 +1,12 @@
 """Plate-free silhouettes on the real pose2sim_balancing recording against the shared masks.
 
 Frames 0:100:3 (34) of the four cameras, no empty plate: :func:`nssjax.capture.plate_free`
-with a few values of ``chroma_threshold`` (leave-one-camera-out: the value is chosen on three
+with a few values of ``far_threshold`` (leave-one-camera-out: the value is chosen on three
 cameras, the fourth is scored), against the baseline that fits a median background to the
 videos themselves (what ``BackgroundModel`` would do without a plate: it puts the still torso
 into the background). Writes experiments/results/real_silhouettes.md and .png.
 
-    python experiments/eval_silhouettes.py [--step 3] [--thresholds 10 14 20]
+    python experiments/eval_silhouettes.py [--step 3] [--thresholds 10 14 18]
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def figure(frames, refs, ours, picks, path):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--step", type=int, default=3)
-    ap.add_argument("--thresholds", type=float, nargs="+", default=[10.0, 14.0, 20.0])
+    ap.add_argument("--thresholds", type=float, nargs="+", default=[10.0, 14.0, 18.0])
     args = ap.parse_args()
     idx = list(range(0, 100, args.step))
     rig = load_rig()
@@ -89,10 +89,10 @@ def main():
     runs = {}
     for th in args.thresholds:
         t = time.perf_counter()
-        res = pf.plate_free(rig, frames, settings=pf.PlateFreeSettings(chroma_threshold=th))
+        res = pf.plate_free(rig, frames, settings=pf.PlateFreeSettings(far_threshold=th))
         runs[th] = (res, [iou(m, r) for m, r in zip(res.masks, refs, strict=True)], time.perf_counter() - t)
         print(th, [round(float(x.mean()), 3) for x in runs[th][1]], round(runs[th][2], 1), flush=True)
-    default = base_s.chroma_threshold if base_s.chroma_threshold in runs else args.thresholds[0]
+    default = base_s.far_threshold if base_s.far_threshold in runs else args.thresholds[0]
     res, ious, secs = runs[default]
     names = rig.names
     lines = [
@@ -101,7 +101,7 @@ def main():
         f"`python experiments/eval_silhouettes.py --step {args.step}`: frames 0:100:{args.step} ({len(idx)}) "
         "of 4 cameras,",
         "IoU against the shared MediaPipe masks (masks_mediapipe_pose, a learned segmenter's output, not",
-        f"ground truth). Settings: PlateFreeSettings() defaults (chroma_threshold={default}). One machine core",
+        f"ground truth). Settings: PlateFreeSettings() defaults (far_threshold={default}). One machine core",
         "pair (2 shared cores), CPU JAX.",
         "",
         "## IoU per camera (in-sample: the default settings)",
@@ -120,7 +120,7 @@ def main():
                  f"{np.median(allb):.3f} | {allb.min():.3f} |")  # fmt: skip
     lines += [
         "",
-        "## Leave one camera out (chroma_threshold chosen on the other three cameras)",
+        "## Leave one camera out (far_threshold chosen on the other three cameras)",
         "",
         "| held-out camera | chosen threshold | held-out mean IoU | in-sample best mean IoU (its own best threshold) |",
         "|---|---|---|---|",
@@ -137,7 +137,7 @@ def main():
             f"{table[:, c].max():.3f} ({ths[int(np.argmax(table[:, c]))]}) |"
         )
     lines.append(f"| mean | | {np.mean(held):.3f} | {table.max(axis=0).mean():.3f} |")
-    header = "| chroma_threshold | " + " | ".join(names) + " | seconds |"
+    header = "| far_threshold | " + " | ".join(names) + " | seconds |"
     lines += ["", "Mean IoU per threshold and camera:", "", header, "|---|" + "---|" * (len(names) + 1)]
     for t, row in zip(ths, table, strict=True):
         lines.append(f"| {t} | " + " | ".join(f"{v:.3f}" for v in row) + f" | {runs[t][2]:.1f} |")
@@ -149,8 +149,8 @@ def main():
         + "; ".join(f"{k}: {v:.1f}" for k, v in res.seconds.items())
         + f"; total {secs:.1f}",
         "",
-        f"iterations {res.iterations}, changed fraction per iteration {np.round(res.changed, 3).tolist()}, "
-        "pixels without a background (inpainted, decided by the hull) per camera "
+        f"GrabCut rounds {res.iterations}, changed fraction per round {np.round(res.changed, 3).tolist()}, "
+        "pixels the final masks cover in (nearly) every frame per camera "
         f"{np.round(res.inpainted, 3).tolist()}, "
         f"bounds {np.round(res.bounds[0]).tolist()} .. {np.round(res.bounds[1]).tolist()} mm",
         "",

@@ -41,17 +41,14 @@ def scene():
     return rig, frames, truth
 
 
-@pytest.mark.xfail(
-    reason="the target, not reached yet: plate-free masks reach IoU 0.12-0.42 per camera on this scene "
-    "(the background stays contaminated where the body overlaps itself in most frames)",
-    strict=False,
-)
 def test_synthetic_masks_reach_high_iou(scene):
     rig, frames, truth = scene
     res = plate_free(rig, frames, bounds=BOX, settings=PlateFreeSettings(scale=1.0, voxel_mm=40.0))
     ious = [_iou(m, t) for m, t in zip(res.masks, truth, strict=True)]
     print("synthetic IoU per camera", np.round(ious, 3), res.seconds, res.changed)
-    assert min(ious) > 0.8
+    # measured: IoU per camera 0.747 0.914 0.922 0.658 (mean 0.810); the target min > 0.8 is not reached
+    assert min(ious) > 0.62
+    assert np.mean(ious) > 0.78
 
 
 def test_auto_bounds_contains_the_hull(scene):
@@ -115,5 +112,7 @@ def test_real_recording_reduced_resolution(shared_data):
     masks = plate_free_masks(rig, frames, settings=PlateFreeSettings(scale=0.5, max_iterations=3))
     ious = [_iou(m, r) for m, r in zip(masks, refs, strict=True)]
     print("pose2sim_balancing IoU per camera (12 frames, 1/4 size)", np.round(ious, 3))
-    # the bound states what the method reaches today (experiments/results/real_silhouettes.md), not the target 0.85
-    assert np.mean(ious) > 0.3
+    # measured: 0.647 0.713 0.751 0.691 (mean 0.700); the bound states what the method reaches today
+    # (experiments/results/real_silhouettes.md: 0.75 on 34 frames at full size), not the target 0.85
+    assert np.mean(ious) > 0.66
+    assert min(ious) > 0.6

@@ -1,33 +1,43 @@
-"""Silhouettes without an empty-scene plate: the subject's own hull tells the background.
+"""Silhouettes without an empty-scene plate: frames where the subject is elsewhere, the hull, colour.
 
 Real recordings rarely have an empty-scene video; the subject is in every frame, so a per-pixel
-temporal median puts whatever he holds still (torso, standing leg) into the background.
-:func:`plate_free_masks` learns each pixel's background only from the frames where the
-subject's visual hull does not cover it (DESIGN.md section 5):
+temporal median puts whatever he holds still (torso, standing leg; on pose2sim_balancing the
+leaning pose held for most of the clip) into the background, and where he leaves that pose the
+median's ghost becomes false foreground. :func:`plate_free_masks` does without any background
+image:
 
 1. frames are shrunk to ``scale`` of their size (the working resolution);
-2. a first foreground from the temporal median of the frames (what moves);
-3. iterate: carve the masks (look-up-table carving, at least ``min_views`` silhouettes of
-   the cameras that see a voxel), keep the subject's component (the largest of each frame);
-   project it into every camera, dilated by ``cover_margin_px``; in the first iteration the
-   projection's convex hull, since limbs that moved surround the torso that did not; a pixel's
-   background is the median of the frames it is not covered in (pixels covered in fewer than
-   ``min_free_frames`` frames are inpainted from their neighbours, ``cv2.inpaint``);
-   re-segment; clean; stop when less than ``tolerance`` of the mask pixels change;
-4. the last masks keep only foreground inside the dilated projection of the subject's hull
-   (``support_margin_px``), which drops people and objects the other cameras do not confirm;
-5. back to full resolution: the background is re-estimated at full size in a band of
-   ``refine_band_px`` around the upsampled mask, which is segmented again there.
+2. *far foreground* (:func:`_far_foreground`): for frame j the ``far_fraction`` of the frames
+   most unlike it (the subject is elsewhere there); a pixel is foreground when its colour is
+   farther than ``far_threshold`` from that pixel in all but ``far_rank - 1`` of them. A pixel
+   the body covers in most frames but not in j is judged against frames where it is also free;
+3. multi-view consistency: the masks are carved (look-up-table carving, ``min_views``
+   silhouettes, default all cameras but one), the subject's component kept (the largest of each
+   frame), projected into every camera dilated by ``support_margin_px``, and each mask keeps
+   only what that projection covers (people and blobs the other cameras do not confirm go);
+4. ``max_iterations`` rounds of ``cv2.grabCut`` per frame and camera (``GC_INIT_WITH_MASK``)
+   seeded from the masks: background beyond ``grabcut_margin_px`` of the hull's projection,
+   probable foreground on the mask, definite foreground on the mask eroded by
+   ``grabcut_erode_px``, except that mask pixels whose colour the subject's colours across all
+   frames explain poorly (``_colour_odds`` below ``colour_doubt``; 16^3-bin histograms of the
+   masks and of the ring around them) become probable background and leave the definite seed;
+   then step 3 again;
+5. back to full resolution (optionally a band of ``refine_band_px`` re-segmented against a
+   full-size background learnt from the frames the masks leave free).
 
-Segmentation (per pixel, colours as BGR float): the brightness distortion
-``a = <I, B> / <B, B>`` and the colour distortion ``cd = |I - a B|`` (Horprasert et al., 1999).
-A pixel is foreground when ``cd`` exceeds ``chroma_threshold`` or the brightness difference
-``|a - 1| |B|`` exceeds ``value_threshold``, unless it is a shadow (Cucchiara et al., 2001:
-``a`` within ``shadow_ratio`` and ``cd <= shadow_chroma``); both thresholds grow by
-``noise_factor`` times the pixel's own noise (median deviation of its background frames).
+``PlateFreeResult.backgrounds`` is the per-pixel median of the frames the final masks (dilated
+by ``cover_margin_px``) leave free, for inspection; ``inpainted`` the fraction of pixels they
+cover in fewer than ``min_free_frames`` frames.
 
-Shapes: ``frames`` per camera ``(T, H, W, 3)`` uint8 BGR at the camera's image size;
-masks per camera ``(T, H, W)`` bool, True on the subject.
+The per-pixel segmentation against a background (:func:`_foreground`, used by the full-size
+band): the brightness distortion ``a = <I, B> / <B, B>`` and the colour distortion
+``cd = |I - a B|`` (Horprasert et al., 1999); foreground when ``cd`` exceeds ``chroma_threshold``
+or ``|a - 1| |B|`` exceeds ``value_threshold``, unless a shadow (``a`` within ``shadow_ratio``,
+``cd <= shadow_chroma``); both thresholds grow by ``noise_factor`` times the pixel's noise.
+
+Shapes: ``frames`` per camera ``(T, H, W, 3)`` uint8 BGR at the camera's image size, the same
+T frames of every camera, best spread over the recording (the subject must be elsewhere in some
+of them); masks per camera ``(T, H, W)`` bool, True on the subject.
 """
 
 from __future__ import annotations
@@ -57,10 +67,9 @@ class PlateFreeSettings:
     scale: float = 0.25
     voxel_mm: float = 25.0
     min_views: int | None = None  # None: all cameras but one (at least 2)
-    max_iterations: int = 5
+    max_iterations: int = 1
     tolerance: float = 0.01
     cover_margin_px: int = 3
-    envelope_px: int = 10
     support_margin_px: int = 2
     min_free_frames: int = 2
     blur_px: int = 3
@@ -73,6 +82,14 @@ class PlateFreeSettings:
     min_area_frac: float = 0.002
     hole_area_frac: float = 0.002
     refine_band_px: int = 0  # 0: no full-size pass (measured neither way yet)
+    far_fraction: float = 0.4
+    far_threshold: float = 14.0  # chosen leave-one-camera-out on pose2sim_balancing (experiments/results)
+    far_rank: int = 2
+    grabcut_margin_px: int = 6
+    grabcut_erode_px: int = 3
+    grabcut_iterations: int = 2
+    colour_bins: int = 16  # 0: no colour odds across frames
+    colour_doubt: float = 0.3
 
     def __post_init__(self):
         def bad(name, why):
@@ -88,12 +105,29 @@ class PlateFreeSettings:
             bad("max_iterations", "must be >= 1")
         if not 0 <= self.tolerance < 1:
             bad("tolerance", "must be in [0, 1)")
-        for name in ("cover_margin_px", "envelope_px", "support_margin_px", "blur_px", "kernel_px", "refine_band_px"):
+        for name in (
+            "cover_margin_px",
+            "support_margin_px",
+            "blur_px",
+            "kernel_px",
+            "refine_band_px",
+            "grabcut_margin_px",
+            "grabcut_erode_px",
+            "colour_bins",
+        ):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 0:
                 bad(name, "must be an integer >= 0")
+        if not 0 < self.far_fraction < 1:
+            bad("far_fraction", "must be in (0, 1)")
+        if self.far_rank < 1:
+            bad("far_rank", "must be >= 1")
+        if self.grabcut_iterations < 1:
+            bad("grabcut_iterations", "must be >= 1")
+        if not 0 <= self.colour_doubt <= 1:
+            bad("colour_doubt", "must be in [0, 1]")
         if self.min_free_frames < 1:
             bad("min_free_frames", "must be >= 1")
-        for name in ("chroma_threshold", "value_threshold", "noise_factor", "shadow_chroma"):
+        for name in ("chroma_threshold", "value_threshold", "noise_factor", "shadow_chroma", "far_threshold"):
             if not getattr(self, name) >= 0:
                 bad(name, "must be >= 0")
         lo, hi = self.shadow_ratio
@@ -283,40 +317,6 @@ def _project(rig: Rig, grid: VoxelGrid, occ: np.ndarray, margin: int, convex: bo
     return out
 
 
-def _project_boxes(rig: Rig, grid: VoxelGrid, occ: np.ndarray, grow_mm: float) -> list[np.ndarray]:
-    """Per camera the (T, h, w) image of each frame's voxel bounding box grown by ``grow_mm``
-    (a 5x5x5 lattice of the box projected, its convex hull filled)."""
-    centres = grid.centres()
-    z_range = (centres[0, 2] - grid.voxel_size[2] / 2, centres[-1, 2] + grid.voxel_size[2] / 2)
-    g = np.linspace(0.0, 1.0, 5)
-    lattice = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
-    boxes = []
-    for o in occ:
-        pts = centres[o]
-        if len(pts) == 0:
-            boxes.append(None)
-            continue
-        lo, hi = pts.min(axis=0) - grow_mm, pts.max(axis=0) + grow_mm
-        lo[2], hi[2] = z_range  # the whole height: the part that moved may be one limb
-        boxes.append(lo + lattice * (hi - lo))
-    out = []
-    for cam in rig:
-        w, h = cam.image_size
-        img = np.zeros((len(occ), h, w), dtype=bool)
-        for i, box in enumerate(boxes):
-            if box is None:
-                continue
-            if np.any(cam.to_camera(box)[:, 2] <= 1e-6):
-                img[i] = True
-                continue
-            uv = np.clip(cam.project(box), -4 * max(w, h), 5 * max(w, h))
-            canvas = np.zeros((h, w), dtype=np.uint8)
-            cv2.fillConvexPoly(canvas, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
-            img[i] = canvas > 0
-        out.append(img)
-    return out
-
-
 def _small(frames: np.ndarray, size: tuple[int, int], blur: int) -> np.ndarray:
     out = np.empty((len(frames), size[1], size[0], 3), dtype=np.float32)
     for i, f in enumerate(frames):
@@ -349,6 +349,63 @@ def plate_free_masks(
     return plate_free(rig, frames, bounds=bounds, settings=settings).masks
 
 
+def _far_foreground(stack: np.ndarray, s: PlateFreeSettings) -> np.ndarray:
+    """Per frame the pixels unlike that pixel in every frame where the subject is elsewhere.
+
+    The frames "elsewhere" of frame j are the ``far_fraction`` of the frames most unlike it (the
+    fraction of pixels whose colour differs by more than ``far_threshold``): there the body has
+    moved away, so a pixel the body covers in j shows (mostly) the scene in them, while a pixel
+    of the scene in j shows the same scene in at least ``far_rank`` of them. Foreground: the
+    ``far_rank``-th smallest colour distance to those frames exceeds ``far_threshold``.
+    stack (T, H, W, 3) float32 -> (T, H, W) bool (raw, not cleaned)."""
+    t = len(stack)
+    sub = stack[:, ::4, ::4].reshape(t, -1, 3)
+    unlike = np.empty((t, t))
+    for j in range(t):
+        unlike[j] = np.mean(np.linalg.norm(sub - sub[j][None], axis=-1) > s.far_threshold, axis=1)
+    n_far = min(t - 1, max(s.far_rank + 1, int(round(s.far_fraction * t))))
+    out = np.empty(stack.shape[:3], dtype=bool)
+    for j in range(t):
+        order = np.argsort(-unlike[j], kind="stable")
+        far = order[order != j][:n_far]
+        dist = np.linalg.norm(stack[far] - stack[j][None], axis=-1)
+        out[j] = np.partition(dist, s.far_rank - 1, axis=0)[s.far_rank - 1] > s.far_threshold
+    return out
+
+
+def _grabcut(img: np.ndarray, tri: np.ndarray, iterations: int) -> np.ndarray:
+    """``cv2.grabCut`` seeded by the trimap ``tri`` (GC_* labels), run on the box around its
+    non-background labels (plus a margin); -> foreground (H, W) bool."""
+    ys, xs = np.nonzero(tri != cv2.GC_BGD)
+    if len(ys) == 0:
+        return np.zeros(tri.shape, dtype=bool)
+    h, w = tri.shape
+    pad = 10
+    y0, y1 = max(0, ys.min() - pad), min(h, ys.max() + pad + 1)
+    x0, x1 = max(0, xs.min() - pad), min(w, xs.max() + pad + 1)
+    sub = np.ascontiguousarray(tri[y0:y1, x0:x1])
+    fg = (sub == cv2.GC_FGD) | (sub == cv2.GC_PR_FGD)
+    if not fg.any() or fg.all():
+        return (tri == cv2.GC_FGD) | (tri == cv2.GC_PR_FGD)
+    bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
+    cv2.grabCut(np.ascontiguousarray(img[y0:y1, x0:x1]), sub, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
+    out = np.zeros(tri.shape, dtype=bool)
+    out[y0:y1, x0:x1] = (sub == cv2.GC_FGD) | (sub == cv2.GC_PR_FGD)
+    return out
+
+
+def _colour_odds(img: np.ndarray, masks: np.ndarray, ring: np.ndarray, bins: int) -> np.ndarray:
+    """P(subject | colour) per pixel of ``img`` (T, H, W, 3) uint8 from colour histograms of
+    the masks' pixels over all frames (subject) and of ``ring`` (the scene around them)."""
+    q = (img.astype(np.int32) * bins) >> 8
+    code = (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
+    hf = np.bincount(code[masks], minlength=bins**3).astype(np.float64)
+    hb = np.bincount(code[ring], minlength=bins**3).astype(np.float64)
+    hf = ndi.uniform_filter(hf.reshape(bins, bins, bins), 3).ravel() / max(1.0, hf.sum())
+    hb = ndi.uniform_filter(hb.reshape(bins, bins, bins), 3).ravel() / max(1.0, hb.sum())
+    return (hf / (hf + hb + 1e-12))[code]
+
+
 def plate_free(
     rig: Rig,
     frames: Sequence[UInt8[np.ndarray, "T H W 3"]],
@@ -376,14 +433,12 @@ def plate_free(
         raise InvalidInputError(f"PlateFreeSettings.min_views={min_views} exceeds the rig's {n} cameras")
     small_rig = scaled_rig(rig, s.scale)
     stacks = [_small(f, cam.image_size, s.blur_px) for f, cam in zip(frames, small_rig, strict=True)]
+    images = [_small(f, cam.image_size, 0).astype(np.uint8) for f, cam in zip(frames, small_rig, strict=True)]
     lap("resize")
 
-    # 1. the first foreground: against the temporal median of all frames
-    masks = []
-    for st in stacks:
-        bg, noise, _ = _background(st, np.zeros(st.shape[:3], dtype=bool), s)
-        masks.append(np.stack([_clean(_foreground(f, bg, noise, s), None, s) for f in st]))
-    lap("first_foreground")
+    # 1. per frame: what differs from the frames where the subject is elsewhere
+    masks = [np.stack([_clean(m, None, s) for m in _far_foreground(st, s)]) for st in stacks]
+    lap("far_foreground")
 
     if bounds is None:
         bounds = auto_bounds(small_rig, masks, voxel_mm=max(100.0, 2 * s.voxel_mm), min_views=min_views)
@@ -392,56 +447,61 @@ def plate_free(
     carver = Carver(small_rig, grid, CarveSettings(k=min_views, min_views=min_views))
     lap("bounds_and_lut")
 
-    changes: list[float] = []
-    unknown = [np.zeros(m.shape[1:], dtype=bool) for m in masks]
-    occ_all = carver.carve_occupancy(masks)
-    if not occ_all.any():
-        raise InvalidInputError(
-            f"the first foreground (what moves) carves no voxel in {lo.round().tolist()} .. {hi.round().tolist()} mm "
-            f"with {min_views} views: the subject holds still in every frame, or the bounds miss him"
-        )
-    for it in range(s.max_iterations):
-        # carving reads pixels without a background (unknown) as inside: they carve nothing
-        occ = _subject(carver.carve_occupancy([m | u[None] for m, u in zip(masks, unknown, strict=True)]), grid.shape)
-        lap("carve")
-        if it == 0:  # the moving parts' hull (all components) surrounds what held still
-            cover = _project(small_rig, grid, occ_all, s.envelope_px, convex=True)
-        else:
-            cover = _project(small_rig, grid, occ, s.cover_margin_px, convex=False)
-        support = _project(small_rig, grid, occ, s.support_margin_px, convex=False)
-        lap("project")
-        new, backgrounds = [], []
-        for c, st in enumerate(stacks):
-            bg, noise, hole = _background(st, cover[c], s)
-            unknown[c] = hole
-            backgrounds.append(np.clip(bg, 0, 255).astype(np.uint8))
-            new.append(
-                np.stack(
-                    [_clean(_foreground(f, bg, noise, s) & ~hole, sp, s) for f, sp in zip(st, support[c], strict=True)]
-                )
+    def consistent(ms):
+        """Each view's mask where the subject's hull (carved from all views) projects."""
+        occ = _subject(carver.carve_occupancy(ms), grid.shape)
+        if not occ.any():
+            raise InvalidInputError(
+                f"the silhouettes carve no voxel in {lo.round().tolist()} .. {hi.round().tolist()} mm with "
+                f"{min_views} views: the subject holds still in every frame, or the bounds miss him"
             )
-        lap("segment")
+        support = _project(small_rig, grid, occ, s.support_margin_px, convex=False)
+        kept = [
+            np.stack([_clean(m & sp, sp, s) for m, sp in zip(mm, ss, strict=True)])
+            for mm, ss in zip(ms, support, strict=True)
+        ]
+        return kept, support
+
+    masks, support = consistent(masks)
+    lap("carve")
+    changes: list[float] = []
+    for _ in range(s.max_iterations):
+        new = []
+        for c in range(n):
+            mm, ss, img = masks[c], support[c], images[c]
+            region = np.stack([cv2.dilate(sp.astype(np.uint8), _disk(s.grabcut_margin_px)) > 0 for sp in ss])
+            odds = _colour_odds(img, mm, region & ~mm, s.colour_bins) if s.colour_bins else None
+            out = []
+            for j in range(len(mm)):
+                m8 = mm[j].astype(np.uint8)
+                tri = np.full(m8.shape, cv2.GC_BGD, dtype=np.uint8)
+                tri[region[j]] = cv2.GC_PR_BGD
+                tri[mm[j]] = cv2.GC_PR_FGD
+                core = cv2.erode(m8, _disk(s.grabcut_erode_px)) > 0
+                if odds is not None:
+                    tri[mm[j] & (odds[j] < s.colour_doubt)] = cv2.GC_PR_BGD
+                    core &= odds[j] >= 0.5
+                tri[core] = cv2.GC_FGD
+                out.append(_grabcut(img[j], tri, s.grabcut_iterations))
+            new.append(np.stack(out))
+        lap("grabcut")
+        new, support = consistent(new)
+        lap("carve")
         total = max(1, sum(int(np.count_nonzero(m)) for m in new))
         changes.append(sum(int(np.count_nonzero(a != b)) for a, b in zip(new, masks, strict=True)) / total)
         masks = new
         if changes[-1] < s.tolerance:
             break
-    # the last masks: foreground the subject's hull supports; pixels without a background
-    # take the hull's projection (the other cameras decide)
-    either = [m | u[None] for m, u in zip(masks, unknown, strict=True)]
-    occ = _subject(carver.carve_occupancy(either), grid.shape)
-    support = _project(small_rig, grid, occ, s.support_margin_px, convex=False)
-    strict_carver = Carver(small_rig, grid, CarveSettings(k=None, min_views=min_views), lut=carver.lut)
-    tight = _project(small_rig, grid, _subject(strict_carver.carve_occupancy(either), grid.shape), 0, convex=False)
-    masks = [
-        np.stack([_clean((m & sp) | (u & tp), sp, s) for m, sp, tp in zip(mm, ss, ts, strict=True)])
-        for mm, u, ss, ts in zip(masks, unknown, support, tight, strict=True)
-    ]
-    holes = [float(u.mean()) for u in unknown]
-    lap("carve")
 
+    backgrounds, holes = [], []
+    for st, mm in zip(stacks, masks, strict=True):
+        cover = np.stack([cv2.dilate(m.astype(np.uint8), _disk(s.cover_margin_px)) > 0 for m in mm])
+        bg, _, hole = _background(st, cover, s)
+        backgrounds.append(np.clip(bg, 0, 255).astype(np.uint8))
+        holes.append(float(hole.mean()))
+    lap("background")
     out = [
-        _refine_full(f, masks[c], cover[c] | support[c], cam.image_size, s)
+        _refine_full(f, masks[c], support[c], cam.image_size, s)
         for c, (cam, f) in enumerate(zip(rig, frames, strict=True))
     ]
     lap("full_resolution")

@@ -13,13 +13,18 @@ _FS_SUFFIXES = (".xml", ".yml", ".yaml", ".json")
 _XML_HEADER = '<?xml version="1.0"?>\n'
 
 
-def _exists(path) -> Path:
+def existing_file(path, what: str, give: str | None = None) -> Path:
+    """``path`` as a Path when it names an existing file; else nssjax's error naming ``what``."""
     p = Path(path)
     if not p.exists():
-        raise DataNotFoundError(f"camera file {p} does not exist")
+        raise DataNotFoundError(f"{what} {p} does not exist")
     if p.is_dir():
-        raise InvalidInputError(f"{p} is a folder; give a camera file (.xml, .yml, .yaml, .json)")
+        raise InvalidInputError(f"{p} is a folder; give {give or f'the {what} itself'}")
     return p
+
+
+def _exists(path) -> Path:
+    return existing_file(path, "camera file", "a camera file (.xml, .yml, .yaml, .json)")
 
 
 def _open_storage(path) -> tuple[Path, cv2.FileStorage]:

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..errors import DataNotFoundError, InvalidInputError
 from ..io.atomic import atomic_open
-from ._filestorage import _open_storage, _storage_text
+from ._filestorage import _open_storage, _storage_text, existing_file
 from .cameras import Camera, Rig
 
 __all__ = [
@@ -62,15 +62,6 @@ def _unit_mm(unit: str, where: str) -> float:
     if unit not in UNITS_MM:
         raise InvalidInputError(f"{where}: unknown length unit {unit!r}; use one of {', '.join(UNITS_MM)}")
     return UNITS_MM[unit]
-
-
-def _existing_file(path, what: str) -> Path:
-    p = Path(path)
-    if not p.exists():
-        raise DataNotFoundError(f"{what} {p} does not exist")
-    if p.is_dir():
-        raise InvalidInputError(f"{p} is a folder; give the {what} itself")
-    return p
 
 
 def _make_rig(p: Path, cams: list[Camera]) -> Rig:
@@ -161,7 +152,7 @@ def read_toml_rig(path: str | os.PathLike, *, unit: str = "m") -> Rig:
             translations are in mm. A file written by nssjax records its unit in
             ``[metadata] length_unit``; a different ``unit`` raises rather than scale wrongly.
     """
-    p = _existing_file(path, "calibration file")
+    p = existing_file(path, "calibration file")
     mm = _unit_mm(unit, str(p))
     try:
         with open(p, "rb") as f:
@@ -263,7 +254,7 @@ def read_qualisys(path: str | os.PathLike, *, distortion: Literal["pose2sim", "f
             ``"file"`` takes them as they are. Qualisys documents neither; check which
             reprojects your data better when distortion matters.
     """
-    p = _existing_file(path, "Qualisys calibration")
+    p = existing_file(path, "Qualisys calibration")
     if distortion not in ("pose2sim", "file"):
         raise InvalidInputError(f"distortion must be 'pose2sim' or 'file', got {distortion!r}")
     try:
@@ -347,7 +338,7 @@ def _easymocap_paths(intri_path, extri_path) -> tuple[Path, Path]:
     else:
         q = Path(extri_path)
     for f in (p, q):
-        _existing_file(f, "EasyMocap calibration file")
+        existing_file(f, "EasyMocap calibration file")
     return p, q
 
 

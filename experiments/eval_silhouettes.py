@@ -1,12 +1,13 @@
 """Plate-free silhouettes on the real pose2sim_balancing recording against the shared masks.
 
 Frames 0:100:3 (34) of the four cameras, no empty plate: :func:`nssjax.capture.plate_free`
-with a few values of ``far_threshold`` (leave-one-camera-out: the value is chosen on three
-cameras, the fourth is scored), against the baseline that fits a median background to the
-videos themselves (what ``BackgroundModel`` would do without a plate: it puts the still torso
-into the background). Writes experiments/results/real_silhouettes.md and .png.
+with a few values of ``scene_match`` (leave-one-camera-out: the value is chosen on three
+cameras, the fourth is scored; 0 = the previous method, without the scene match), against the
+baseline that fits a median background to the videos themselves (what ``BackgroundModel`` would
+do without a plate: it puts the still torso into the background). Writes
+experiments/results/real_silhouettes.md and .png.
 
-    python experiments/eval_silhouettes.py [--step 3] [--thresholds 10 14 18]
+    python experiments/eval_silhouettes.py [--step 3] [--thresholds 0 14 22 30]
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ def figure(frames, refs, ours, picks, path):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--step", type=int, default=3)
-    ap.add_argument("--thresholds", type=float, nargs="+", default=[10.0, 14.0, 18.0])
+    ap.add_argument("--thresholds", type=float, nargs="+", default=[0.0, 14.0, 22.0, 30.0])
     args = ap.parse_args()
     idx = list(range(0, 100, args.step))
     rig = load_rig()
@@ -89,10 +90,11 @@ def main():
     runs = {}
     for th in args.thresholds:
         t = time.perf_counter()
-        res = pf.plate_free(rig, frames, settings=pf.PlateFreeSettings(far_threshold=th))
+        cv2.setRNGSeed(0)  # GrabCut draws from OpenCV's global generator
+        res = pf.plate_free(rig, frames, settings=pf.PlateFreeSettings(scene_match=th))
         runs[th] = (res, [iou(m, r) for m, r in zip(res.masks, refs, strict=True)], time.perf_counter() - t)
         print(th, [round(float(x.mean()), 3) for x in runs[th][1]], round(runs[th][2], 1), flush=True)
-    default = base_s.far_threshold if base_s.far_threshold in runs else args.thresholds[0]
+    default = base_s.scene_match if base_s.scene_match in runs else args.thresholds[0]
     res, ious, secs = runs[default]
     names = rig.names
     lines = [
@@ -101,7 +103,7 @@ def main():
         f"`python experiments/eval_silhouettes.py --step {args.step}`: frames 0:100:{args.step} ({len(idx)}) "
         "of 4 cameras,",
         "IoU against the shared MediaPipe masks (masks_mediapipe_pose, a learned segmenter's output, not",
-        f"ground truth). Settings: PlateFreeSettings() defaults (far_threshold={default}). One machine core",
+        f"ground truth). Settings: PlateFreeSettings() defaults (scene_match={default}). One machine core",
         "pair (2 shared cores), CPU JAX.",
         "",
         "## IoU per camera (in-sample: the default settings)",
@@ -120,7 +122,7 @@ def main():
                  f"{np.median(allb):.3f} | {allb.min():.3f} |")  # fmt: skip
     lines += [
         "",
-        "## Leave one camera out (far_threshold chosen on the other three cameras)",
+        "## Leave one camera out (scene_match chosen on the other three cameras)",
         "",
         "| held-out camera | chosen threshold | held-out mean IoU | in-sample best mean IoU (its own best threshold) |",
         "|---|---|---|---|",
@@ -137,7 +139,7 @@ def main():
             f"{table[:, c].max():.3f} ({ths[int(np.argmax(table[:, c]))]}) |"
         )
     lines.append(f"| mean | | {np.mean(held):.3f} | {table.max(axis=0).mean():.3f} |")
-    header = "| far_threshold | " + " | ".join(names) + " | seconds |"
+    header = "| scene_match | " + " | ".join(names) + " | seconds |"
     lines += ["", "Mean IoU per threshold and camera:", "", header, "|---|" + "---|" * (len(names) + 1)]
     for t, row in zip(ths, table, strict=True):
         lines.append(f"| {t} | " + " | ".join(f"{v:.3f}" for v in row) + f" | {runs[t][2]:.1f} |")

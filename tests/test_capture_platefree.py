@@ -46,7 +46,7 @@ def test_synthetic_masks_reach_high_iou(scene):
     res = plate_free(rig, frames, bounds=BOX, settings=PlateFreeSettings(scale=1.0, voxel_mm=40.0))
     ious = [_iou(m, t) for m, t in zip(res.masks, truth, strict=True)]
     print("synthetic IoU per camera", np.round(ious, 3), res.seconds, res.changed)
-    # measured: IoU per camera 0.747 0.914 0.922 0.658 (mean 0.810); the target min > 0.8 is not reached
+    # measured: IoU per camera 0.753 0.905 0.907 0.653 (mean 0.805); the target min > 0.8 is not reached
     assert min(ious) > 0.62
     assert np.mean(ious) > 0.78
 
@@ -112,7 +112,7 @@ def test_real_recording_reduced_resolution(shared_data):
     masks = plate_free_masks(rig, frames, settings=PlateFreeSettings(scale=0.5, max_iterations=3))
     ious = [_iou(m, r) for m, r in zip(masks, refs, strict=True)]
     print("pose2sim_balancing IoU per camera (12 frames, 1/4 size)", np.round(ious, 3))
-    # measured: 0.647 0.713 0.751 0.691 (mean 0.700); the bound states what the method reaches today
-    # (experiments/results/real_silhouettes.md: 0.75 on 34 frames at full size), not the target 0.85
-    assert np.mean(ious) > 0.66
-    assert min(ious) > 0.6
+    # measured: 0.796 0.753 0.831 0.799 (mean 0.795); the bound states what the method reaches today
+    # (experiments/results/real_silhouettes.md: 0.81 on 34 frames at full size), not the target 0.85
+    assert np.mean(ious) > 0.77
+    assert min(ious) > 0.72

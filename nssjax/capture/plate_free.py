@@ -21,7 +21,10 @@ image:
    ``grabcut_erode_px``, except that mask pixels whose colour the subject's colours across all
    frames explain poorly (``_colour_odds`` below ``colour_doubt``; 16^3-bin histograms of the
    masks and of the ring around them) become probable background and leave the definite seed;
-   then step 3 again;
+   mask pixels whose colour matches the pixel's scene estimate (:func:`_scene_match`: the median
+   over the frames where the pixel's colour is unlike the subject's, within ``scene_match``)
+   become definite background (this removes most of the held pose's ghost in the frames where
+   the subject leaves it); then step 3 again;
 5. back to full resolution (optionally a band of ``refine_band_px`` re-segmented against a
    full-size background learnt from the frames the masks leave free).
 
@@ -90,6 +93,7 @@ class PlateFreeSettings:
     grabcut_iterations: int = 2
     colour_bins: int = 16  # 0: no colour odds across frames
     colour_doubt: float = 0.3
+    scene_match: float = 22.0  # 0: off; chosen leave-one-camera-out on pose2sim_balancing (experiments/results)
 
     def __post_init__(self):
         def bad(name, why):
@@ -127,7 +131,14 @@ class PlateFreeSettings:
             bad("colour_doubt", "must be in [0, 1]")
         if self.min_free_frames < 1:
             bad("min_free_frames", "must be >= 1")
-        for name in ("chroma_threshold", "value_threshold", "noise_factor", "shadow_chroma", "far_threshold"):
+        for name in (
+            "chroma_threshold",
+            "value_threshold",
+            "noise_factor",
+            "shadow_chroma",
+            "far_threshold",
+            "scene_match",
+        ):
             if not getattr(self, name) >= 0:
                 bad(name, "must be >= 0")
         lo, hi = self.shadow_ratio
@@ -373,6 +384,22 @@ def _far_foreground(stack: np.ndarray, s: PlateFreeSettings) -> np.ndarray:
     return out
 
 
+def _scene_match(stack: np.ndarray, unlike: np.ndarray, s: PlateFreeSettings) -> np.ndarray | None:
+    """Per frame the pixels whose colour is within ``scene_match`` of that pixel's scene estimate:
+    the per-pixel median over the frames where the pixel is unlike the subject (``unlike``: colour
+    odds below ``colour_doubt``, or beyond the hull's region), where there are at least
+    ``min_free_frames`` of them. A pixel the held pose covers in most frames but shows the scene in
+    this one matches it (the held pose's ghost). stack (T, H, W, 3) float32 -> (T, H, W) bool."""
+    if s.scene_match <= 0:
+        return None
+    t = len(stack)
+    scene, _ = _masked_median(stack.reshape(t, -1, 3), unlike.reshape(t, -1))
+    scene = scene.reshape(stack.shape[1:])
+    enough = unlike.sum(axis=0) >= s.min_free_frames
+    with np.errstate(invalid="ignore"):
+        return enough[None] & (np.linalg.norm(stack - scene[None], axis=-1) < s.scene_match)
+
+
 def _grabcut(img: np.ndarray, tri: np.ndarray, iterations: int) -> np.ndarray:
     """``cv2.grabCut`` seeded by the trimap ``tri`` (GC_* labels), run on the box around its
     non-background labels (plus a margin); -> foreground (H, W) bool."""
@@ -471,6 +498,7 @@ def plate_free(
             mm, ss, img = masks[c], support[c], images[c]
             region = np.stack([cv2.dilate(sp.astype(np.uint8), _disk(s.grabcut_margin_px)) > 0 for sp in ss])
             odds = _colour_odds(img, mm, region & ~mm, s.colour_bins) if s.colour_bins else None
+            scene = _scene_match(stacks[c], (odds < s.colour_doubt) | ~region, s) if odds is not None else None
             out = []
             for j in range(len(mm)):
                 m8 = mm[j].astype(np.uint8)
@@ -481,7 +509,11 @@ def plate_free(
                 if odds is not None:
                     tri[mm[j] & (odds[j] < s.colour_doubt)] = cv2.GC_PR_BGD
                     core &= odds[j] >= 0.5
+                if scene is not None:
+                    core &= ~scene[j]
                 tri[core] = cv2.GC_FGD
+                if scene is not None:
+                    tri[mm[j] & scene[j]] = cv2.GC_BGD
                 out.append(_grabcut(img[j], tri, s.grabcut_iterations))
             new.append(np.stack(out))
         lap("grabcut")

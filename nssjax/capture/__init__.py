@@ -2,10 +2,13 @@
 
 ``Camera``/``Rig`` (cameras.py), camera files (formats.py), other tools' calibration
 files (rigfiles.py), OpenCV calibration
-(calibration.py), background subtraction (silhouettes.py), carving in JAX with a NumPy
-reference (carving.py), video frames (video.py); the ``nssjax capture`` command (cli.py).
+(calibration.py), background subtraction (silhouettes.py), silhouettes without an empty plate
+(plate_free.py), mask folders (masks.py), capture bounds from the silhouettes (bounds.py),
+carving in JAX with a NumPy reference (carving.py), video frames (video.py); the ``nssjax
+capture`` command (cli.py).
 """
 
+from .bounds import auto_bounds
 from .calibration import (
     BoardView,
     CharucoBoard,
@@ -28,6 +31,7 @@ from .formats import (
     write_camera,
     write_rig,
 )
+from .plate_free import PlateFreeSettings, plate_free_masks
 from .rigfiles import (
     detect_rig_format,
     fit_rig_to_videos,
@@ -41,6 +45,7 @@ from .silhouettes import BackgroundModel, SilhouetteSettings, clean_mask
 from .video import iter_frames, read_frames, video_info
 
 __all__ = [
+    "PlateFreeSettings", "auto_bounds", "plate_free_masks",
     "BackgroundModel", "BoardView", "Camera", "Carver", "CarveSettings", "CarvingLUT",
     "CharucoBoard", "Chessboard", "ExtrinsicsResult", "IntrinsicsResult", "PoseResult", "Rig",
     "SilhouetteSettings", "VoxelGrid", "calibrate_extrinsics", "calibrate_intrinsics",

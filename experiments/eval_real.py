@@ -19,6 +19,7 @@ model's bone lengths, the spread of the measured bone lengths, seconds per stage
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 import time
@@ -102,6 +103,11 @@ def _stats(vol: Path, work: Path, variant: str) -> dict:
     }
 
 
+def _plain(x):
+    """JSON for NumPy values."""
+    return x.tolist() if isinstance(x, np.ndarray) else float(x) if isinstance(x, np.floating) else int(x)
+
+
 def _count(xs) -> str:
     vals, n = np.unique(np.asarray(xs), return_counts=True)
     return ", ".join(f"{v}: {c}" for v, c in zip(vals, n, strict=True))
@@ -136,7 +142,7 @@ def _md(rows: dict, times: dict, args) -> str:
         row(f"model {b} (mm)", lambda r, k, b=b: f"{r['model'].get(b, float('nan')):.0f}")
 
     def cv(r, k):
-        L = r["measured_lengths"]
+        L = np.asarray(r["measured_lengths"], dtype=float)
         if len(L) < 2:
             return "-"
         c = np.nanstd(L, axis=0) / np.nanmean(L, axis=0)
@@ -177,11 +183,19 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", nargs="+", default=["masks", "plate_free"], choices=["masks", "plate_free"])
     ap.add_argument("--work", type=Path, default=Path("/tmp/nssjax-real"))
     ap.add_argument("--md", type=Path, default=HERE / "results" / "real_balancing.md")
+    ap.add_argument(
+        "--json", type=Path, default=HERE / "results" / "real_balancing.json",
+        help="the rows of every variant; a run of some variants keeps the others' rows from it",
+    )  # fmt: skip
     args = ap.parse_args(argv)
     if not DATA.is_dir():
         raise SystemExit(f"{DATA} is absent: this experiment needs ../shared/data")
     args.work.mkdir(parents=True, exist_ok=True)
     rows, times = {}, {}
+    if args.json.exists():
+        old = json.loads(args.json.read_text())
+        rows = {k: v for k, v in old["rows"].items() if k not in args.variants}
+        times = {k: v for k, v in old["times"].items() if k not in args.variants}
     for variant in args.variants:
         vol, t_cap = _capture(variant, args, args.work)
         rows[variant] = _stats(vol, args.work, variant)
@@ -192,6 +206,9 @@ def main(argv=None) -> int:
         for png in (args.work / f"overlay_{variant}").glob("*.png"):
             shutil.copy(png, dest / png.name)
         print(variant, rows[variant]["measured"], "of", rows[variant]["frames"], times[variant], flush=True)
+    order = [k for k in ("masks", "plate_free") if k in rows]
+    rows, times = {k: rows[k] for k in order}, {k: times[k] for k in order}
+    args.json.write_text(json.dumps({"rows": rows, "times": times}, indent=1, default=_plain))
     args.md.write_text(_md(rows, times, args))
     print(args.md.read_text())
     return 0

@@ -99,15 +99,23 @@ def _synth_main(args) -> int:
 
 def _load_frames(path: Path, voxel_mm: float | None):
     """Frames of a volume file, a sequence file or a folder of frame files, and the stored fps."""
+    from .capture.masks import natural_key
     from .errors import DataNotFoundError
     from .io import load_sequence, sequence_fps
 
     vs = None if voxel_mm is None else float(voxel_mm)
     if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.suffix in (".npz", ".npy") and not p.name.startswith("."))
+        files = sorted(
+            (p for p in path.iterdir() if p.suffix in (".npz", ".npy") and not p.name.startswith(".")),
+            key=lambda p: natural_key(p.name),
+        )  # frame1, frame2, frame10
         if not files:
             raise DataNotFoundError(f"{path} holds no .npz or .npy volume files")
         vols = [v for f in files for v in load_sequence(f, voxel_size=vs)]
+        sizes = sorted({tuple(np.round(v.voxel_size, 6)) for v in vols})
+        if len(sizes) > 1:
+            print(f"nssjax run: warning: the frames of {path} have {len(sizes)} voxel sizes ({sizes}); one sequence "
+                  "should have one", file=sys.stderr)  # fmt: skip
         return vols, None
     if not path.exists():
         raise DataNotFoundError(f"input {path} does not exist")

@@ -181,6 +181,8 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
         >>> result.status.name, result.n_limbs
         ('OK', 5)
     """
+    if config is not None and not isinstance(config, Config):
+        raise InvalidInputError(f"config must be an nssjax.Config, got {type(config).__name__} {config!r}")
     cfg = config or Config()
     if cameras is None:
         return _run(volume, cfg, throw=throw, refine=refine)

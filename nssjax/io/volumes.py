@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import os
 import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -124,8 +125,11 @@ def _read(path: str | os.PathLike) -> tuple[Path, dict[str, np.ndarray]]:
             return p, {"occupancy": np.load(p, allow_pickle=False)}
         with np.load(p, allow_pickle=False) as z:
             return p, {k: z[k] for k in z.files}
-    except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise InvalidInputError(f"{p}: not a readable NumPy file ({exc})") from exc
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        # an empty file (an interrupted copy), a corrupt deflate stream, a damaged header
+        raise InvalidInputError(f"{p}: not a readable NumPy file ({type(exc).__name__}: {exc}); copy it again") from exc
+    except MemoryError as exc:  # a header that declares an impossible shape
+        raise InvalidInputError(f"{p}: its header declares an array too large to load; the file is damaged") from exc
 
 
 def _occupancy(p: Path, data: dict[str, np.ndarray]) -> np.ndarray:
@@ -213,13 +217,28 @@ def save_sequence(
     return p
 
 
+FPS_RANGE = (0.01, 100_000.0)
+"""Capture rates a sequence file may store (Hz): a frame every 100 s to 100 kHz."""
+
+
 def sequence_fps(path: str | os.PathLike) -> float | None:
     """The capture rate stored in a sequence file by ``save_sequence(..., fps=)``, or None."""
     _, data = _read(path)
     if "fps" not in data:
         return None
-    fps = float(np.asarray(data["fps"]))
-    return fps if np.isfinite(fps) and fps > 0 else None
+    raw = np.asarray(data["fps"])
+    if raw.shape != () or not np.issubdtype(raw.dtype, np.number) or np.issubdtype(raw.dtype, np.complexfloating):
+        raise InvalidInputError(
+            f"{path}: the stored fps is not one number (shape {raw.shape}, dtype {raw.dtype}); "
+            "pass --fps / fps= instead"
+        )
+    fps = float(raw)
+    if not (np.isfinite(fps) and FPS_RANGE[0] <= fps <= FPS_RANGE[1]):
+        raise InvalidInputError(
+            f"{path}: the stored fps {fps!r} is not a capture rate ({FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} Hz); "
+            "pass --fps / fps= instead"
+        )
+    return fps
 
 
 def load_sequence(path: str | os.PathLike, *, voxel_size=None, origin=None) -> list[Volume]:

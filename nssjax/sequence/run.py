@@ -209,6 +209,10 @@ def run_sequence(
         (12, (12, 15, 3))
     """
     fps = _check_fps(fps)
+    if config is not None and not isinstance(config, Config):
+        raise InvalidInputError(f"config must be an nssjax.Config, got {type(config).__name__} {config!r}")
+    if sequence is not None and not isinstance(sequence, SequenceConfig):
+        raise InvalidInputError(f"sequence must be a SequenceConfig, got {type(sequence).__name__} {sequence!r}")
     cfg = config or Config()
     seq_cfg = sequence or SequenceConfig()
     if isinstance(volumes, Volume):

@@ -48,6 +48,8 @@ def _synth_main(args) -> int:
 
     if not (np.isfinite(args.voxel_mm) and args.voxel_mm > 0):
         raise NssjaxError(f"--voxel-mm must be a positive number of mm, got {args.voxel_mm}")
+    if not (np.isfinite(args.height_mm) and 300.0 <= args.height_mm <= 3000.0):
+        raise NssjaxError(f"--height-mm must be a body height in mm (300 to 3000), got {args.height_mm}")
     if args.frames is not None and args.frames < 1:
         raise NssjaxError(f"--frames must be at least 1, got {args.frames}")
     prop = S.Proportions(height_mm=args.height_mm)
@@ -112,11 +114,7 @@ def _load_frames(path: Path, voxel_mm: float | None):
         if not files:
             raise DataNotFoundError(f"{path} holds no .npz or .npy volume files")
         vols = [v for f in files for v in load_sequence(f, voxel_size=vs)]
-        sizes = sorted({tuple(np.round(v.voxel_size, 6)) for v in vols})
-        if len(sizes) > 1:
-            print(f"nssjax run: warning: the frames of {path} have {len(sizes)} voxel sizes ({sizes}); one sequence "
-                  "should have one", file=sys.stderr)  # fmt: skip
-        return vols, None
+        return vols, None  # mixed voxel sizes: run_sequence warns
     if not path.exists():
         raise DataNotFoundError(f"input {path} does not exist")
     return load_sequence(path, voxel_size=vs), sequence_fps(path)
@@ -193,6 +191,28 @@ def _capture_record(path: Path):
     return load_capture(path)
 
 
+def _check_run_options(args) -> None:
+    """What ``nssjax run`` would otherwise find wrong only after all the work: the BVH channel order,
+    a figures folder that is a file, output names the file system refuses."""
+    import os
+
+    from .kinematics.rotations import _order
+
+    if any(o.suffix.lower() == ".bvh" for o in args.output):
+        try:
+            _order(args.channel_order)
+        except NssjaxError as exc:
+            raise NssjaxError(f"--channel-order {args.channel_order!r}: {exc}") from exc
+    if args.figures is not None and args.figures.exists() and not args.figures.is_dir():
+        raise NssjaxError(f"--figures {args.figures} is a file; give a folder (it is created)")
+    if args.overlay is not None and args.overlay.exists() and not args.overlay.is_dir():
+        raise NssjaxError(f"--overlay {args.overlay} is a file; give a folder (it is created)")
+    for out in args.output:
+        limit = os.pathconf(out.parent if str(out.parent) else ".", "PC_NAME_MAX")
+        if len(os.fsencode(out.name)) + 24 > limit:  # the atomic write's temporary name is longer
+            raise NssjaxError(f"--output {out.name[:40]}...: the name is too long for the file system ({limit} bytes)")
+
+
 def _check_overlay(args, capture):
     """The capture record (with its videos present) and the overlay folder, before any work."""
     from .errors import InvalidInputError
@@ -218,6 +238,7 @@ def _run_main(args) -> int:
     from .sequence import Fill, SequenceConfig, run_sequence
 
     outputs = _check_outputs(args.output)
+    _check_run_options(args)
     capture = _capture_record(args.input)
     if args.overlay is not None:
         _check_overlay(args, capture)

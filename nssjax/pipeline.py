@@ -274,16 +274,17 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
                 why = _human_proportions(body)
                 if why is not None:
                     refused, body, why = body, None, f"posture refused: {why}"
-            except TopologyNotFoundError as exc:
-                body, why = None, str(exc)  # not a human's five limbs: the sequence pass fills the frame
+            except (TopologyNotFoundError, InvalidInputError) as exc:
+                # not a human's five limbs (or a degenerate frame on the curve): the sequence pass fills the frame
+                body, why = None, str(exc)
             if body is None and cfg.retry_topology and _retry_worthy(curve, cfg.nss):
                 tree2, curve2 = skeleton(
                     dataclasses.replace(cfg.nss, max_limbs=HUMAN_LIMBS, max_branching=HUMAN_BRANCHING)
                 )
                 try:
                     body = _posture(_Partial(emb, curve2))
-                except TopologyNotFoundError:
-                    body = None
+                except (TopologyNotFoundError, InvalidInputError):
+                    body = None  # the retried curve gives none: the first curve stays
                 if body is not None and _human_proportions(body) is not None:
                     body = None  # pruned and merged into a wrong tree (a limb fused to the body): no posture
                 if body is not None:

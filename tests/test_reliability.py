@@ -71,11 +71,71 @@ def test_settings_of_the_wrong_type_are_refused():
         nssjax.run_sequence([v], sequence={"cutoff_hz": 3}, fps=10.0)
 
 
-def test_frame_folders_run_in_natural_order(tmp_path, capsys):
+def test_frame_folders_run_in_natural_order(tmp_path):
     for i, n in ((1, 5), (2, 6), (10, 7)):  # a grid size per frame tells the order
         save_sequence(tmp_path / f"frame{i}.npz", [_vol(n)])
     vols, fps = _load_frames(tmp_path, None)
     assert [v.shape[0] for v in vols] == [5, 6, 7] and fps is None
-    save_sequence(tmp_path / "frame11.npz", [_vol(8, voxel=25.0)])
-    _load_frames(tmp_path, None)
-    assert "2 voxel sizes" in capsys.readouterr().err
+
+
+def _cli(*argv) -> tuple[int, str]:
+    import contextlib
+    import io
+
+    from nssjax.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        rc = main([str(a) for a in argv])
+    return rc, err.getvalue()
+
+
+def test_run_options_checked_before_any_work(tmp_path):
+    src = save_sequence(tmp_path / "seq.npz", [_vol()], fps=10.0)
+    (tmp_path / "afile").write_text("x")
+    for argv, message in [
+        (["-o", tmp_path / "x.bvh", "--channel-order", "QQQ"], "--channel-order 'QQQ'"),
+        (["-o", tmp_path / "x.bvh", "--figures", tmp_path / "afile"], "is a file; give a folder"),
+        (["-o", tmp_path / ("m" * 250 + ".bvh")], "too long for the file system"),
+    ]:
+        rc, err = _cli("run", src, *argv, "--quiet")
+        assert rc == 1 and message in err, err
+        assert "nssjax run:" in err and "frames at" not in err  # nothing ran
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "seq.npz"]
+
+
+def test_synth_and_simulate_refuse_impossible_numbers(tmp_path):
+    rc, err = _cli("synth", "--height-mm", -1, "--out", tmp_path / "s")
+    assert rc == 1 and "--height-mm must be a body height" in err
+    bvh = tmp_path / "a.bvh"
+    bvh.write_text("HIERARCHY\n")
+    for seconds in (-1, 0):
+        rc, err = _cli("simulate", bvh, "--seconds", seconds, "--out", tmp_path / "sim")
+        assert rc == 1 and "--seconds must be a positive number" in err
+    assert not (tmp_path / "s").exists() and not (tmp_path / "sim").exists()
+
+
+def test_a_degenerate_frame_on_the_curve_leaves_the_frame_to_the_sequence(monkeypatch):
+    """A posture that raises InvalidInputError (a degenerate body frame) gives a result without a
+    posture and the reason, not FAILED and not an exception with throw=True."""
+    import nssjax.pipeline as PL
+    import nssjax.synth as S
+
+    def broken(_):
+        raise InvalidInputError("frame_from_z_axis: the z axis has zero length")
+
+    monkeypatch.setattr(PL, "_posture", broken)
+    res = nssjax.run(S.demo_volume(50.0), throw=True)
+    assert res.ok and res.posture is None and "zero length" in res.posture_error
+
+
+def test_a_volume_of_no_person_s_size_is_flagged():
+    import nssjax.synth as S
+    from nssjax.sequence.run import _size_warnings
+
+    v = S.demo_volume(50.0)
+    assert _size_warnings([v, v]) == []
+    metres = Volume(v.occupancy, 0.05)  # the voxel size in metres, given as mm
+    (w,) = _size_warnings([metres])
+    assert "is the voxel size in mm?" in w
+    assert "2 voxel sizes" in _size_warnings([v, Volume(v.occupancy, 25.0)])[0]

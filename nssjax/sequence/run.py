@@ -225,7 +225,7 @@ def run_sequence(
     results = _frames(vols, cfg, progress, cameras)
     timings["frames"] = time.perf_counter() - t0
     T = len(vols)
-    warnings: list[str] = []
+    warnings: list[str] = _size_warnings(vols)
 
     # 2. outliers, then labels corresponded between the frames kept
     t = time.perf_counter()
@@ -384,6 +384,31 @@ def run_sequence(
     from .refinement import refine_motion
 
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
+
+
+BODY_EXTENT_MM = (300.0, 5000.0)
+"""The largest extent of a person's volume lies in this range (mm): outside it the voxel size is
+likely in another unit (metres given as mm: a 1.8 mm person) or the volume is no person's."""
+
+
+def _size_warnings(vols) -> list[str]:
+    """Warnings for volumes whose size is not a person's, or whose voxel sizes differ."""
+    out = []
+    sizes = {tuple(np.round(np.asarray(v.voxel_size, dtype=float), 6)) for v in vols}
+    if len(sizes) > 1:
+        out.append(f"the frames have {len(sizes)} voxel sizes ({sorted(sizes)}); one sequence should have one")
+    ext = []
+    for v in vols[:: max(1, len(vols) // 10)]:
+        idx = v.indices()
+        if len(idx):
+            ext.append(float(np.max((idx.max(0) - idx.min(0) + 1) * np.asarray(v.voxel_size))))
+    if ext and not BODY_EXTENT_MM[0] <= float(np.median(ext)) <= BODY_EXTENT_MM[1]:
+        out.append(
+            f"the volumes are {np.median(ext):.4g} mm across at {float(np.max(vols[0].voxel_size)):g} mm voxels, not a "
+            f"person's {BODY_EXTENT_MM[0]:g}-{BODY_EXTENT_MM[1]:g} mm: is the voxel size in mm? (the pipeline's "
+            "lengths are in mm)"
+        )
+    return out
 
 
 def _refused_starts(model, results, postures, root, G, how, limb_pose) -> dict:

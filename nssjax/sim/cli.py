@@ -7,6 +7,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+import numpy as np
+
 __all__ = ["add_parser"]
 
 
@@ -34,8 +36,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def main(args) -> int:
+    from ..errors import NssjaxError
     from .drive import save_result, simulate
     from .mjcf import SimSettings
+
+    if args.seconds is not None and not (np.isfinite(args.seconds) and args.seconds > 0):
+        raise NssjaxError(f"--seconds must be a positive number of seconds, got {args.seconds}")
+    if not (np.isfinite(args.timestep) and 0 < args.timestep <= 0.05):
+        raise NssjaxError(f"--timestep must be in (0, 0.05] s, got {args.timestep}")
 
     result = simulate(
         args.bvh,

@@ -94,6 +94,8 @@ def test_bone_directions(frames, name, t, known):
     errs, _ = bone_errors(res, f, P)
     worst = max(errs, key=errs.get)
     if known and errs[worst] > 10.0:
+        # the known case measured 10.5 degrees: beyond 15 it is a regression, not the known gap
+        assert errs[worst] <= 15.0, {k: round(v, 1) for k, v in errs.items()}
         pytest.xfail(f"known: {known} (worst {worst} {errs[worst]:.1f} deg)")
     assert errs[worst] <= 10.0, {k: round(v, 1) for k, v in errs.items()}
 

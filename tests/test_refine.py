@@ -127,7 +127,9 @@ def test_perturbed_pose_converges_back(solver):
     assert np.all(after[trunk_legs] < 5.0), (before.round(1), after.round(1))
     if not np.all(after < 5.0):
         # known gap: at 40 mm voxels (arms two voxels across) an arm can end 10-40 degrees
-        # off at a cost as low as the truth's (slack 0 did not change that) -- see refine.md
+        # off at a cost as low as the truth's (slack 0 did not change that) -- see refine.md.
+        # Measured at most 36.9 degrees (lm), 14.0 (gauss_newton), 21.0 (lbfgsb): worse is a regression
+        assert np.all(after < 45.0), f"an arm {after.max():.1f} degrees off (measured at most 36.9)"
         pytest.xfail(f"arms not back within 5 degrees: {after.round(1)}")
 
 

@@ -160,7 +160,6 @@ def test_capture_plate_free_default(captured, recording):
     """Without --masks or --background the plate-free method makes the silhouettes: the plumbing
     only (the three selected frames alone, ~20 s; what the method finds is its own tests' business:
     with 12 more frames to learn the background from it takes ~60 s)."""
-    pytest.importorskip("nssjax.capture.plate_free", reason="nssjax.capture.plate_free is not in this tree yet")
     from nssjax.io.volumes import load_capture
 
     d, _, _, _, _ = captured

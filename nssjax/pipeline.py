@@ -10,12 +10,12 @@ import dataclasses
 import time
 from dataclasses import dataclass
 from enum import Enum
-from types import MappingProxyType
 
 import numpy as np
 
 from .config import Config
 from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError, TopologyNotFoundError
+from .frozenmap import FrozenMap, pickles_read_only
 from .kinematics.posture import LIMB_LABELS, frame_lengths
 from .kinematics.posture import posture as _posture
 from .manifold.isomap import Embedding, isomap
@@ -55,6 +55,7 @@ class Status(Enum):
         return self.value
 
 
+@pickles_read_only
 @dataclass(frozen=True, eq=False)
 class Result:
     """Everything :func:`run` did to one volume.
@@ -69,7 +70,7 @@ class Result:
     shell_tree: ShellTree | None
     skeleton: SkeletonCurve | None
     warnings: tuple[str, ...]
-    timings: MappingProxyType
+    timings: FrozenMap
     error: str | None = None
     posture: object | None = None  # kinematics.Posture when the curve has a human's five limbs, else None
     refinement: object | None = None  # refine.RefineReport when run(..., refine=) refined the posture
@@ -219,7 +220,7 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
     timings = dict(final.timings)
     timings["ghosts"] = t_ghosts
     timings["total"] = time.perf_counter() - t0
-    return dataclasses.replace(final, ghosts=report, warnings=tuple(warnings), timings=MappingProxyType(timings))
+    return dataclasses.replace(final, ghosts=report, warnings=tuple(warnings), timings=FrozenMap(timings))
 
 
 def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
@@ -317,10 +318,10 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
         if throw:
             raise
         timings["total"] = time.perf_counter() - t0
-        return Result(volume, Status.FAILED, None, None, None, tuple(warnings), MappingProxyType(timings), str(exc))
+        return Result(volume, Status.FAILED, None, None, None, tuple(warnings), FrozenMap(timings), str(exc))
     timings["total"] = time.perf_counter() - t0
     return Result(
-        volume, status, emb, tree, curve, tuple(warnings), MappingProxyType(timings), posture=body,
+        volume, status, emb, tree, curve, tuple(warnings), FrozenMap(timings), posture=body,
         refinement=report, posture_error=None if body is not None else why,
         refused_posture=refused if body is None else None,
     )  # fmt: skip

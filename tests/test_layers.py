@@ -19,7 +19,7 @@ ROOT = Path(nssjax.__file__).parent
 # Each entry is a module or a package prefix; the longest matching prefix gives a module's layer.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.errors",),
-    ("nssjax.types", "nssjax.geometry", "nssjax._progress"),
+    ("nssjax.types", "nssjax.geometry", "nssjax._progress", "nssjax.frozenmap", "nssjax.cache"),
     ("nssjax.io.atomic",),
     ("nssjax.capture",),
     ("nssjax.manifold",),
@@ -38,7 +38,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.viz",),
     ("nssjax.baselines",),
     ("nssjax.demo",),
-    ("nssjax.cli", "nssjax.capture.cli", "nssjax.sim.cli"),
+    ("nssjax.cli", "nssjax.capture.cli", "nssjax.sim.cli", "nssjax.batch"),
 )
 
 

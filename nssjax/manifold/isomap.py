@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import Literal
 
 import jax
@@ -20,6 +19,7 @@ import numpy as np
 from jaxtyping import Bool, Float, Int
 
 from ..errors import EmptyVolumeError, InvalidInputError
+from ..frozenmap import FrozenMap, pickles_read_only
 from ..types import Volume, frozen
 from ._padding import resolve_dtype
 from .geodesic import Method, _padded_all_pairs_any_order, _padded_from_sources_any_order
@@ -40,6 +40,7 @@ AUTO_EXACT_MAX_N = 2048
 AUTO_LANDMARKS = 256
 
 
+@pickles_read_only
 @dataclass(frozen=True, eq=False)
 class Embedding:
     """An Isomap embedding: intrinsic coordinates of the points of the kept component.
@@ -69,8 +70,8 @@ class Embedding:
     method: str
     landmark_indices: Int[np.ndarray, " L"] | None
     dropped: tuple[int, ...]
-    timings: MappingProxyType
-    info: MappingProxyType
+    timings: FrozenMap
+    info: FrozenMap
 
     @property
     def n_points(self) -> int:
@@ -232,6 +233,6 @@ def isomap(
         method=method_name,
         landmark_indices=None if lm_idx is None else frozen(lm_idx),
         dropped=graph.dropped,
-        timings=MappingProxyType(timings),
-        info=MappingProxyType(info),
+        timings=FrozenMap(timings),
+        info=FrozenMap(info),
     )

@@ -14,12 +14,12 @@ from dataclasses import dataclass
 from enum import Enum
 from functools import cached_property
 from pathlib import Path
-from types import MappingProxyType
 
 import numpy as np
 from jaxtyping import Float
 
 from ..errors import InvalidInputError
+from ..frozenmap import FrozenMap, pickles_read_only
 from ..io.bvh import BVH, bvh_from_rotations, write_bvh
 from ..kinematics.model import JOINT_NAMES, KinematicModel, bvh_names, joint_positions, rest_rotations
 
@@ -39,6 +39,7 @@ class Fill(Enum):
     FITTED = "no posture in this frame: the sequence's model fitted into its voxels"
 
 
+@pickles_read_only
 @dataclass(frozen=True, eq=False)
 class Motion:
     """The kinematic motion of a sequence, posed on its one normalized model.
@@ -64,7 +65,7 @@ class Motion:
     measured_joints: Float[np.ndarray, "T J 3"]
     results: tuple | None
     warnings: tuple[str, ...]
-    timings: MappingProxyType
+    timings: FrozenMap
     cutoff_hz: float | None
 
     @property

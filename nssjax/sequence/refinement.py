@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from types import MappingProxyType
 
 import jax
 import jax.numpy as jnp
@@ -22,6 +21,7 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import EmptyVolumeError, InvalidInputError
+from ..frozenmap import FrozenMap
 from ..kinematics.model import KinematicModel, locals_from_globals
 from ..kinematics.posture import Posture
 from ..refine.api import RefineReport, _poses, _ro, make_frames, refine_frame
@@ -114,7 +114,7 @@ def refine_motion_with_report(motion, config: RefineConfig | None = None, *, poi
     out = dataclasses.replace(
         motion,
         root_positions=_ro(root), global_rotations=_ro(G), local_rotations=_ro(locals_from_globals(G, model.parents)),
-        segments=_ro(seg), fill=fill, warnings=tuple(warnings), timings=MappingProxyType(timings), model=model,
+        segments=_ro(seg), fill=fill, warnings=tuple(warnings), timings=FrozenMap(timings), model=model,
     )  # fmt: skip
     rep = RefineReport(
         cfg.solver, steps, np.asarray(c0, dtype=np.float64), np.asarray(c1, dtype=np.float64),

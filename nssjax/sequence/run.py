@@ -30,7 +30,6 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
-from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 import jax
@@ -39,6 +38,7 @@ import numpy as np
 from .._progress import progress as _progress
 from ..config import Config
 from ..errors import InvalidInputError, NssjaxError, TopologyNotFoundError
+from ..frozenmap import FrozenMap
 from ..kinematics.model import (
     JOINT_NAMES,
     globals_from_locals,
@@ -376,7 +376,7 @@ def run_sequence(
         measured_joints=_ro(measured_joints),
         results=tuple(results) if keep_results else None,
         warnings=tuple(warnings),
-        timings=MappingProxyType(timings),
+        timings=FrozenMap(timings),
         cutoff_hz=used_cutoff,
     )
     if refine is None:

@@ -121,7 +121,7 @@ def test_a_degenerate_frame_on_the_curve_leaves_the_frame_to_the_sequence(monkey
     import nssjax.pipeline as PL
     import nssjax.synth as S
 
-    def broken(_):
+    def broken(*_args, **_kwargs):
         raise InvalidInputError("frame_from_z_axis: the z axis has zero length")
 
     monkeypatch.setattr(PL, "_posture", broken)
@@ -139,3 +139,84 @@ def test_a_volume_of_no_person_s_size_is_flagged():
     (w,) = _size_warnings([metres])
     assert "is the voxel size in mm?" in w
     assert "2 voxel sizes" in _size_warnings([v, Volume(v.occupancy, 25.0)])[0]
+
+
+def _chain_bvh(depth: int, frames: str = "1", frame_time: str = "0.1") -> str:
+    root = "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
+    lines = ["HIERARCHY", "ROOT j0", "{", "OFFSET 0 0 0", root]
+    for i in range(1, depth):
+        lines += [f"JOINT j{i}", "{", "OFFSET 0 0 10", "CHANNELS 3 Zrotation Xrotation Yrotation"]
+    lines += ["End Site", "{", "OFFSET 0 0 10", "}"] + ["}"] * depth
+    lines += ["MOTION", f"Frames: {frames}", f"Frame Time: {frame_time}", " ".join(["0"] * (3 + 3 * depth))]
+    return "\n".join(lines) + "\n"
+
+
+def test_a_1500_deep_joint_chain_parses_and_writes(tmp_path):
+    """The parser and the writer walk the hierarchy with a stack: no RecursionError."""
+    from nssjax.io.bvh import format_bvh, parse_bvh
+
+    bvh = parse_bvh(_chain_bvh(1500))
+    assert len(bvh.joints) == 1500 and bvh.joints[-1].parent == 1498 and bvh.joints[-1].end_site == (0.0, 0.0, 10.0)
+    again = parse_bvh(format_bvh(bvh))
+    assert again.names == bvh.names and np.array_equal(again.parents, bvh.parents)
+
+
+def test_a_utf8_byte_order_mark_is_accepted(tmp_path):
+    from nssjax.io.bvh import parse_bvh, read_bvh
+
+    p = tmp_path / "bom.bvh"
+    p.write_bytes(b"\xef\xbb\xbf" + _chain_bvh(3).encode())
+    assert read_bvh(p).names == ["j0", "j1", "j2"]
+    assert parse_bvh("\ufeff" + _chain_bvh(3)).names == ["j0", "j1", "j2"]
+    with pytest.raises(nssjax.BVHParseError, match="invisible characters"):  # a zero-width space stays refused
+        parse_bvh("\u200b" + _chain_bvh(3))
+
+
+@pytest.mark.parametrize(
+    ("frames", "frame_time", "message"),
+    [
+        ("1", "1e9", "no capture rate"),
+        ("1000000000000", "0.01", "longer than 86400 s"),
+        ("800000000", "0.0001", "file ends after 1 of the 800000000 frames"),
+    ],
+)
+def test_a_huge_frame_time_or_count_is_refused_before_allocating(frames, frame_time, message):
+    from nssjax.io.bvh import parse_bvh
+
+    with pytest.raises(nssjax.BVHParseError, match=message):
+        parse_bvh(_chain_bvh(3, frames, frame_time))
+
+
+def test_run_sequence_throw_false_returns_the_failure():
+    from nssjax.sequence import SequenceFailure
+
+    blob = _vol(8)  # no limbs in any frame: no model to build
+    with pytest.raises(nssjax.TopologyNotFoundError):
+        nssjax.run_sequence([blob, blob], fps=10.0)
+    out = nssjax.run_sequence([blob, blob], fps=10.0, throw=False)
+    assert isinstance(out, SequenceFailure) and not out.ok and out.n_frames == 2
+    assert "TopologyNotFoundError" in out.error and all("NO_LIMBS" in r for r in out.reasons)
+    assert [r.status.name for r in out.results] == ["NO_LIMBS", "NO_LIMBS"]
+    with pytest.raises(InvalidInputError, match="frame 1 is a str"):  # a wrong argument raises in both modes
+        nssjax.run_sequence([blob, "x"], fps=10.0, throw=False)
+
+
+def test_a_grid_above_the_limit_is_refused_with_its_extent(monkeypatch):
+    from nssjax.capture import CarvingLUT, VoxelGrid
+    from nssjax.synth import grid_for_bounds
+
+    with pytest.raises(InvalidInputError, match=r"1105 x 1105 x 1105 voxels \(5.525e\+04 .* mm at 50 mm voxels\)"):
+        grid_for_bounds(np.array([[0.0, 0, 0], [55e3, 55e3, 55e3]]), 50.0)  # a body scaled to 55 m
+    monkeypatch.setenv("NSSJAX_MAX_GRID_BYTES", "1e6")
+    with pytest.raises(InvalidInputError, match="the carving grid of 200 x 200 x 200 voxels"):
+        CarvingLUT.build(nssjax.synth.ring_rig(np.zeros(3), 4), VoxelGrid((200, 200, 200), 10.0, np.zeros(3)))
+    monkeypatch.setenv("NSSJAX_MAX_GRID_BYTES", "1e12")
+    assert grid_for_bounds(np.array([[0.0, 0, 0], [55e3, 55e3, 55e3]]), 50.0).shape == (1105, 1105, 1105)
+
+
+@pytest.mark.parametrize("target", ["/proc/x.bvh", "/sys/x.bvh", "/dev/null"])
+def test_an_output_where_no_file_can_be_made_is_refused(target):
+    from nssjax.io.atomic import check_output_path
+
+    with pytest.raises(InvalidInputError, match="cannot write|not a regular file"):
+        check_output_path(target)

@@ -19,6 +19,7 @@ classic rule: outside any camera's view means empty).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -33,7 +34,48 @@ from ..errors import InvalidInputError
 from ..types import Volume
 from .cameras import Rig
 
-__all__ = ["VoxelGrid", "CarveSettings", "CarvingLUT", "Carver", "carve_reference"]
+__all__ = [
+    "MAX_GRID_BYTES", "VoxelGrid", "CarveSettings", "CarvingLUT", "Carver", "carve_reference", "check_grid_size",
+    "max_grid_bytes",
+]  # fmt: skip
+
+MAX_GRID_BYTES = 2e9
+"""The most memory (bytes) one voxel grid may take: larger grids are refused before anything is
+allocated (``check_grid_size``), with their extent and voxel size in the message. Raise it here,
+or with the environment variable ``NSSJAX_MAX_GRID_BYTES`` (e.g. ``8e9``), which wins when set."""
+
+
+def max_grid_bytes() -> float:
+    """The grid limit in force: ``NSSJAX_MAX_GRID_BYTES`` when set, else ``MAX_GRID_BYTES``."""
+    raw = os.environ.get("NSSJAX_MAX_GRID_BYTES")
+    if raw is None or not raw.strip():
+        return float(MAX_GRID_BYTES)
+    try:
+        value = float(raw)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value > 0):
+        raise InvalidInputError(f"NSSJAX_MAX_GRID_BYTES must be a positive number of bytes (e.g. 8e9), got {raw!r}")
+    return value
+
+
+def check_grid_size(shape, voxel_size, bytes_per_voxel: float, what: str = "the voxel grid") -> None:
+    """Refuse (InvalidInputError) a grid of ``shape`` voxels that would need more than
+    :func:`max_grid_bytes` at ``bytes_per_voxel``; the message gives the grid's extent in mm and
+    its voxel size, the usual causes of a huge grid (a voxel size in metres, bounds in metres
+    read as mm, a body scaled to tens of metres) being visible there."""
+    dims = np.asarray([float(s) for s in shape], dtype=np.float64)
+    vs = np.broadcast_to(np.asarray(voxel_size, dtype=np.float64), (3,))
+    need = float(np.prod(dims)) * float(bytes_per_voxel)
+    limit = max_grid_bytes()
+    if not need <= limit:
+        extent = " x ".join(f"{e:.4g}" for e in dims * vs)
+        size = " x ".join(f"{int(d)}" for d in dims)
+        raise InvalidInputError(
+            f"{what} of {size} voxels ({extent} mm at {'/'.join(f'{v:g}' for v in np.unique(vs))} mm voxels) would "
+            f"need {need / 1e9:.3g} GB, above the {limit / 1e9:.3g} GB limit: use a larger voxel size or smaller "
+            "bounds (is a length in metres read as mm?), or raise the limit with NSSJAX_MAX_GRID_BYTES"
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,6 +172,8 @@ class CarvingLUT:
         offsets = np.concatenate([[0], np.cumsum([w * h for w, h in sizes])]).astype(np.int64)
         if offsets[-1] >= np.iinfo(np.int32).max:
             raise InvalidInputError("the rig's images together exceed 2^31 pixels")
+        # the table (int32 a camera) and the voxel centres with their indices (2 x 3 x 8 bytes)
+        check_grid_size(grid.shape, grid.voxel_size, 4 * len(rig) + 48, "the carving grid")
         index = np.full((len(rig), grid.n_voxels), -1, dtype=np.int32)
         centres = grid.centres()
         for start in range(0, grid.n_voxels, chunk):
@@ -256,6 +300,7 @@ def carve_reference(
     """Plain NumPy + ``cv2.projectPoints`` carving of one frame, no look-up table: the
     reference the JAX carver is tested against (same rule, see the module docstring)."""
     s = settings or CarveSettings()
+    check_grid_size(grid.shape, grid.voxel_size, 64, "the carving grid")  # centres, indices and two counts
     centres = grid.centres()
     n_in = np.zeros(len(centres), dtype=np.int64)
     n_seen = np.zeros(len(centres), dtype=np.int64)

@@ -6,6 +6,7 @@ A reader never sees a half-written file, and a failed write leaves any earlier f
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -18,17 +19,51 @@ __all__ = ["atomic_path", "atomic_open", "check_output_path"]
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
-    """Return ``path`` as a Path after checking that its folder exists and is writable."""
-    p = Path(path)
-    if p.exists() and p.is_dir():
+    """Return ``path`` as a Path after checking that a file can be written there.
+
+    Refused with InvalidInputError: a folder, something that is not a regular file (a device,
+    a pipe), a missing or unwritable folder, and any folder where creating a file fails
+    (``/proc``, ``/sys``, a read-only file system, a name too long for the file system): a
+    temporary file is created beside ``path`` (the one :func:`atomic_path` would write) and
+    removed again, so the check is the write itself, not a guess from permission bits.
+    """
+    try:
+        p = Path(path)
+        exists = p.exists()
+    except (TypeError, ValueError) as exc:  # not a path, an embedded NUL byte
+        raise InvalidInputError(f"malformed output path {path!r}: {exc}") from exc
+    except OSError as exc:  # e.g. a name too long to even look up
+        raise InvalidInputError(f"cannot write {path}: {exc.strerror or exc}") from exc
+    if exists and p.is_dir():
         raise InvalidInputError(f"output path {p} is a folder; give a file name inside it")
+    if exists and not p.is_file():
+        raise InvalidInputError(f"output path {p} is not a regular file (a device or a pipe?); give a file name")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.exists():
         raise InvalidInputError(
             f"cannot write {p}: folder {parent} does not exist; create it first"
         )
+    if not parent.is_dir():
+        raise InvalidInputError(f"cannot write {p}: {parent} is not a folder")
     if not os.access(parent, os.W_OK):
         raise InvalidInputError(f"cannot write {p}: folder {parent} is not writable")
+    try:
+        prefix, suffix = f".{p.name}.", "".join(p.suffixes)  # the names atomic_path's temporary files get
+        fd, probe = tempfile.mkstemp(dir=parent, prefix=prefix, suffix=suffix)
+    except OSError as exc:  # /proc, /sys, a read-only file system, a name too long
+        if exc.errno == errno.ENAMETOOLONG:
+            raise InvalidInputError(
+                f"cannot write {p.name[:40]}...: the name is too long for the file system (with the temporary "
+                f"file's {len(prefix) - len(p.name) + 8 + len(suffix)} extra characters); choose a shorter name"
+            ) from exc
+        raise InvalidInputError(
+            f"cannot write {p}: creating a file in {parent} fails ({exc.strerror or exc}); "
+            "choose another folder or name"
+        ) from exc
+    except ValueError as exc:  # an embedded NUL byte
+        raise InvalidInputError(f"malformed output path {path!r}: {exc}") from exc
+    os.close(fd)
+    os.unlink(probe)
     return p
 
 

@@ -38,6 +38,15 @@ __all__ = [
 
 _CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
 
+FRAME_TIME_RANGE = (1e-5, 100.0)
+"""Frame times (s) a BVH file may declare: 100 kHz to a frame every 100 s (the capture rates
+``nssjax.io.sequence_fps`` accepts). A larger one is a damaged or mistyped header, and every
+consumer that resamples the clip (``synth.bvh_motion``, ``nssjax simulate``) would allocate
+its duration times the output rate."""
+
+MAX_DURATION_S = 86_400.0
+"""The longest clip (frames x frame time, s) a BVH file may declare: one day."""
+
 
 @dataclass(frozen=True)
 class BVHJoint:
@@ -116,6 +125,7 @@ class _Tokens:
         self.pos = 0
 
     def error(self, message: str, line: int | None = None) -> BVHParseError:
+        """A parse error at ``line`` (default: the last token's)."""
         if line is None:
             line = self.items[self.pos - 1][1] if self.pos else 1
         return BVHParseError(message, line=line, path=self.path)
@@ -148,7 +158,8 @@ class _Tokens:
         return self.items[self.pos][0] if self.pos < len(self.items) else None
 
 
-def _parse_joint(tk: _Tokens, name: str, parent: int, joints: list[BVHJoint]) -> None:
+def _joint_header(tk: _Tokens, name: str, parent: int, joints: list[BVHJoint]) -> None:
+    """Read ``{ OFFSET x y z CHANNELS n ...`` of one joint and append it to ``joints``."""
     tk.expect("{")
     tk.expect("OFFSET")
     offset = tuple(tk.number(f"OFFSET of joint '{name}'") for _ in range(3))
@@ -174,15 +185,25 @@ def _parse_joint(tk: _Tokens, name: str, parent: int, joints: list[BVHJoint]) ->
         channels.append(ch)
     if len(set(channels)) != len(channels):
         raise tk.error(f"joint '{name}': repeated channel in {channels}", line)
-    index = len(joints)
     joints.append(BVHJoint(name, parent, offset, tuple(channels)))  # type: ignore[arg-type]
-    while True:
+
+
+def _parse_hierarchy(tk: _Tokens, root: str) -> list[BVHJoint]:
+    """The joints of the ROOT named ``root``, in file order. Iterative (a stack of open joints),
+    so a chain of any depth parses: a 1,500-deep chain would overflow Python's recursion limit."""
+    joints: list[BVHJoint] = []
+    _joint_header(tk, root, -1, joints)
+    stack = [0]  # joints whose '}' is still to come
+    while stack:
+        index = stack[-1]
+        name = joints[index].name
         tok, line = tk.next(f"'JOINT', 'End Site' or '}}' closing joint '{name}'")
         if tok == "}":
-            return
-        if tok == "JOINT":
+            stack.pop()
+        elif tok == "JOINT":
             child, _ = tk.next("a joint name")
-            _parse_joint(tk, child, index, joints)
+            _joint_header(tk, child, index, joints)
+            stack.append(len(joints) - 1)
         elif tok == "End":
             site, sl = tk.next("'Site'")
             if site != "Site":
@@ -195,10 +216,13 @@ def _parse_joint(tk: _Tokens, name: str, parent: int, joints: list[BVHJoint]) ->
             joints[index] = BVHJoint(j.name, j.parent, j.offset, j.channels, end)  # type: ignore[arg-type]
         else:
             raise tk.error(f"joint '{name}': unexpected '{tok}'", line)
+    return joints
 
 
 def parse_bvh(text: str, path: str | None = None) -> BVH:
     """Parse the text of a BVH file; errors carry the line number."""
+    if text.startswith("\ufeff"):  # a UTF-8 byte order mark (some Windows exporters write one)
+        text = text[1:]
     lines = text.splitlines()
     # The MOTION header is read line by line: frame rows must hold exactly the channel count.
     motion_line = next((n for n, line in enumerate(lines) if line.strip() == "MOTION"), None)
@@ -206,13 +230,12 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
     tk = _Tokens(head, path)
     tok, line = tk.next("'HIERARCHY'")
     if tok != "HIERARCHY":
-        raise tk.error(f"a BVH file starts with 'HIERARCHY', found '{tok}'", line)
-    joints: list[BVHJoint] = []
+        raise tk.error(f"a BVH file starts with 'HIERARCHY', found {_show(tok)}", line)
     tok, line = tk.next("'ROOT'")
     if tok != "ROOT":
         raise tk.error(f"expected 'ROOT', found '{tok}'", line)
     root, _ = tk.next("the root's name")
-    _parse_joint(tk, root, -1, joints)
+    joints = _parse_hierarchy(tk, root)
     if tk.peek() is not None:
         tok, line = tk.next("")
         raise tk.error(f"unexpected '{tok}' after the hierarchy (one ROOT per file)", line)
@@ -249,6 +272,28 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
         raise BVHParseError(f"'Frame Time:' needs a number, found '{value}'", line=ln, path=path) from None
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise BVHParseError(f"'Frame Time:' must be positive, found {value}", line=ln, path=path)
+    lo, hi = FRAME_TIME_RANGE
+    if not lo <= frame_time <= hi:
+        raise BVHParseError(
+            f"'Frame Time:' {frame_time:g} s is no capture rate (expected {lo:g} to {hi:g} s a frame, "
+            f"{1 / hi:g} to {1 / lo:g} Hz): a damaged or mistyped header; fix the file's 'Frame Time:' line",
+            line=ln,
+            path=path,
+        )
+    if n_frames * frame_time > MAX_DURATION_S:
+        raise BVHParseError(
+            f"{n_frames} frames of {frame_time:g} s declare a clip of {n_frames * frame_time:.4g} s, longer than "
+            f"{MAX_DURATION_S:g} s (a day): a damaged or mistyped header; fix 'Frames:' or 'Frame Time:'",
+            line=ln,
+            path=path,
+        )
+    rows = sum(1 for line in lines[pos:] if line.strip())
+    if n_frames > rows:  # refused before allocating for a count the file cannot hold (one line a frame)
+        raise BVHParseError(
+            f"file ends after {rows} of the {n_frames} frames that 'Frames:' declares (truncated file?)",
+            line=len(lines),
+            path=path,
+        )
 
     motion = np.empty((n_frames, n_channels), dtype=np.float64)
     t = 0
@@ -287,6 +332,11 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
     return BVH(tuple(joints), frame_time, motion, path)
 
 
+def _show(tok: str) -> str:
+    """A token for a message: quoted, with invisible or control characters escaped."""
+    return f"'{tok}'" if tok.isprintable() else f"{tok!r} (it holds invisible characters)"
+
+
 def _is_float(s: str) -> bool:
     try:
         float(s)
@@ -301,9 +351,11 @@ def read_bvh(path: str | os.PathLike) -> BVH:
     if not p.is_file():
         raise DataNotFoundError(f"BVH file {p} does not exist")
     try:
-        text = p.read_text(encoding="utf-8", errors="strict")
+        text = p.read_text(encoding="utf-8-sig", errors="strict")  # a UTF-8 byte order mark is skipped
     except UnicodeDecodeError as exc:
-        raise BVHParseError(f"not a text file ({exc})", path=str(p)) from exc
+        raise BVHParseError(f"not a UTF-8 text file ({exc})", path=str(p)) from exc
+    except OSError as exc:  # e.g. no permission to read it
+        raise BVHParseError(f"cannot read the file: {exc.strerror or exc}", path=str(p)) from exc
     return parse_bvh(text, path=str(p))
 
 
@@ -422,20 +474,23 @@ def format_bvh(bvh: BVH, *, precision: int = 6) -> str:
         if j.parent >= 0:
             children[j.parent].append(i)
     lines = ["HIERARCHY"]
-
-    def emit(i: int, depth: int) -> None:
+    # depth first with a stack (a deep chain would overflow Python's recursion limit): ("open", i,
+    # depth) writes a joint's header and schedules its children, then ("close", i, depth) its end
+    stack: list[tuple[bool, int, int]] = [(True, order[0], 0)]
+    while stack:
+        opening, i, depth = stack.pop()
         j, pad = bvh.joints[i], "\t" * depth
-        lines.append(f"{pad}{'ROOT' if j.parent < 0 else 'JOINT'} {j.name}")
-        lines.append(pad + "{")
-        lines.append(f"{pad}\tOFFSET {fmt(j.offset)}")
-        lines.append(f"{pad}\tCHANNELS {len(j.channels)}" + "".join(" " + c for c in j.channels))
-        for c in children[i]:
-            emit(c, depth + 1)
+        if opening:
+            lines.append(f"{pad}{'ROOT' if j.parent < 0 else 'JOINT'} {j.name}")
+            lines.append(pad + "{")
+            lines.append(f"{pad}\tOFFSET {fmt(j.offset)}")
+            lines.append(f"{pad}\tCHANNELS {len(j.channels)}" + "".join(" " + c for c in j.channels))
+            stack.append((False, i, depth))
+            stack.extend((True, c, depth + 1) for c in reversed(children[i]))
+            continue
         if j.end_site is not None:
             lines.extend([f"{pad}\tEnd Site", pad + "\t{", f"{pad}\t\tOFFSET {fmt(j.end_site)}", pad + "\t}"])
         lines.append(pad + "}")
-
-    emit(order[0], 0)
     slices = bvh.channel_slices()
     columns = np.concatenate([np.arange(slices[i].start, slices[i].stop) for i in order]).astype(np.int64)
     motion = np.round(np.asarray(bvh.motion, dtype=np.float64)[:, columns], precision) + 0.0

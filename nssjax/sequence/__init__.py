@@ -3,7 +3,7 @@ normalized model, filled frames, zero-phase filtering (``filtering``), and the `
 
 from .filtering import DEFAULT_CUTOFF_HZ, DEFAULT_ORDER, lowpass, lowpass_quaternions, lowpass_rotations, min_frames
 from .motion import Fill, Motion
-from .run import SequenceConfig, run_sequence
+from .run import SequenceConfig, SequenceFailure, run_sequence
 
 __all__ = [
     "DEFAULT_CUTOFF_HZ",
@@ -11,6 +11,7 @@ __all__ = [
     "Fill",
     "Motion",
     "SequenceConfig",
+    "SequenceFailure",
     "lowpass",
     "lowpass_quaternions",
     "lowpass_rotations",

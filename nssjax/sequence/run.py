@@ -59,7 +59,7 @@ from .prior import proportional_model, standing_pose
 if TYPE_CHECKING:
     from ..refine import RefineConfig
 
-__all__ = ["SequenceConfig", "run_sequence"]
+__all__ = ["SequenceConfig", "SequenceFailure", "run_sequence"]
 
 # one compilation per sequence length each (eager jnp ops would compile op by op; ``fit`` has
 # forward kinematics and local rotations)
@@ -169,9 +169,7 @@ def _why_filled(res) -> str | None:
 
 def _frames(volumes, cfg: Config, show: bool, cameras=None) -> list:
     results = []
-    for t, v in enumerate(_progress(volumes, label="nssjax run", enabled=show)):
-        if not isinstance(v, Volume):
-            raise InvalidInputError(f"frame {t} is a {type(v).__name__}, not an nssjax.Volume")
+    for v in _progress(volumes, label="nssjax run", enabled=show):
         results.append(run(v, cfg, throw=False, cameras=cameras))
     return results
 
@@ -186,7 +184,8 @@ def run_sequence(
     progress: bool = False,
     refine=None,
     cameras=None,
-) -> Motion:
+    throw: bool = True,
+) -> Motion | SequenceFailure:
     """One kinematic motion for a sequence of voxel volumes captured at ``fps`` Hz.
 
     Every frame gets a pose: its own posture where NSS found the five limbs, else the
@@ -200,6 +199,15 @@ def run_sequence(
     get fitted become ``Fill.FITTED``, ``timings["refine"]`` the seconds). ``cameras`` (the
     ``nssjax.capture.Rig`` the volumes were carved with) removes ghost limbs of the visual hull
     from every frame before its posture and its fit (``nssjax.run``'s ghost test).
+
+    A frame that cannot be processed never stops the sequence: it is FAILED in
+    ``Motion.results`` and filled, with the error in ``Motion.reasons``. With ``throw=False``
+    (for batch use, like ``nssjax.run``) a sequence that gives no motion at all (no frame with a
+    body to build a model from, or a later step's nssjax error) returns a
+    :class:`SequenceFailure` instead of raising (``ok`` False, the error's message, every frame's
+    ``Result`` and reason; ``isinstance(out, SequenceFailure)`` tells it from a Motion). Wrong
+    arguments (``fps``, settings of the wrong type, no volumes, a frame that is not a Volume, a
+    cutoff above the Nyquist frequency) raise InvalidInputError in both modes, before any frame runs.
 
     Example:
         >>> import nssjax, nssjax.synth as S
@@ -220,10 +228,67 @@ def run_sequence(
     vols = list(volumes)
     if not vols:
         raise InvalidInputError("run_sequence needs at least one volume")
+    for t, v in enumerate(vols):  # before any frame runs
+        if not isinstance(v, Volume):
+            raise InvalidInputError(f"frame {t} is a {type(v).__name__}, not an nssjax.Volume")
+    if not isinstance(throw, (bool, np.bool_)):
+        raise InvalidInputError(f"throw must be True or False, got {throw!r}")
+    cutoff = seq_cfg.cutoff_for(fps)
+    if cutoff > 0 and len(vols) >= min_frames(seq_cfg.order) and cutoff >= fps / 2:
+        raise InvalidInputError(f"cutoff_hz {cutoff:g} must be below the Nyquist frequency fps/2 = {fps / 2:g} Hz")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     results = _frames(vols, cfg, progress, cameras)
     timings["frames"] = time.perf_counter() - t0
+    try:
+        return _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timings, t0)
+    except NssjaxError as exc:
+        if throw:
+            raise
+        timings["total"] = time.perf_counter() - t0
+        return SequenceFailure(
+            error=f"{type(exc).__name__}: {exc}",
+            fps=fps,
+            reasons=tuple(_why_filled(r) for r in results),
+            results=tuple(results) if keep_results else None,
+            warnings=tuple(_size_warnings(vols)),
+            timings=FrozenMap(timings),
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class SequenceFailure:
+    """What ``run_sequence(..., throw=False)`` returns for a sequence that gives no motion.
+
+    ``error``: the exception's class and message; ``reasons[t]``: why frame t has no posture of
+    its own (None: it has one); ``results``: every frame's ``nssjax.Result`` (None with
+    ``keep_results=False``); ``warnings`` and ``timings`` as in ``Motion``; ``ok`` is False.
+    """
+
+    error: str
+    fps: float
+    reasons: tuple[str | None, ...]
+    results: tuple | None
+    warnings: tuple[str, ...]
+    timings: FrozenMap
+
+    ok = False
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.reasons)
+
+    @property
+    def n_failed(self) -> int:
+        """Frames that NSS could not process at all (status FAILED)."""
+        return sum(r is not None and r.startswith("NSS failed") for r in self.reasons)
+
+    def summary(self) -> str:
+        return f"no motion from {self.n_frames} frames ({self.n_failed} failed outright): {self.error}"
+
+
+def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timings, t0) -> Motion:
+    """Steps 2-6 of the module docstring on the frames' ``results``."""
     T = len(vols)
     warnings: list[str] = _size_warnings(vols)
 

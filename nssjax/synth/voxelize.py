@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from jaxtyping import Float, Int
 
+from ..capture.carving import check_grid_size
 from ..errors import InvalidInputError
 from ..types import Volume
 from .shapes import Capsules, segment_distance
@@ -41,12 +42,19 @@ def _vs3(voxel_size) -> np.ndarray:
     return vs
 
 
+_BYTES_PER_VOXEL = 12
+"""What ``voxelize_capsules`` allocates a voxel: the depth (float64), two label arrays, the occupancy."""
+
+
 def grid_for_bounds(bounds: Float[np.ndarray, "2 3"], voxel_size, pad: int = 2) -> Grid:
     """Smallest grid covering ``bounds`` (mm) with ``pad`` voxels around, centres on multiples
     of the voxel size (so grids of different frames share one lattice)."""
     vs = _vs3(voxel_size)
     lo = np.floor(np.asarray(bounds[0]) / vs) - pad
     hi = np.ceil(np.asarray(bounds[1]) / vs) + pad
+    if not np.all(np.isfinite(np.r_[lo, hi])):
+        raise InvalidInputError(f"bounds must be finite mm, got {np.asarray(bounds).tolist()}")
+    check_grid_size(hi - lo + 1, vs, _BYTES_PER_VOXEL, "the synthetic body's grid")
     shape = tuple(int(s) for s in (hi - lo + 1))
     return Grid(tuple(lo * vs), shape, tuple(vs))  # type: ignore[arg-type]
 
@@ -57,6 +65,7 @@ def voxelize_capsules(
     """Occupancy and labels (``-1`` empty, else an index into ``capsules.part_names``)."""
     if grid is None:
         grid = grid_for_bounds(capsules.bounds(), voxel_size, pad)
+    check_grid_size(grid.shape, grid.voxel_size, _BYTES_PER_VOXEL, "the synthetic body's grid")
     vs = np.asarray(grid.voxel_size)
     org = np.asarray(grid.origin)
     best = np.full(grid.shape, np.inf)

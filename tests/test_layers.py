@@ -19,13 +19,14 @@ ROOT = Path(nssjax.__file__).parent
 # Each entry is a module or a package prefix; the longest matching prefix gives a module's layer.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.errors",),
-    ("nssjax.types", "nssjax.geometry", "nssjax._progress", "nssjax.frozenmap", "nssjax.cache"),
+    ("nssjax.types", "nssjax.geometry", "nssjax._progress", "nssjax.frozenmap", "nssjax.cache", "nssjax.constraints"),
     ("nssjax.io.atomic",),
     ("nssjax.capture",),
     ("nssjax.manifold",),
     ("nssjax.skeleton",),
     ("nssjax.kinematics",),
     ("nssjax.io.bvh",),  # the BVH format (rotations from kinematics); Motion.save_bvh writes it
+    ("nssjax.io.bvh_map",),  # humanoid joints of a BVH hierarchy by structure (synth and sim share it)
     ("nssjax.refine",),
     ("nssjax.config",),  # the pipeline's settings, composed of the stages' settings
     ("nssjax.sequence",),
@@ -38,6 +39,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.viz",),
     ("nssjax.baselines",),
     ("nssjax.demo",),
+    ("nssjax.runner",),  # one sequence from its input file to its outputs and run report (nssjax run, nssjax batch)
     ("nssjax.cli", "nssjax.capture.cli", "nssjax.sim.cli", "nssjax.batch"),
 )
 

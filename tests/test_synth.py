@@ -187,9 +187,16 @@ def test_bvh_joint_maps_and_unmappable(shared_data):
     assert seen["fair1_wave_hello.bvh"]["l_shoulder"] == "LeftArm"
     assert seen["131_01.bvh"]["l_shoulder"] == "LeftShoulder"
     assert seen["10_01.bvh"]["l_shoulder"] == "lShldr"
+    # joints map by structure: a name of no known convention still maps
     text = (shared_data / "bvh" / "131_01.bvh").read_text().replace("LeftKnee", "Knee_L")
-    with pytest.raises(nssjax.InvalidInputError, match="cannot map joints.*l_knee"):
-        bvh_motion(nssjax.io.bvh.parse_bvh(text))
+    renamed = nssjax.io.bvh.parse_bvh(text)
+    assert renamed.joints[map_bvh_joints(renamed)["l_knee"][0]].name == "Knee_L"
+    chain = nssjax.io.bvh.bvh_from_rotations(
+        ["a", "b", "c"], [-1, 0, 1], np.array([[0, 0, 0], [0, 0, 500], [0, 0, 500.0]]), np.zeros((2, 3)),
+        np.broadcast_to(np.eye(3), (2, 3, 3, 3)), 0.1, end_sites={"c": (0, 0, 300)},
+    )  # fmt: skip
+    with pytest.raises(nssjax.InvalidInputError, match="pelvis branch"):
+        bvh_motion(chain)
 
 
 def test_limbs_cover_all_body_parts_but_torso():

@@ -1,10 +1,18 @@
-"""BVH-driven bodies: any motion-capture clip whose joints map onto the canonical skeleton.
+"""BVH-driven bodies: any humanoid motion-capture clip, its joints mapped onto the canonical skeleton.
 
-``bvh_motion`` reads a clip, maps its joint names (Mixamo-like, CMU 3dsMax / Daz /
-MotionBuilder conventions; see ``skeleton.BVH_NAME_MAPS``), converts to the nssjax frame
-(Z up, mm), resamples to a capture rate by picking the nearest source frame (no interpolation,
-so the ground truth stays exact), and returns a :class:`JointMotion` that ``synthesize``
-puts a capsule body on.
+``bvh_motion`` reads a clip, maps its joints by structure (``nssjax.io.bvh_map``: pelvis and
+chest branches, head as the chest's shortest limb, two-link arms and legs, the neck nearest the
+shoulders' height; names of known conventions, ``skeleton.BVH_NAME_MAPS``, only pick the chest
+joint and the extremities and say which links of a limb are the upper and lower ones), detects
+the up axis from posed frames and the unit from the stature, refuses a body whose proportions
+are not a human's, converts to the nssjax frame (Z up, mm), resamples to a capture rate by
+picking the nearest source frame (no interpolation, so the ground truth stays exact), and
+returns a :class:`JointMotion` that ``synthesize`` puts a capsule body on.
+
+Stature. The body's height is measured in the rest pose along the rest pose's own trunk axis
+(pelvis to neck) and over posed frames along the detected up axis (90th percentile over up to 50
+frames); the rest measure is kept when the two agree within ``_REST_AGREES`` (it is exact for a
+standing rest pose), otherwise the posed one is used (a rest pose that is not a standing body).
 """
 
 from __future__ import annotations
@@ -15,39 +23,95 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..io.bvh import BVH, forward_kinematics, read_bvh
+from ..io.bvh_map import (
+    HumanoidMap,
+    axis_rotation_to_z,
+    map_humanoid,
+    posed_frames,
+    posed_up,
+    proportions_problem,
+)
 from .motions import JointMotion
 from .skeleton import BVH_NAME_MAPS, JOINTS, Proportions
 
-__all__ = ["map_bvh_joints", "bvh_up_axis", "bvh_unit_mm", "bvh_motion", "UNIT_CANDIDATES_MM"]
+__all__ = [
+    "map_bvh_joints", "bvh_up_axis", "bvh_unit_mm", "bvh_motion", "body_problem", "UNIT_CANDIDATES_MM",
+    "MAX_OUTPUT_FRAMES",
+]  # fmt: skip
 
 UNIT_CANDIDATES_MM = {"mm": 1.0, "cm": 10.0, "inch": 25.4, "cmu": 1000.0 / 0.45 * 0.0254, "m": 1000.0}
 """Units a BVH file may be in; CMU's conversions use 1 unit = 1/0.45 inch = 56.44 mm."""
 
+MAX_OUTPUT_FRAMES = 1_000_000
+"""Most frames ``bvh_motion`` resamples a clip to (checked before anything is allocated)."""
+
 _OPTIONAL = {"head_top", "l_hand_end", "r_hand_end", "l_toe", "r_toe", "chest"}
+_REST_AGREES = 1.3  # rest and posed statures within this ratio: the rest pose stands
+_CHEST_AT = 0.64  # the canonical chest's height between pelvis and neck (Proportions: 0.72 of 0.545..0.818)
+
+
+def _descends(bvh: BVH, a: int, b: int) -> bool:
+    """Whether joint ``b`` is ``a`` or below it."""
+    while b >= 0:
+        if b == a:
+            return True
+        b = bvh.joints[b].parent
+    return False
+
+
+def _hint(bvh: BVH, canon: str, ok) -> tuple[int, bool] | None:
+    """The first name candidate of ``canon`` that is in the file and that ``ok(joint)`` accepts."""
+    names = {j.name: i for i, j in enumerate(bvh.joints)}
+    for name, use_end in BVH_NAME_MAPS.get(canon, ()):
+        i = names.get(name)
+        if i is not None and (not use_end or bvh.joints[i].end_site is not None) and ok(i):
+            return i, use_end
+    return None
+
+
+def _humanoid_map(bvh: BVH) -> HumanoidMap:
+    return map_humanoid(bvh, hints=BVH_NAME_MAPS, need_legs=True)
+
+
+def _joint_map(hm: HumanoidMap) -> dict[str, tuple[int, bool]]:
+    bvh, tree = hm.tree.bvh, hm.tree
+    out: dict[str, tuple[int, bool]] = {"pelvis": (hm.pelvis, False), "neck": (hm.neck, False),
+                                        "head": (hm.skull, False)}  # fmt: skip
+    between = tree.path(hm.pelvis, hm.neck)[1:-1]
+    chest = _hint(bvh, "chest", lambda i: i in between)
+    if chest is None and between:
+        axis = tree.rest[hm.neck] - tree.rest[hm.pelvis]
+        h = [float((tree.rest[c] - tree.rest[hm.pelvis]) @ axis) / float(axis @ axis) for c in between]
+        chest = (between[int(np.argmin(np.abs(np.array(h) - _CHEST_AT)))], False)
+    if chest is not None:
+        out["chest"] = chest
+    top = _hint(bvh, "head_top", lambda i: _descends(bvh, hm.skull, i)) or tree.single_end(hm.skull)
+    if top is not None:
+        out["head_top"] = top
+    for limbs, names, extremity in ((hm.arms, ("shoulder", "elbow", "wrist"), "hand_end"),
+                                    (hm.legs, ("hip", "knee", "ankle"), "toe")):  # fmt: skip
+        sides = [lb.side for lb in limbs]
+        if sorted(sides) != ["l", "r"]:
+            sides = ["l", "r"]  # no side names, no rest-pose x: the first limb is called the left one
+        for lb, side in zip(limbs, sides, strict=True):
+            for canon, ref in zip(names, (lb.root, lb.bend, lb.tip), strict=True):
+                out[f"{side}_{canon}"] = ref
+            if not lb.tip[1]:
+                end = _hint(bvh, f"{side}_{extremity}", lambda i, t=lb.tip[0]: i != t and _descends(bvh, t, i))
+                end = end or lb.end
+                if end is not None:
+                    out[f"{side}_{extremity}"] = end
+    return out
 
 
 def map_bvh_joints(bvh: BVH) -> dict[str, tuple[int, bool]]:
-    """Canonical joint -> (BVH joint index, use its End Site). Raises if a body joint is missing.
+    """Canonical joint -> (BVH joint index, use its End Site), by structure (see the module).
 
     Extremities (head top, hand ends, toes) and the chest may be missing: they are then
-    extrapolated from their neighbours.
+    extrapolated from their neighbours. Raises ``InvalidInputError`` when the hierarchy is not a
+    humanoid with a head, two arms and two legs.
     """
-    names = {j.name: i for i, j in enumerate(bvh.joints)}
-    out: dict[str, tuple[int, bool]] = {}
-    for canon, candidates in BVH_NAME_MAPS.items():
-        for name, use_end in candidates:
-            i = names.get(name)
-            if i is not None and (not use_end or bvh.joints[i].end_site is not None):
-                out[canon] = (i, use_end)
-                break
-    missing = [c for c in JOINTS if c not in out and c not in _OPTIONAL]
-    if missing:
-        raise InvalidInputError(
-            f"{bvh.path or 'BVH'}: cannot map joints {missing} onto the canonical skeleton; the file's "
-            f"joints are {bvh.names}. Known conventions: Mixamo-like (Hips, LeftArm, LeftUpLeg, ...), "
-            "CMU 3dsMax (LeftShoulder, LeftHip, ...), CMU Daz (lShldr, lThigh, ...)"
-        )
-    return out
+    return _joint_map(_humanoid_map(bvh))
 
 
 def _raw_joints(bvh: BVH, mapping, frames=None) -> np.ndarray:
@@ -64,26 +128,92 @@ def _rest(bvh: BVH) -> BVH:
 
 
 def bvh_up_axis(bvh: BVH) -> int:
-    """Index (0, 1, 2) of the file's up axis, from the rest pose (pelvis -> neck)."""
-    mapping = map_bvh_joints(bvh)
-    J = _raw_joints(_rest(bvh), mapping)[0]
-    d = J[JOINTS.index("neck")] - J[JOINTS.index("pelvis")]
-    return int(np.argmax(np.abs(d)))
+    """Index (0, 1, 2) of the file's up axis over posed frames (``nssjax.io.bvh_map.posed_up``)."""
+    return posed_up(_humanoid_map(bvh))[1]
 
 
-def _to_z_up(J: np.ndarray, up: int, sign: float) -> np.ndarray:
-    """Proper rotation taking axis ``up`` (with ``sign``) to +Z."""
-    if up == 2:
-        R = np.eye(3) if sign > 0 else np.diag([1.0, -1.0, -1.0])
-    elif up == 1:
-        R = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # (x, y, z) -> (x, -z, y)
-        if sign < 0:
-            R = np.diag([1.0, -1.0, -1.0]) @ R
+def _heights(J: np.ndarray, up: np.ndarray, mapping, *, toes: bool) -> np.ndarray:
+    """Per frame: the head's top (or the head joint) above the lowest foot point, along ``up``."""
+    top = J[:, JOINTS.index("head_top" if "head_top" in mapping else "head")] @ up
+    feet = ["l_ankle", "r_ankle"] + ([n for n in ("l_toe", "r_toe") if n in mapping] if toes else [])
+    return top - np.min(np.stack([J[:, JOINTS.index(n)] @ up for n in feet]), axis=0)
+
+
+def _statures(bvh: BVH, hm: HumanoidMap, mapping, up: np.ndarray) -> tuple[float, float, str]:
+    """File-unit statures for the unit (to the top of the toes) and for the rescale (to the
+    ankles; x1.06 without a head top), and which pose gave them ("rest" or "posed")."""
+    rest = _raw_joints(_rest(bvh), mapping)
+    d = rest[0, JOINTS.index("neck")] - rest[0, JOINTS.index("pelvis")]
+    axis = int(np.argmax(np.abs(d)))
+    rest_up = np.eye(3)[axis] * (np.sign(d[axis]) or 1.0)  # the rest pose's own trunk axis
+    posed = _raw_joints(bvh, mapping, posed_frames(bvh))
+    factor = 1.0 if "head_top" in mapping else 1.06
+    r_unit, p_unit = (
+        float(_heights(rest, rest_up, mapping, toes=True)[0]),
+        float(np.percentile(_heights(posed, up, mapping, toes=True), 90)),
+    )
+    if r_unit > 0 and p_unit > 0 and 1.0 / _REST_AGREES <= r_unit / p_unit <= _REST_AGREES:
+        return r_unit, float(_heights(rest, rest_up, mapping, toes=False)[0]) * factor, "rest"
+    p_scale = float(np.percentile(_heights(posed, up, mapping, toes=False), 90)) * factor
+    if not (p_unit > 0 and p_scale > 0):
+        raise InvalidInputError(f"{bvh.path or 'BVH'}: the body has no height over the clip; pass unit_mm")
+    return p_unit, p_scale, "posed"
+
+
+def _unit_for(stature: float) -> float:
+    units = np.array(list(UNIT_CANDIDATES_MM.values()))
+    return float(units[np.argmin(np.abs(np.log(stature * units / 1700.0)))])
+
+
+def bvh_unit_mm(bvh: BVH, up: int | None = None) -> float:
+    """Millimetres per file unit: the candidate unit giving a stature nearest 1.7 m (the stature
+    of the rest pose when it stands, else over posed frames; ``up``: the up axis, default posed)."""
+    hm = _humanoid_map(bvh)
+    mapping = _joint_map(hm)
+    if up is None:
+        vec = np.eye(3)[posed_up(hm)[1]] * posed_up(hm)[2]
     else:
-        R = np.array([[0, 0, 1.0], [0, 1, 0], [-1, 0, 0]]).T  # (x, y, z) -> (-z, y, x)
-        if sign < 0:
-            R = np.diag([-1.0, 1.0, -1.0]) @ R
-    return J @ R.T
+        vec = np.eye(3)[int(up)] * posed_up(hm)[2]
+    return _unit_for(_statures(bvh, hm, mapping, vec)[0])
+
+
+def body_problem(joints) -> str | None:
+    """What makes canonical joints (``JOINTS`` order, (T, 21, 3) or (21, 3), mm) not a human
+    body (None when nothing does), from median segment lengths over the frames: the torso
+    (pelvis to neck) longer than the neck (neck to head centre), head and neck at most 1.2
+    torsos, legs (hip to ankle) 0.9-3.5 torsos, arms (shoulder to wrist) 0.5-1.2 legs."""
+    J = np.asarray(joints, dtype=np.float64)
+    J = J[None] if J.ndim == 2 else J
+    if J.ndim != 3 or J.shape[1:] != (len(JOINTS), 3):
+        return f"joints must have shape (T, {len(JOINTS)}, 3), got {J.shape}"
+    ix = JOINTS.index
+
+    def length(*names: str) -> float:
+        return float(
+            np.nanmedian(
+                sum(
+                    np.linalg.norm(J[:, ix(b)] - J[:, ix(a)], axis=1)
+                    for a, b in zip(names[:-1], names[1:], strict=True)
+                )
+            )
+        )
+
+    torso, neck, head = length("pelvis", "neck"), length("neck", "head"), length("neck", "head", "head_top")
+    if not np.isfinite(torso) or torso <= 0:
+        return "the torso (pelvis to neck) has no length"
+    if neck >= torso:
+        return f"the torso ({torso:.0f} mm) is not longer than the neck ({neck:.0f} mm)"
+    if head > 1.2 * torso:
+        return f"head and neck ({head:.0f} mm) are longer than 1.2 torsos ({torso:.0f} mm)"
+    legs = [length(f"{s}_hip", f"{s}_knee", f"{s}_ankle") for s in "lr"]
+    arms = [length(f"{s}_shoulder", f"{s}_elbow", f"{s}_wrist") for s in "lr"]
+    for leg in legs:
+        if not 0.9 * torso <= leg <= 3.5 * torso:
+            return f"a leg ({leg:.0f} mm) is not 0.9-3.5 torsos ({torso:.0f} mm) long"
+    for arm in arms:
+        if not 0.5 * np.mean(legs) <= arm <= 1.2 * np.mean(legs):
+            return f"an arm ({arm:.0f} mm) is not 0.5-1.2 legs ({np.mean(legs):.0f} mm) long"
+    return None
 
 
 def _fill_optional(J: np.ndarray, prop_height: float) -> np.ndarray:
@@ -119,20 +249,6 @@ def _head_centre(J: np.ndarray, r_head: float) -> np.ndarray:
     return J
 
 
-def bvh_unit_mm(bvh: BVH, up: int | None = None) -> float:
-    """Millimetres per file unit: the candidate unit giving a rest-pose stature nearest 1.7 m."""
-    mapping = map_bvh_joints(bvh)
-    up = bvh_up_axis(bvh) if up is None else up
-    J = _raw_joints(_rest(bvh), mapping)[0]
-    top = J[JOINTS.index("head_top")] if "head_top" in mapping else J[JOINTS.index("head")]
-    feet = [J[JOINTS.index(n)] for n in ("l_ankle", "r_ankle", "l_toe", "r_toe") if n in mapping]
-    stature = abs(top[up] - min(f[up] for f in feet))
-    if not stature > 0:
-        raise InvalidInputError(f"{bvh.path or 'BVH'}: the rest pose has no height; pass unit_mm explicitly")
-    units = np.array(list(UNIT_CANDIDATES_MM.values()))
-    return float(units[np.argmin(np.abs(np.log(stature * units / 1700.0)))])
-
-
 def bvh_motion(
     source: str | os.PathLike | BVH,
     *,
@@ -151,41 +267,64 @@ def bvh_motion(
     stature.
     """
     bvh = source if isinstance(source, BVH) else read_bvh(source)
-    mapping = map_bvh_joints(bvh)
+    where = bvh.path or "BVH"
     if bvh.n_frames == 0:
-        raise InvalidInputError(f"{bvh.path or 'BVH'}: the clip has no frames")
-    if fps is not None and not (np.isfinite(fps) and fps > 0):
+        raise InvalidInputError(f"{where}: the clip has no frames")
+    if fps is not None and (isinstance(fps, bool) or not (np.isfinite(fps) and fps > 0)):
         raise InvalidInputError(f"fps must be positive, got {fps}")
-    up = bvh_up_axis(bvh)
-    rest = _raw_joints(_rest(bvh), mapping)[0]
-    sign = float(np.sign((rest[JOINTS.index("neck")] - rest[JOINTS.index("pelvis")])[up]))
-    unit = bvh_unit_mm(bvh, up) if unit_mm is None else float(unit_mm)
+    if unit_mm is not None and not (np.isfinite(unit_mm) and unit_mm > 0):
+        raise InvalidInputError(f"unit_mm must be a positive number of mm per file unit, got {unit_mm!r}")
+    if not (isinstance(start_frame, (int, np.integer)) and 0 <= start_frame < bvh.n_frames):
+        raise InvalidInputError(f"{where}: start_frame must be a frame of the clip (0-{bvh.n_frames - 1}), "
+                                f"got {start_frame!r}")  # fmt: skip
+    hm = _humanoid_map(bvh)
+    problem = proportions_problem(hm)
+    if problem is not None:
+        raise InvalidInputError(
+            f"{where}: the mapped body does not have a human's proportions: {problem}. Pass a humanoid BVH "
+            "(head, two arms and two legs on a spine)"
+        )
+    mapping = _joint_map(hm)
+    _, up, sign = posed_up(hm)
+    C = axis_rotation_to_z(up, sign)
+    stature_unit, stature_file, _ = _statures(bvh, hm, mapping, np.eye(3)[up] * sign)
+    unit = _unit_for(stature_unit) if unit_mm is None else float(unit_mm)
     src_fps = bvh.fps
     if fps is None:
         frames = np.arange(start_frame, bvh.n_frames)
         out_fps = src_fps
     else:
         duration = (bvh.n_frames - 1 - start_frame) / src_fps
+        n_float = duration * float(fps) + 1.0
+        if max_frames is not None:
+            n_float = min(n_float, float(max_frames))
+        if not n_float <= MAX_OUTPUT_FRAMES:
+            raise InvalidInputError(
+                f"{where}: resampling the {duration:.6g} s clip (frame time {bvh.frame_time:g} s) to {fps:g} fps "
+                f"gives {n_float:.3g} frames, more than {MAX_OUTPUT_FRAMES}; check the file's Frame Time or "
+                "pass max_frames"
+            )
         n = int(np.floor(duration * fps + 1e-9)) + 1
+        if max_frames is not None:
+            n = min(n, int(max_frames))
         frames = start_frame + np.rint(np.arange(n) / fps * src_fps).astype(int)
         frames = frames[frames < bvh.n_frames]
         out_fps = float(fps)
     if max_frames is not None:
         frames = frames[: int(max_frames)]
     if len(frames) == 0:
-        raise InvalidInputError(f"{bvh.path or 'BVH'}: no frames at or after start_frame={start_frame}")
-    J = _raw_joints(bvh, mapping, frames) * unit
-    J = _to_z_up(J, up, sign)
-    rest_mm = _to_z_up(rest[None] * unit, up, sign)[0]
-    top = rest_mm[JOINTS.index("head_top")] if "head_top" in mapping else rest_mm[JOINTS.index("head")]
-    feet_z = min(rest_mm[JOINTS.index(n)][2] for n in ("l_ankle", "r_ankle"))
-    stature = float(top[2] - feet_z) * (1.06 if "head_top" not in mapping else 1.0)
+        raise InvalidInputError(f"{where}: no frames at or after start_frame={start_frame}")
+    J = (_raw_joints(bvh, mapping, frames) * unit) @ C.T
+    stature = stature_file * unit
     if stature_mm is not None:
         J = J * (float(stature_mm) / stature)
         stature = float(stature_mm)
     J = _fill_optional(J, stature)
     prop = Proportions(height_mm=stature, thickness=thickness)
     J = _head_centre(J, prop.radius("head"))
+    problem = body_problem(J)
+    if problem is not None:
+        raise InvalidInputError(f"{where}: the clip's body does not have a human's proportions: {problem}")
     # stand the clip on the floor: the lowest foot point of the clip at z = radius of the foot
     feet = J[:, [JOINTS.index(n) for n in ("l_ankle", "r_ankle", "l_toe", "r_toe")], 2]
     J[..., 2] -= feet.min() - prop.radius("foot")

@@ -65,8 +65,9 @@ def test_capture_command_writes_the_carved_sequence(recording, capsys):
     argv = [rig_path, *videos, "--background", *backgrounds, "--bounds",
             *[v for b in BOUNDS for v in b], "--voxel-mm", 50, "-o", out]  # fmt: skip
     assert main(_parse(argv)) == 0
-    err = capsys.readouterr().err
-    assert "carving" in err and "wrote" in err
+    captured = capsys.readouterr()
+    assert captured.out.startswith(f"wrote {out}: 3 frames")  # the result on stdout
+    assert "wrote" not in captured.err  # progress (a terminal only) and diagnostics on stderr
     vols = load_sequence(out)
     assert len(vols) == N_FRAMES
     carver = Carver(rig, VoxelGrid.from_bounds(*BOUNDS, 50.0))
@@ -142,7 +143,7 @@ def test_capture_finds_bounds_and_stores_its_record(recording, capsys):
     argv = [rig_path, *videos, "--background", *backgrounds, "--voxel-mm", 50, "--frames", "0:3:2", "-o", out]
     assert main(_parse(argv)) == 0
     captured = capsys.readouterr()
-    assert captured.out == ""
+    assert captured.out.startswith("wrote") and len(captured.out.splitlines()) == 1  # only the result
     line = next(x for x in captured.err.splitlines() if "--bounds" in x)
     assert "frames 0, 2" in line
     lo_hi = np.array(line.split("--bounds")[1].split(), float)

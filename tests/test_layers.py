@@ -39,8 +39,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.viz",),
     ("nssjax.baselines",),
     ("nssjax.demo",),
+    ("nssjax.settings_file",),  # every settings object as one TOML file (the commands' --config)
     ("nssjax.runner",),  # one sequence from its input file to its outputs and run report (nssjax run, nssjax batch)
-    ("nssjax.cli", "nssjax.capture.cli", "nssjax.sim.cli", "nssjax.batch"),
+    ("nssjax.cli", "nssjax.capture.cli", "nssjax.capture.calibrate_cli", "nssjax.sim.cli", "nssjax.batch"),
+    ("nssjax.__main__",),  # python -m nssjax
 )
 
 

@@ -10,8 +10,13 @@ neither, by the plate-free method (:func:`nssjax.capture.plate_free.plate_free_m
 on the grid at ``--voxel-mm`` and the sequence is written with :func:`nssjax.io.save_sequence`,
 with its capture record (rig, videos, frame indices, mask folders) for ``nssjax run --overlay``.
 
+Settings: ``--config FILE.toml`` reads the ``[capture]`` table of a settings file
+(:mod:`nssjax.settings_file`: voxel size, frame counts, ``k``, ``min_views``, the silhouette and
+plate-free settings); the command-line options override it.
+
 Exit status: 0 done, 1 an error nssjax explains (bad input, unreadable files), 2 a usage error
-(argparse). Diagnostics go to stderr.
+(argparse), 130 interrupted. Results (the file written) go to stdout; diagnostics and warnings
+to stderr (``--quiet``: warnings only).
 """
 
 from __future__ import annotations
@@ -76,9 +81,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
         help="capture volume in world mm (lower and upper corner); default: found from the silhouettes",
     )
-    p.add_argument("--bounds-frames", type=int, default=5, help="frames whose silhouettes find the bounds")
+    p.add_argument(
+        "--bounds-frames", type=int, default=None, help="frames whose silhouettes find the bounds (default 5)"
+    )
     p.add_argument("--scale", type=float, default=None, help="the videos are the calibrated images resized by this")
-    p.add_argument("--voxel-mm", type=float, default=50.0, help="voxel edge in mm (paper: 50)")
+    p.add_argument("--voxel-mm", type=float, default=None, help="voxel edge in mm (default 50, the paper's)")
     p.add_argument("-k", type=int, default=None, help="silhouettes that must agree (default: all that see)")
     p.add_argument(
         "--min-views", type=int, default=None,
@@ -86,22 +93,53 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "cameras see is a wedge that two silhouettes alone bound)",
     )  # fmt: skip
     p.add_argument("--frames", type=_slice, default=slice(None), help="START:STOP[:STEP] of the videos")
-    p.add_argument("--background-frames", type=int, default=25, help="empty-scene frames to model")
+    p.add_argument("--background-frames", type=int, default=None, help="empty-scene frames to model (default 25)")
     p.add_argument(
-        "--plate-free-frames", type=int, default=30, metavar="N",
+        "--plate-free-frames", type=int, default=None, metavar="N",
         help="plate-free default: frames spread over the whole video that teach it the background, besides "
         "the selected ones (default 30)",
     )  # fmt: skip
-    p.add_argument("--method", choices=("median", "mog2", "knn"), default="median", help="background model")
+    p.add_argument(
+        "--method", choices=("median", "mog2", "knn"), default=None,
+        help="background model of --background: per-pixel median (default), OpenCV's MOG2 or KNN",
+    )
     p.add_argument("--fps", type=float, default=None, help="frame rate stored (default: the video's / step)")
-    p.add_argument("-o", "--output", type=Path, required=True, help="output .npz")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--config", type=Path, default=None, metavar="FILE",
+        help="settings file (TOML, see `nssjax config`) whose [capture] table sets the defaults of these options",
+    )
+    p.add_argument("-o", "--out", "--output", dest="output", type=Path, required=True, help="output .npz")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no diagnostics (warnings still print)")
     p.set_defaults(func=main)
     return p  # fmt: skip
 
 
 def _say(msg: str) -> None:
+    """A warning or diagnostic on stderr (printed whatever ``--quiet`` says: callers decide)."""
     print(f"nssjax capture: {msg}", file=sys.stderr)
+
+
+def _settings(args: argparse.Namespace):
+    """The capture settings: the ``--config`` file's ``[capture]`` table (else the defaults) with
+    the options given on the command line over it."""
+    import dataclasses
+
+    from ..settings_file import CaptureSettings, load_settings
+
+    base = load_settings(args.config).capture if args.config is not None else CaptureSettings()
+    options = {"voxel_mm": args.voxel_mm, "bounds_frames": args.bounds_frames, "k": args.k,
+               "background_frames": args.background_frames, "plate_free_frames": args.plate_free_frames,
+               "min_views": args.min_views}  # fmt: skip
+    given = {k: v for k, v in options.items() if v is not None}
+    if args.method is not None:
+        given["silhouettes"] = dataclasses.replace(base.silhouettes, method=args.method)
+    try:
+        return dataclasses.replace(base, **given)
+    except InvalidInputError as exc:
+        name, _, rest = str(exc).partition(" ")
+        if name in given:  # a command-line option's value
+            raise InvalidInputError(f"--{name.replace('_', '-')} {rest}") from None
+        raise InvalidInputError(f"{args.config} [capture]: {exc}") from None
 
 
 def _err(msg: str) -> int:
@@ -154,28 +192,21 @@ def _capture(args: argparse.Namespace) -> int:
     from .._progress import progress
     from ..io.atomic import check_output_path
     from ..io.volumes import CaptureRecord, save_sequence
-    from .carving import Carver, CarveSettings, VoxelGrid
+    from .carving import Carver, VoxelGrid
     from .formats import read_rig
     from .masks import image_files, source_info
 
     if args.output.suffix != ".npz":
         raise InvalidInputError(f"output {args.output} must end in .npz")
     check_output_path(args.output)
-    if not (np.isfinite(args.voxel_mm) and args.voxel_mm > 0):
-        raise InvalidInputError(f"--voxel-mm must be a positive number of mm, got {args.voxel_mm}")
+    cs = _settings(args)
     if args.scale is not None and not (np.isfinite(args.scale) and args.scale > 0):
         raise InvalidInputError(f"--scale must be a positive factor, got {args.scale}")
-    if args.background_frames < 1:
-        raise InvalidInputError("--background-frames must be at least 1")
-    if args.bounds_frames < 1:
-        raise InvalidInputError("--bounds-frames must be at least 1")
-    if args.plate_free_frames < 0:
-        raise InvalidInputError("--plate-free-frames must be >= 0")
     rig = read_rig(args.rig)
     n = len(rig)
-    if args.min_views is not None and not 1 <= args.min_views <= n:
-        raise InvalidInputError(f"--min-views must be between 1 and the rig's {n} cameras, got {args.min_views}")
-    settings = CarveSettings(k=args.k, min_views=args.min_views if args.min_views is not None else max(2, n - 1))
+    if cs.min_views is not None and not 1 <= cs.min_views <= n:
+        raise InvalidInputError(f"--min-views must be between 1 and the rig's {n} cameras, got {cs.min_views}")
+    settings = cs.carve_settings(n)
     _check_paths(args, n, rig.names)
     infos = [source_info(v) for v in args.videos]
     rig = _fit_rig(rig, [i.size for i in infos], args.scale)
@@ -183,7 +214,8 @@ def _capture(args: argparse.Namespace) -> int:
     if args.masks is not None:
         counts = [len(image_files(d, what="mask folder")) for d in args.masks]
         if min(counts) < stop:
-            _say(f"the mask folders hold {min(counts)} images for videos of {stop} frames: frames past "
+            _say("warning: "
+                 f"the mask folders hold {min(counts)} images for videos of {stop} frames: frames past "
                  f"{min(counts) - 1} have no mask")  # fmt: skip
             stop = min(counts)
     wanted = range(*args.frames.indices(stop))
@@ -196,13 +228,13 @@ def _capture(args: argparse.Namespace) -> int:
     if args.masks is not None:
         stream, masks_at = _from_masks(args.masks, infos)
     elif args.background is not None:
-        stream, masks_at = _from_background(args, infos, rig)
+        stream, masks_at = _from_background(args, cs, infos, rig)
     else:
-        stream, masks_at = _plate_free(args, rig, wanted, stop, bounds)
+        stream, masks_at = _plate_free(args, cs, rig, wanted, stop, bounds)
 
     if bounds is None:
-        bounds = _auto_bounds(rig, masks_at, _spread(wanted, args.bounds_frames))
-    grid = VoxelGrid.from_bounds(*bounds, args.voxel_mm)
+        bounds = _auto_bounds(rig, masks_at, _spread(wanted, cs.bounds_frames), quiet=args.quiet)
+    grid = VoxelGrid.from_bounds(*bounds, cs.voxel_mm)
     if grid.n_voxels > 200_000_000:
         raise InvalidInputError(f"the grid has {grid.n_voxels:,} voxels; use a larger --voxel-mm or smaller --bounds")
     carver = Carver(rig, grid, settings)
@@ -234,8 +266,8 @@ def _capture(args: argparse.Namespace) -> int:
     empty = sum(1 for o in occ if o == 0)
     if empty:
         _say(f"warning: {empty} of {len(occ)} frames carved no voxel: check the silhouettes, the bounds and -k")
-    _say(f"wrote {args.output}: {len(volumes)} frames of {grid.shape} voxels at {args.voxel_mm:g} mm, "
-         f"occupied {min(occ)}..{max(occ)}")  # fmt: skip
+    print(f"wrote {args.output}: {len(volumes)} frames of {grid.shape} voxels at {cs.voxel_mm:g} mm, "
+          f"occupied {min(occ)}..{max(occ)}")  # fmt: skip
     return 0
 
 
@@ -262,12 +294,12 @@ def _from_masks(folders: list[Path], infos) -> tuple[MaskStream, MasksAt]:
     return stream, masks_at
 
 
-def _from_background(args, infos, rig) -> tuple[MaskStream, MasksAt]:
+def _from_background(args, cs, infos, rig) -> tuple[MaskStream, MasksAt]:
     """Silhouettes from one empty-scene video per camera and a background model."""
     from .masks import iter_source_frames, source_info
-    from .silhouettes import BackgroundModel, SilhouetteSettings
+    from .silhouettes import BackgroundModel
 
-    sil = SilhouetteSettings(method=args.method)
+    sil = cs.silhouettes
     models = []
     for bg, info, cam in zip(args.background, infos, rig, strict=True):
         bg_info = source_info(bg)
@@ -278,7 +310,7 @@ def _from_background(args, infos, rig) -> tuple[MaskStream, MasksAt]:
             )
         # the container's count can exceed the decodable frames: stay a few frames short
         last = max(bg_info.n_frames - 3, 1)
-        idx = np.unique(np.linspace(0, last - 1, min(args.background_frames, last)).astype(int))
+        idx = np.unique(np.linspace(0, last - 1, min(cs.background_frames, last)).astype(int))
         models.append(BackgroundModel.fit((f for _, f in iter_source_frames(bg, idx)), sil))
 
     def masks_at(idx):
@@ -295,7 +327,7 @@ def _from_background(args, infos, rig) -> tuple[MaskStream, MasksAt]:
     return stream, masks_at
 
 
-def _plate_free(args, rig, wanted, stop: int, bounds) -> tuple[MaskStream, MasksAt]:
+def _plate_free(args, cs, rig, wanted, stop: int, bounds) -> tuple[MaskStream, MasksAt]:
     """Silhouettes without an empty-scene video: the plate-free method on the selected frames and
     ``--plate-free-frames`` more spread over the video (a pixel's background is learnt from the
     frames where the subject is elsewhere: a few frames close together cannot teach it)."""
@@ -308,13 +340,14 @@ def _plate_free(args, rig, wanted, stop: int, bounds) -> tuple[MaskStream, Masks
         ) from None
     from .masks import iter_source_frames
 
-    extra = np.linspace(0, stop - 1, min(args.plate_free_frames, stop)).round().astype(int)
+    extra = np.linspace(0, stop - 1, min(cs.plate_free_frames, stop)).round().astype(int)
     used = sorted(set(wanted) | set(extra.tolist()))
     frames = [np.stack([f for _, f in iter_source_frames(v, used)]) for v in args.videos]
     t = min(len(f) for f in frames)
     frames = [f[:t] for f in frames]
-    _say(f"plate-free silhouettes: {t} frames x {len(frames)} cameras ({len(wanted)} selected)")
-    masks = plate_free_masks(rig, frames, bounds=bounds)
+    if not args.quiet:
+        _say(f"plate-free silhouettes: {t} frames x {len(frames)} cameras ({len(wanted)} selected)")
+    masks = plate_free_masks(rig, frames, bounds=bounds, settings=cs.plate_free)
     where = {w: i for i, w in enumerate(used[:t])}
 
     def masks_at(idx):
@@ -329,13 +362,14 @@ def _plate_free(args, rig, wanted, stop: int, bounds) -> tuple[MaskStream, Masks
     return stream, masks_at
 
 
-def _auto_bounds(rig, masks_at: MasksAt, frames: list[int]) -> tuple[np.ndarray, np.ndarray]:
+def _auto_bounds(rig, masks_at: MasksAt, frames: list[int], *, quiet: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Bounds from the silhouettes of ``frames``, rounded out to whole mm and printed for reuse."""
     from .bounds import auto_bounds
 
     lo, hi = auto_bounds(rig, masks_at(frames))
     lo, hi = np.floor(lo), np.ceil(hi)
     text = " ".join(f"{v:.0f}" for v in (*lo, *hi))
-    _say(f"bounds found from the silhouettes of frames {', '.join(map(str, frames))} "
+    if not quiet:
+        _say(f"bounds found from the silhouettes of frames {', '.join(map(str, frames))} "
          f"({(hi - lo).round().astype(int).tolist()} mm); to reuse them: --bounds {text}")  # fmt: skip
     return lo, hi

@@ -1,10 +1,13 @@
-"""``nssjax simulate MOTION.bvh --out DIR [--upper-body]``: drive the MuJoCo humanoid with a
-BVH clip; writes model.xml, trajectory.npz and tracking.png, prints per-joint RMS errors, and
-exits non-zero when the hierarchy cannot be mapped or the simulation went unstable."""
+"""``nssjax simulate MOTION.bvh -o DIR [--upper-body] [--config FILE.toml]``: drive the MuJoCo
+humanoid with a BVH clip; writes model.xml, trajectory.npz and tracking.png, prints per-joint RMS
+errors (stdout), and exits 1 when the hierarchy cannot be mapped or the simulation went unstable.
+The physics settings come from the ``[simulate]`` table of ``--config`` (``SimSettings``);
+``--timestep`` overrides it."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -24,13 +27,20 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("bvh", type=Path, help="the motion (BVH file)")
-    p.add_argument("--out", type=Path, default=Path("nssjax-sim"), help="output folder (created)")
+    p.add_argument("-o", "--out", type=Path, default=Path("nssjax-sim"), help="output folder (created)")
     p.add_argument("--upper-body", action="store_true", help="fixed-base upper body (Adonis-like) instead of full body")
     p.add_argument("--seconds", type=float, default=None, help="simulate only the clip's first seconds")
-    p.add_argument("--timestep", type=float, default=0.002, help="physics time step in s (default 0.002)")
+    p.add_argument(
+        "--timestep", type=float, default=None, help="physics time step in s (default 0.002, or the --config file's)"
+    )
     p.add_argument("--unit-mm", type=float, default=None, help="mm per file unit (default: guessed from stature)")
     p.add_argument("--up", default=None, help="the file's up axis: x, y, z, -x, -y, -z (default: from the motion)")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    p.add_argument(
+        "--config", type=Path, default=None, metavar="FILE",
+        help="settings file (TOML, see `nssjax config`) whose [simulate] table sets the physics (SimSettings)",
+    )  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=main)
     return p
 
@@ -42,17 +52,24 @@ def main(args) -> int:
 
     if args.seconds is not None and not (np.isfinite(args.seconds) and args.seconds > 0):
         raise NssjaxError(f"--seconds must be a positive number of seconds, got {args.seconds}")
-    if not (np.isfinite(args.timestep) and 0 < args.timestep <= 0.05):
+    if args.timestep is not None and not (np.isfinite(args.timestep) and 0 < args.timestep <= 0.05):
         raise NssjaxError(f"--timestep must be in (0, 0.05] s, got {args.timestep}")
+    settings = SimSettings()
+    if args.config is not None:
+        from ..settings_file import load_settings
+
+        settings = load_settings(args.config).simulate
+    if args.timestep is not None:
+        settings = dataclasses.replace(settings, timestep=args.timestep)
 
     result = simulate(
         args.bvh,
         upper_body=args.upper_body,
-        settings=SimSettings(timestep=args.timestep),
+        settings=settings,
         unit_mm=args.unit_mm,
         up=args.up,
         max_seconds=args.seconds,
-        show_progress=True,
+        show_progress=not args.quiet,
     )
     paths = save_result(result, args.out, plot=not args.no_plot)
     print(result.report())

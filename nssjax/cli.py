@@ -355,6 +355,9 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    from .cache import enable_compilation_cache
+
+    enable_compilation_cache(enabled=not getattr(args, "no_cache", False))  # --no-cache, NSSJAX_CACHE=0: off
     try:
         return int(args.func(args) or 0)
     except NssjaxError as exc:

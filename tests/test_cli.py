@@ -58,6 +58,10 @@ def test_run_writes_bvh_summary_and_figures(tmp_path, capsys):
     assert "frame    3: interpolated" in text and "7 measured" in text and "1 interpolated" in text
     bvh = read_bvh(out)
     assert bvh.n_frames == 8 and abs(bvh.frame_time - 0.1) < 1e-9
+    from nssjax.io.report import read_report, report_complete
+
+    assert report_complete(tmp_path / "report.json") and f"the run report {tmp_path / 'report.json'}" in text
+    assert [f["fill"] for f in read_report(tmp_path / "report.json")["frames"]][3] == "interpolated"
     assert src.read_bytes() == before  # the input is never touched
     figs = sorted(p.name for p in (tmp_path / "figs").iterdir())
     assert "wave.gif" in figs and "wave_fig6.png" in figs and any("fig3_shells" in f for f in figs)
@@ -98,6 +102,11 @@ def test_run_bad_input_and_nothing_produced(tmp_path, capsys):
     assert not (tmp_path / "ball.bvh").exists()
     assert main(["run", str(src), "-o", str(tmp_path / "ball.txt")]) == 1
     assert ".bvh" in capsys.readouterr().err
+    try:  # --refine takes a required solver: the input is not read as one
+        rc = main(["run", "--refine", str(src), "-o", str(tmp_path / "ball.bvh")])
+    except SystemExit as exc:
+        rc = exc.code
+    assert rc == 2 and "invalid choice" in capsys.readouterr().err
 
 
 def test_demo_end_to_end(tmp_path, capsys):

@@ -15,11 +15,19 @@ batch workers (``nssjax.batch``) call this function; a library user may call it 
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import warnings
 from pathlib import Path
 
-__all__ = ["CACHE_DIR_ENV", "CACHE_SWITCH_ENV", "MIN_COMPILE_SECONDS", "cache_folder", "enable_compilation_cache"]
+__all__ = [
+    "CACHE_DIR_ENV",
+    "CACHE_SWITCH_ENV",
+    "MAX_BYTES",
+    "MIN_COMPILE_SECONDS",
+    "cache_folder",
+    "enable_compilation_cache",
+]
 
 CACHE_DIR_ENV = "NSSJAX_CACHE_DIR"
 CACHE_SWITCH_ENV = "NSSJAX_CACHE"
@@ -28,6 +36,12 @@ _OFF = {"0", "off", "false", "no"}
 MIN_COMPILE_SECONDS = 0.2
 """Kernels that compile faster than this are not written (JAX's default, 1 s, leaves out most of
 nssjax's per-size geodesic and fit kernels, 0.2-1 s each, whose sum is what a warm start saves)."""
+
+
+MAX_BYTES = 2 * 1024**3
+"""With the ``filelock`` package installed, the folder is kept under this size (least recently used
+kernels evicted), and JAX then locks each read and write: processes sharing the folder never read a
+kernel half written. Without it JAX neither evicts nor locks (a torn read is a warning and a compilation)."""
 
 
 def cache_folder() -> Path:
@@ -79,4 +93,6 @@ def enable_compilation_cache(path: str | os.PathLike | None = None, *, enabled: 
         return None
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
+    if importlib.util.find_spec("filelock") is not None:
+        jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
     return folder

@@ -73,13 +73,18 @@ def test_the_default_folder_honours_the_environment(monkeypatch, tmp_path):
 @pytest.fixture
 def no_jax_cache():
     """This process's JAX cache unset for one test (tests/conftest.py sets one), restored after."""
-    saved = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
+    names = (
+        "jax_compilation_cache_dir",
+        "jax_persistent_cache_min_compile_time_secs",
+        "jax_compilation_cache_max_size",
+    )
+    saved = {n: getattr(jax.config, n) for n in names}
     jax.config.update("jax_compilation_cache_dir", None)
     try:
         yield
     finally:
-        jax.config.update("jax_compilation_cache_dir", saved[0])
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", saved[1])
+        for n, v in saved.items():
+            jax.config.update(n, v)
 
 
 def test_the_callers_own_jax_cache_is_left_alone(monkeypatch, tmp_path):

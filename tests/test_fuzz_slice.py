@@ -1,0 +1,83 @@
+"""A small seeded slice of the standing fuzz campaign (experiments/fuzz.py, issue 28): every
+family's generators and checks, a few cases each, no finding allowed. The campaign itself
+(10,000 cases) runs outside CI; its last table is experiments/results/fuzz.md."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parent.parent / "experiments" / "fuzz.py"
+
+
+@pytest.fixture(scope="module")
+def fuzz():
+    spec = importlib.util.spec_from_file_location("nssjax_fuzz", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["nssjax_fuzz"] = module  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(module)
+    yield module
+    sys.modules.pop("nssjax_fuzz", None)
+
+
+# (family, cases): the in-process families; the subprocess ones (interrupt, determinism across
+# processes) cost 5-20 s a case and run in the campaign only
+# processes) cost 5-20 s a case and run in the campaign only; the slice's command lines do not
+# run the whole pipeline
+SLICE = [("npz", 25), ("npy", 15), ("bvh", 30), ("toml", 15), ("cli", 8), ("volume", 4), ("sequence", 3)]
+
+
+@pytest.mark.parametrize(("family", "cases"), SLICE, ids=[f for f, _ in SLICE])
+def test_fuzz_slice(fuzz, family, cases):
+    strategy = fuzz.cli_specs(quick=True) if family == "cli" else None
+    stats = fuzz.run_family(family, cases, 0, time.monotonic() + 10.0, strategy=strategy)
+    assert stats.cases >= min(cases, 3)
+    assert not stats.findings, "\n\n".join(f"{k}: {m}\nspec: {s}" for k, m, s in stats.findings)
+
+
+def test_fuzz_checks_find_what_they_look_for(fuzz, monkeypatch):
+    """The checks are able to fail: a loader that raises a raw exception, a curve node moved out
+    of the volume, and a run that differs the second time are each reported."""
+    import nssjax
+    import nssjax.io as nio
+
+    def broken(path, **_):
+        raise KeyError("occupancy")
+
+    monkeypatch.setattr(nio, "load_sequence", broken)
+    with pytest.raises(fuzz.Finding, match="raw traceback.*KeyError"):
+        fuzz.check_npz({"how": "bytes", "ops": [], "suffix": ".npz"})
+    monkeypatch.undo()
+
+    spec = {"kind": "body", "n": 3, "voxel": 100.0, "aniso": (1.0, 1.0, 1.0), "origin": 0.0, "seed": 0, "noise": 0.0}
+    v = fuzz.make_volume(spec)
+    res = nssjax.run(v, throw=False)
+    assert res.skeleton is not None
+    fuzz._check_result(v, res)  # the real result passes
+    moved = np.array(res.skeleton.euclidean, dtype=np.float64)
+    moved[0] += 10 * np.max(v.voxel_size)
+    curve = dataclasses.replace(res.skeleton, euclidean=moved)
+    with pytest.raises(fuzz.Finding, match="outside the volume's box"):
+        fuzz._check_result(v, dataclasses.replace(res, skeleton=curve))
+
+    calls = []
+    real = nssjax.run
+
+    def drifting(volume, *a, **k):
+        out = real(volume, *a, **k)
+        calls.append(1)
+        if len(calls) == 2 and out.skeleton is not None:
+            e = np.array(out.skeleton.euclidean)
+            e[0] += 1e-3
+            out = dataclasses.replace(out, skeleton=dataclasses.replace(out.skeleton, euclidean=e))
+        return out
+
+    monkeypatch.setattr(nssjax, "run", drifting)
+    with pytest.raises(fuzz.Finding, match="determinism"):
+        fuzz.check_volume(spec, repeat=True)

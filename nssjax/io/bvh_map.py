@@ -43,8 +43,8 @@ from .bvh import BVH, forward_kinematics
 
 __all__ = [
     "PRUNE", "MIDLINE", "Ref", "Tree", "Limb", "HumanoidMap", "skeleton_tree", "find_branches", "two_links",
-    "find_neck", "limb_sides", "map_humanoid", "posed_frames", "posed_up", "posed_stature", "proportions_problem",
-    "axis_rotation_to_z",
+    "find_neck", "limb_sides", "side_from_names", "map_humanoid", "posed_frames", "posed_up", "posed_stature",
+    "proportions_problem", "axis_rotation_to_z",
 ]  # fmt: skip
 
 PRUNE = 0.18
@@ -342,7 +342,8 @@ def _side_of_name(n: str) -> str | None:
     return m.group(1) if m else None
 
 
-def _side(names: list[str]) -> str | None:
+def side_from_names(names: list[str]) -> str | None:
+    """``"l"`` or ``"r"`` when the names of a limb's joints agree on a side, else None."""
     votes = [s for s in map(_side_of_name, names) if s is not None]
     return votes[0] if votes and all(v == votes[0] for v in votes) else None
 
@@ -351,7 +352,7 @@ def limb_sides(tree: Tree, pair: list[list[int]], pelvis: int) -> list[str]:
     """``["l", "r"]``-like labels of two limbs: from names, else from the rest pose's x."""
     if len(pair) != 2:
         return [str(n + 1) for n in range(len(pair))]
-    s = [_side([tree.bvh.joints[j].name for j in c]) for c in pair]
+    s = [side_from_names([tree.bvh.joints[j].name for j in c]) for c in pair]
     if set(s) == {"l", "r"}:
         return s  # type: ignore[return-value]
     x = [float(tree.point(tree.farthest(c[0])[0])[0] - tree.rest[pelvis][0]) for c in pair]

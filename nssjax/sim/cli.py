@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +62,8 @@ def main(args) -> int:
         settings = load_settings(args.config).simulate
     if args.timestep is not None:
         settings = dataclasses.replace(settings, timestep=args.timestep)
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise NssjaxError(f"--out {args.out} is an existing file; the output is a folder: name a new or existing one")
 
     result = simulate(
         args.bvh,
@@ -74,4 +77,6 @@ def main(args) -> int:
     paths = save_result(result, args.out, plot=not args.no_plot)
     print(result.report())
     print("wrote " + ", ".join(str(p) for p in paths.values()))
-    return 0 if result.stable else 1
+    if result.stable and result.upright is False:  # the full body fell: say why on stderr, exit 1
+        print(f"nssjax simulate: the full body fell at {result.fell_at:.3f} s: {result.fall}", file=sys.stderr)
+    return 0 if result.ok else 1

@@ -9,7 +9,9 @@ report gives per joint (segment) the RMS of the rotation angle between the simul
 target rotation relative to the parent, in degrees. *Stable*: no NaN, no MuJoCo
 bad-acceleration warning, no hinge faster than ``MAX_SPEED``; an unstable run stops there and
 says when. *Upright* (floating body): the torso axis stays within ``UPRIGHT_DEG`` of vertical
-and the pelvis above half its target height.
+and the pelvis above half its target height; a body that does not has *fallen*, and the result
+says when and why. A clip longer than ``MAX_STEPS`` physics steps is refused before anything is
+allocated (a damaged frame time), as is a stretch shorter than two steps.
 """
 
 from __future__ import annotations
@@ -29,10 +31,12 @@ from ..io.bvh import BVH, read_bvh
 from .mjcf import SimSettings, build_mjcf, capsule_mass, load_model, require_mujoco
 from .retarget import Humanoid, Targets, joint_targets, map_hierarchy
 
-__all__ = ["SimResult", "simulate", "save_result", "as_bvh", "MAX_SPEED", "UPRIGHT_DEG"]
+__all__ = ["SimResult", "simulate", "save_result", "as_bvh", "MAX_SPEED", "UPRIGHT_DEG", "MAX_STEPS"]
 
 MAX_SPEED = 200.0  # rad/s: a hinge faster than this has blown up
 UPRIGHT_DEG = 45.0
+MAX_STEPS = 500_000
+"""Most physics steps one run records (1000 s at 2 ms; about 1.2 GB of trajectories)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +61,13 @@ class SimResult:
     upright: bool | None = None
     max_tilt_deg: float | None = None
     masses: dict[str, float] = field(default_factory=dict)
+    fell_at: float | None = None  # s: when the floating body first left upright
+    fall: str = ""  # why: the torso's tilt or the pelvis's drop
+
+    @property
+    def ok(self) -> bool:
+        """Stable, and for the floating body upright throughout (what ``nssjax simulate`` exits 0 on)."""
+        return self.stable and self.upright is not False
 
     @property
     def rms_deg(self) -> dict[str, float]:
@@ -76,7 +87,10 @@ class SimResult:
             + ("" if self.stable else f" at {self.unstable_at:.3f} s ({self.message})")
         )
         if self.upright is not None:
-            lines.append(f"upright: {'yes' if self.upright else 'no'} (largest torso tilt {self.max_tilt_deg:.0f}°)")
+            fell = f"fell at {self.fell_at:.3f} s: {self.fall}; " if self.fell_at is not None else ""
+            lines.append(
+                f"upright: {'yes' if self.upright else 'no'} ({fell}largest torso tilt {self.max_tilt_deg:.0f}°)"
+            )
         return "\n".join(lines)
 
 
@@ -144,12 +158,30 @@ def simulate(
     bvh = as_bvh(source)
     if bvh.n_frames < 2:
         raise InvalidInputError(f"{bvh.path or 'BVH'}: a motion to simulate needs at least two frames")
+    where = bvh.path or "BVH"
+    if max_seconds is not None and (
+        isinstance(max_seconds, bool) or not (np.isfinite(max_seconds) and max_seconds > 0)
+    ):
+        raise InvalidInputError(f"max_seconds must be a positive number of seconds, got {max_seconds!r}")
+    clip = (bvh.n_frames - 1) * float(bvh.frame_time)
+    duration = clip if max_seconds is None else min(clip, float(max_seconds))
+    n_float = duration / s.timestep + 1.0
+    if not n_float <= MAX_STEPS:
+        raise InvalidInputError(
+            f"{where}: {duration:.6g} s of motion ({bvh.n_frames} frames of {bvh.frame_time:g} s) is "
+            f"{n_float:.3g} physics steps of {s.timestep:g} s, more than {MAX_STEPS}; check the file's Frame Time "
+            "or simulate a stretch (max_seconds, --seconds)"
+        )
+    n = int(np.floor(duration / s.timestep + 1e-9)) + 1
+    if n < 2:
+        raise InvalidInputError(
+            f"{where}: {duration:.6g} s is less than one physics step ({s.timestep:g} s); nothing to simulate"
+        )
     hum = map_hierarchy(bvh, upper_body=upper_body, unit_mm=unit_mm, up=up, radii=radii)
     xml = build_mjcf(hum, s)
     model = load_model(xml)
-    tg = joint_targets(hum, bvh)
-    duration = float(tg.times[-1]) if max_seconds is None else min(float(tg.times[-1]), float(max_seconds))
-    n = int(np.floor(duration / s.timestep + 1e-9)) + 1
+    last = min(bvh.n_frames, int(np.ceil(duration / float(bvh.frame_time) + 1e-9)) + 2)  # the frames needed
+    tg = joint_targets(hum, BVH(bvh.joints, bvh.frame_time, bvh.motion[:last], bvh.path))
     t = np.arange(n) * s.timestep
     q_ref, qd_ref, p_ref, v_ref, quat_ref, w_ref = _interpolate(tg, t)
 
@@ -197,7 +229,8 @@ def simulate(
     rel_sim = np.swapaxes(xmat[sl][:, parents], -1, -2) @ xmat[sl][:, act]
     rel_ref = np.swapaxes(txmat[sl][:, parents], -1, -2) @ txmat[sl][:, act]
     err = _rel_angle_deg(rel_sim, rel_ref)
-    upright = tilt = None
+    upright = tilt = fell_at = None
+    fall = ""
     if hum.floating and done > 0:
         ti = hum.index("torso")
         a, b = (np.asarray(p) for p in hum.segments[ti].capsule)
@@ -205,6 +238,15 @@ def simulate(
         low = pos[sl][:, 0, 2] < 0.5 * tpos[sl][:, 0, 2]
         tilt = float(tilts.max())
         upright = bool(tilt <= UPRIGHT_DEG and not low.any()) and stable
+        down = (tilts > UPRIGHT_DEG) | low
+        if down.any():
+            k = int(np.argmax(down))
+            fell_at = float(t[k])
+            fall = (
+                f"the torso tilted {tilts[k]:.0f}° from vertical (more than {UPRIGHT_DEG:g}°)"
+                if tilts[k] > UPRIGHT_DEG
+                else f"the pelvis dropped to {pos[k, 0, 2]:.2f} m, below half its target height {tpos[k, 0, 2]:.2f} m"
+            )
     masses = {sg.name: capsule_mass(sg, s.density) for sg in hum.segments}
     return SimResult(
         hum,
@@ -225,13 +267,20 @@ def simulate(
         upright,
         tilt,
         masses,
+        fell_at,
+        fall,
     )
 
 
 def save_result(result: SimResult, out: str | os.PathLike, *, plot: bool = True) -> dict[str, Path]:
     """Write ``model.xml``, ``trajectory.npz`` and ``tracking.png`` into folder ``out``."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise InvalidInputError(f"output {out} is an existing file; the output is a folder: name a new or existing one")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInputError(f"cannot create the output folder {out}: {exc.strerror or exc}") from exc
     paths = {"model": out / "model.xml", "trajectory": out / "trajectory.npz"}
     with atomic_open(paths["model"], "w", encoding="utf-8") as fh:
         fh.write(result.xml)

@@ -10,14 +10,18 @@ and at zero joint angles the model stands in the BVH's rest pose, every segment 
 aligned with the world (so a rotation ``G`` of the file maps to ``C G C^T`` with ``C`` the
 file-to-model axis change).
 
-The mapping is structural: joints whose subtree reaches less than ``_PRUNE`` of the longest
-root-to-leaf path (fingers, eyes, toes) are pruned; the remaining tree must have a pelvis
-branch (two legs and the spine) and a chest branch (head and two arms), or one branch with
-all five limbs (nssjax's own BVH: a torso root with five limbs), or three limbs (an
-upper-body file). The head is the shortest limb at the chest, legs are the other limbs at the
-pelvis. In a limb, the two links are the two consecutive bones with the longest sum (the
-upper arm and forearm, the thigh and shin), unless joint names of a known convention
-(``nssjax.synth.skeleton.BVH_NAME_MAPS``: Mixamo-like, CMU) say which joints they are.
+The mapping is structural and shared with ``nssjax.synth.bvh_motion``
+(``nssjax.io.bvh_map.map_humanoid``): pruned fingers, eyes and toes; a pelvis branch (two
+legs and the spine) and a chest branch (head and two arms), or one branch with all five limbs
+(nssjax's own BVH) or three (an upper-body file); the head is the chest's shortest limb, the
+neck the joint nearest the shoulders' height, the limbs' two links the longest consecutive
+pair off the trunk's midline (joint names of a known convention, ``BVH_NAME_MAPS``, may say
+which). The torso runs from the pelvis to the neck; the head from the neck to the head's far end.
+
+Targets. Each segment's rotation relative to its parent becomes its three hinge angles by
+damped least squares from the previous frame (:func:`hinge_angles`): continuous over time by
+construction, exact away from gimbal lock, and near it a bounded step with a small rotation
+error instead of the 180-degree jumps of a per-frame Euler decomposition.
 """
 
 from __future__ import annotations
@@ -30,14 +34,17 @@ from jaxtyping import Float
 
 from ..errors import InvalidInputError
 from ..io.bvh import BVH, forward_kinematics
-from ..kinematics.rotations import EULER_ORDERS, matrix_to_euler, matrix_to_quaternion, unwrap_euler
+from ..io.bvh_map import HumanoidMap, axis_rotation_to_z, map_humanoid, posed_frames, posed_up, side_from_names
+from ..kinematics.rotations import EULER_ORDERS, matrix_to_euler, matrix_to_quaternion
 
-__all__ = ["Segment", "Humanoid", "Targets", "map_hierarchy", "joint_targets", "UNIT_CANDIDATES_MM"]
+__all__ = [
+    "Segment", "Humanoid", "Targets", "map_hierarchy", "joint_targets", "hinge_angles", "UNIT_CANDIDATES_MM",
+    "TARGET_DAMPING",
+]  # fmt: skip
 
 UNIT_CANDIDATES_MM = {"mm": 1.0, "cm": 10.0, "inch": 25.4, "cmu": 1000.0 / 0.45 * 0.0254, "m": 1000.0}
 """Units a BVH file may be in (CMU: 1 unit = 1/0.45 inch); the one giving a 1.7 m stature wins."""
 
-_PRUNE = 0.18  # subtrees reaching less than this fraction of the longest path are not limbs
 RADII = {
     "pelvis": 0.055, "torso": 0.070, "head": 0.045, "upper_arm": 0.026, "forearm": 0.022,
     "thigh": 0.040, "shin": 0.030,
@@ -110,85 +117,100 @@ class Targets:
 # --- structure -----------------------------------------------------------------------------
 
 
-def _rest(bvh: BVH) -> tuple[np.ndarray, dict[int, np.ndarray]]:
-    fk = forward_kinematics(BVH(bvh.joints, bvh.frame_time, np.zeros((1, bvh.motion.shape[1]))))
-    return fk.positions[0], {i: e[0] for i, e in fk.end_sites.items()}
-
-
-def _reach(bvh: BVH, children: list[list[int]]) -> np.ndarray:
-    """Longest path length (file units) from each joint to a leaf or end site below it."""
-    J = len(bvh.joints)
-    reach = np.zeros(J)
-    for i in reversed(range(J)):  # parents precede children in file order
-        j = bvh.joints[i]
-        r = float(np.linalg.norm(j.end_site)) if j.end_site is not None else 0.0
-        for c in children[i]:
-            r = max(r, float(np.linalg.norm(bvh.joints[c].offset)) + reach[c])
-        reach[i] = r
-    return reach
-
-
-def _side(names: list[str]) -> str | None:
-    votes = []
-    for n in names:
-        low = n.lower()
-        if "left" in low or re.match(r"^[lL](?=[A-Z_.0-9])", n) or re.search(r"[_.]l$", low):
-            votes.append("l")
-        elif "right" in low or re.match(r"^[rR](?=[A-Z_.0-9])", n) or re.search(r"[_.]r$", low):
-            votes.append("r")
-    if votes and all(v == votes[0] for v in votes):
-        return votes[0]
-    return None
-
-
-def _name_pair(bvh: BVH, chain: list[int], kind: str) -> int | None:
-    """Chain position of the upper link's joint when a known naming convention says it."""
-    from ..synth.skeleton import BVH_NAME_MAPS
-
-    names = [bvh.joints[c].name for c in chain]
-    for side in ("l", "r"):
-        upper, lower = ("shoulder", "elbow") if kind == "arm" else ("hip", "knee")
-        cu = [n for n, end in BVH_NAME_MAPS[f"{side}_{upper}"] if not end]
-        cl = [n for n, end in BVH_NAME_MAPS[f"{side}_{lower}"] if not end]
-        iu = next((names.index(n) for n in cu if n in names), None)
-        il = next((names.index(n) for n in cl if n in names), None)
-        if iu is not None and il == iu + 1:
-            return iu
-    return None
-
-
-def _farthest(i: int, bvh: BVH, children, rest, ends) -> tuple[np.ndarray, int]:
-    """The point of joint i's subtree (joints and end sites) farthest from joint i, and the
-    joint whose rotation orients the bone ending there (the joint of an end site, the parent
-    of a joint)."""
-    pts, owner = [rest[i]], [i]
-    if i in ends:
-        pts.append(ends[i])
-        owner.append(i)
-    stack = list(children[i])
-    while stack:
-        c = stack.pop()
-        pts.append(rest[c])
-        owner.append(bvh.joints[c].parent)
-        if c in ends:
-            pts.append(ends[c])
-            owner.append(c)
-        stack.extend(children[c])
-    k = int(np.argmax(np.linalg.norm(np.array(pts) - rest[i], axis=1)))
-    return pts[k], owner[k]
-
-
-def _up_rotation(axis: int, sign: float) -> np.ndarray:
-    """Proper rotation taking file axis ``axis`` (times ``sign``) to +Z."""
-    if axis == 2:
-        C = np.eye(3)
-    elif axis == 1:
-        C = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # (x, y, z) -> (x, -z, y)
+def _up_rotation(hm: HumanoidMap, up: str | None) -> np.ndarray:
+    """The file-to-model rotation: the file's up axis (given, or the posed pelvis-to-head
+    direction over the motion, ``bvh_map.posed_up``) to +Z."""
+    if up is None:
+        _, axis, sign = posed_up(hm)
     else:
-        C = np.array([[0, 0, -1.0], [0, 1, 0], [1, 0, 0]])  # (x, y, z) -> (-z, y, x)
-    if sign < 0:
-        C = np.diag([1.0, -1.0, -1.0]) @ C
-    return C
+        m = re.fullmatch(r"([+-]?)([xyzXYZ])", str(up))
+        if m is None:
+            raise InvalidInputError(f"up must be one of x, y, z, -x, -y, -z; got {up!r}")
+        axis, sign = "xyz".index(m.group(2).lower()), -1.0 if m.group(1) == "-" else 1.0
+    return axis_rotation_to_z(axis, sign)
+
+
+def _stature(hm: HumanoidMap) -> float:
+    """File units: trunk, head and leg bone paths (independent of the rest pose) / 0.95, or the
+    trunk and head / 0.45 for an upper body."""
+    t = hm.tree
+
+    def path_len(a: int, b: int) -> float:  # a an ancestor of b
+        return float(sum(np.linalg.norm(t.bvh.joints[k].offset) for k in t.path(a, b)[1:]))
+
+    head0 = hm.head_chain[0]
+    trunk_len = path_len(hm.pelvis, head0)
+    head_len = max(float(np.linalg.norm(t.point(hm.head_end) - t.rest[head0])), path_len(head0, hm.head_chain[-1]))
+    if hm.legs:
+        leg = hm.legs[0]
+        pts = [t.point(r) for r in leg.points]
+        k = leg.k
+        leg_len = np.linalg.norm(pts[k + 1] - pts[k]) + np.linalg.norm(pts[k + 2] - pts[k + 1])
+        return float((trunk_len + head_len + leg_len) / 0.95)
+    return float((trunk_len + head_len) / 0.45)
+
+
+def _unit_mm(stature: float, unit_mm: float | None) -> float:
+    """mm per file unit: the candidate giving a 1.7 m stature, or 1.7 m / stature when none fits."""
+    if unit_mm is None:
+        units = np.array(list(UNIT_CANDIDATES_MM.values()))
+        unit_mm = float(units[np.argmin(np.abs(np.log(stature * units / 1700.0)))])
+        if not 1300.0 <= stature * unit_mm <= 2100.0:  # no known unit fits (a drawn character): scale to 1.7 m
+            unit_mm = 1700.0 / stature
+    elif isinstance(unit_mm, bool) or not (np.isfinite(unit_mm) and unit_mm > 0):
+        raise InvalidInputError(f"unit_mm must be a positive number of mm per file unit, got {unit_mm!r}")
+    return float(unit_mm)
+
+
+def _radii(h_m: float, radii: dict[str, float] | None) -> dict[str, float]:
+    r = {k: v * h_m for k, v in RADII.items()}
+    for k, v in (radii or {}).items():
+        if k not in RADII or not (np.isfinite(v) and v > 0):
+            raise InvalidInputError(f"radii: {k!r}={v!r}; keys are {sorted(RADII)}, values positive mm")
+        r[k] = v / 1000.0
+    return r
+
+
+def _segments(hm: HumanoidMap, C: np.ndarray, scale: float, r: dict[str, float], upper_body: bool) -> list[Segment]:
+    """Pelvis, torso, head and the two-link limbs (arms; legs for the full body) at rest, model metres."""
+    t = hm.tree
+    names, rest = t.bvh.names, t.rest
+
+    def P(x) -> tuple[float, float, float]:
+        return tuple(float(v) for v in (C @ (np.asarray(x) * scale)))  # type: ignore[return-value]
+
+    pelvis, chest, neck = hm.pelvis, hm.chest, rest[hm.neck]
+    if hm.legs:  # pelvis: a capsule between the hips (or a ball at the root)
+        hip_pts = [t.point(lb.root) for lb in hm.legs]
+    else:
+        half = np.array([0.5, 0, 0]) * r["pelvis"] / scale
+        hip_pts = [rest[pelvis] - half, rest[pelvis] + half]
+    segs = [
+        Segment("pelvis", "pelvis", -1, pelvis, P(rest[pelvis]), (P(hip_pts[0]), P(hip_pts[1])), r["pelvis"],
+                "" if upper_body else "free", (names[pelvis],)),
+        Segment("torso", "torso", 0, chest, P(rest[hm.waist] if hm.waist is not None else rest[pelvis]),
+                (P(rest[pelvis]), P(neck)), r["torso"], "XYZ" if hm.waist is not None else "",
+                tuple(names[k] for k in t.path(pelvis, chest))),
+        Segment("head", "head", 1, hm.skull, P(neck), (P(neck), P(t.point(hm.head_end))), r["head"], "XYZ",
+                tuple(names[k] for k in t.path(hm.neck, hm.skull))),
+    ]  # fmt: skip
+    limbs = [(a, 1) for a in hm.arms] + ([] if upper_body else [(g, 0) for g in hm.legs])
+    for kind in ("arm", "leg"):
+        group = [lb for lb, _ in limbs if lb.kind == kind]
+        s = [side_from_names([names[j] for j in lb.chain]) for lb in group]
+        labels = [f"{x}_{kind}" for x in s] if len(group) == 2 and set(s) == {"l", "r"} else None
+        for n, lb in enumerate(group):
+            label = labels[n] if labels else f"{kind}{n + 1}"
+            parent = 1 if kind == "arm" else 0
+            pts = [t.point(p) for p in lb.points]
+            k = lb.k
+            up_kind, lo_kind = ("upper_arm", "forearm") if kind == "arm" else ("thigh", "shin")
+            segs.append(Segment(f"{label}_upper", up_kind, parent, lb.chain[k], P(pts[k]), (P(pts[k]), P(pts[k + 1])),
+                                r[up_kind], "XYZ", (names[lb.chain[k]],)))  # fmt: skip
+            lower = (P(pts[k + 1]), P(pts[k + 2]))
+            segs.append(Segment(f"{label}_lower", lo_kind, len(segs) - 1, lb.chain[k + 1], P(pts[k + 1]), lower,
+                                r[lo_kind], "XYZ", (names[lb.chain[k + 1]],)))  # fmt: skip
+    return segs
 
 
 def map_hierarchy(
@@ -205,218 +227,26 @@ def map_hierarchy(
     two-link arms actuated, three hinges each: 15 or 18 DOF) as the paper's Adonis; otherwise
     a floating full body (free root, plus two two-link legs). ``unit_mm``: millimetres per
     file unit (default: the candidate of ``UNIT_CANDIDATES_MM`` that gives a 1.7 m stature).
-    ``up``: the file's up axis (``"y"``, ``"-z"``, ...; default: the axis from pelvis to neck
+    ``up``: the file's up axis (``"y"``, ``"-z"``, ...; default: the axis from pelvis to head
     over the motion). ``radii``: capsule radii in mm per segment kind (``RADII`` keys).
-    Raises ``InvalidInputError`` when the hierarchy has no recognisable head, arms (and legs).
-    Hinge orders are chosen per joint from the motion: the Tait-Bryan order whose middle
-    angle stays farthest from gimbal lock over the clip.
+    The joints are found by ``nssjax.io.bvh_map.map_humanoid`` (the same mapping as
+    ``nssjax.synth.bvh_motion``). Raises ``InvalidInputError`` when the hierarchy has no
+    recognisable head, arms (and legs). Hinge orders are chosen per joint from the motion: the
+    Tait-Bryan order whose middle angle stays farthest from gimbal lock over the clip.
     """
     if not isinstance(bvh, BVH):
         raise InvalidInputError(f"map_hierarchy needs a BVH, got {type(bvh).__name__}")
-    where = bvh.path or "BVH"
-    J = len(bvh.joints)
-    children: list[list[int]] = [[] for _ in range(J)]
-    for i, j in enumerate(bvh.joints):
-        if j.parent >= 0:
-            children[j.parent].append(i)
-    rest, ends = _rest(bvh)
-    reach = _reach(bvh, children)
-    if not reach[0] > 0:
-        raise InvalidInputError(f"{where}: the skeleton has no bones (all offsets zero)")
-    sig_children = [
-        [c for c in children[i] if np.linalg.norm(bvh.joints[c].offset) + reach[c] >= _PRUNE * reach[0]]
-        for i in range(J)
-    ]
-
-    def chain_from(c: int) -> list[int]:
-        out = [c]
-        while len(sig_children[out[-1]]) == 1:
-            out.append(sig_children[out[-1]][0])
-        return out
-
-    # the branch nodes: root side first
-    branch = [i for i in range(J) if len(sig_children[i]) >= 2]
-    described = f"{where}: joints {bvh.names}; limbs found by structure: " + ", ".join(
-        f"{bvh.joints[b].name} -> {[bvh.joints[c].name for c in sig_children[b]]}" for b in branch
-    )
-    limb_len = {c: np.linalg.norm(bvh.joints[c].offset) + reach[c] for i in range(J) for c in sig_children[i]}
-    legs: list[list[int]] = []
-    if len(branch) == 2 and len(sig_children[branch[0]]) == 3 and len(sig_children[branch[1]]) == 3:
-        pelvis, chest = branch
-        trunk = [c for c in sig_children[pelvis] if chest in chain_from(c) or chest == c]
-        if len(trunk) != 1:
-            raise InvalidInputError(f"{described}: the chest branch is not below the pelvis branch")
-        legs = [chain_from(c) for c in sig_children[pelvis] if c != trunk[0]]
-        upper = sorted(sig_children[chest], key=lambda c: limb_len[c])
-        head, arms = chain_from(upper[0]), [chain_from(c) for c in upper[1:]]
-        waist = trunk[0]
-    elif len(branch) == 1 and len(sig_children[branch[0]]) in (3, 5):
-        pelvis = chest = branch[0]
-        limbs = sorted(sig_children[pelvis], key=lambda c: limb_len[c])
-        head = chain_from(limbs[0])
-        rest_limbs = limbs[1:]
-        if len(rest_limbs) == 4:  # arms attach nearest to the head
-            near = sorted(rest_limbs, key=lambda c: np.linalg.norm(rest[c] - rest[head[0]]))
-            arms, legs = [chain_from(c) for c in near[:2]], [chain_from(c) for c in near[2:]]
-        else:
-            arms = [chain_from(c) for c in rest_limbs]
-        waist = None
-    else:
-        raise InvalidInputError(
-            f"{described}. Expected a pelvis branch (two legs and the spine) and a chest branch (head and "
-            "two arms), or one branch with a head, two arms and two legs (or three limbs for an upper body)"
-        )
-    if not upper_body and not legs:
-        raise InvalidInputError(f"{described}: the file has no legs; simulate it with upper_body=True")
-
-    # units and the up axis, from bone path lengths (independent of the rest pose)
-    def path_len(a: int, b: int) -> float:  # a an ancestor of b
-        s, k = 0.0, b
-        while k != a:
-            s += float(np.linalg.norm(bvh.joints[k].offset))
-            k = bvh.joints[k].parent
-        return s
-
-    fk = forward_kinematics(bvh, np.unique(np.linspace(0, max(bvh.n_frames - 1, 0), 50).round().astype(int)))
-    if fk.positions.shape[0] == 0:
-        raise InvalidInputError(f"{where}: the BVH has no frames to simulate")
-    trunk_len = path_len(pelvis, head[0])
-    head_end = _farthest(head[-1], bvh, children, rest, ends)[0]
-    head_driver = head[-1]  # the skull: follow single children below the chain, not into branches (eyes)
-    while len(children[head_driver]) == 1:
-        head_driver = children[head_driver][0]
-    end_site = bvh.joints[head_driver].end_site
-    if not children[head_driver] and not (end_site is not None and np.any(end_site)) and head_driver != head[0]:
-        head_driver = bvh.joints[head_driver].parent  # a zero-length end joint (HeadTop_End)
-    head_len = float(np.linalg.norm(head_end - rest[head[0]]))
-    head_len = max(head_len, path_len(head[0], head[-1]))
-    if legs:
-        pts, k = _limb_points(bvh, legs[0], children, rest, ends, "leg")
-        leg_len = np.linalg.norm(pts[k + 1] - pts[k]) + np.linalg.norm(pts[k + 2] - pts[k + 1])
-        stature = (trunk_len + head_len + leg_len) / 0.95
-    else:
-        stature = (trunk_len + head_len) / 0.45
-    if unit_mm is None:
-        units = np.array(list(UNIT_CANDIDATES_MM.values()))
-        unit_mm = float(units[np.argmin(np.abs(np.log(stature * units / 1700.0)))])
-        if not 1300.0 <= stature * unit_mm <= 2100.0:  # no known unit fits (a drawn character): scale to 1.7 m
-            unit_mm = 1700.0 / stature
-    elif not (np.isfinite(unit_mm) and unit_mm > 0):
-        raise InvalidInputError(f"unit_mm must be a positive number of mm per file unit, got {unit_mm!r}")
-    scale = unit_mm / 1000.0
-    if up is None:
-        d = (fk.positions[:, head[0]] - fk.positions[:, pelvis]).mean(axis=0)
-        axis, sign = int(np.argmax(np.abs(d))), float(np.sign(d[np.argmax(np.abs(d))]) or 1.0)
-    else:
-        m = re.fullmatch(r"([+-]?)([xyzXYZ])", str(up))
-        if m is None:
-            raise InvalidInputError(f"up must be one of x, y, z, -x, -y, -z; got {up!r}")
-        axis, sign = "xyz".index(m.group(2).lower()), -1.0 if m.group(1) == "-" else 1.0
-    C = _up_rotation(axis, sign)
-    h_m = stature * scale
-    r = {k: v * h_m for k, v in RADII.items()}
-    for k, v in (radii or {}).items():
-        if k not in RADII or not (np.isfinite(v) and v > 0):
-            raise InvalidInputError(f"radii: {k!r}={v!r}; keys are {sorted(RADII)}, values positive mm")
-        r[k] = v / 1000.0
-
-    def P(x) -> tuple[float, float, float]:
-        return tuple(float(v) for v in (C @ (np.asarray(x) * scale)))  # type: ignore[return-value]
-
-    segs: list[Segment] = []
-    names = bvh.names
-    # pelvis: capsule between the hips (or a ball at the root)
-    if legs:
-        hip_pts = [pts[k] for pts, k in (_limb_points(bvh, g, children, rest, ends, "leg") for g in legs)]
-    else:
-        hip_pts = [
-            rest[pelvis] - np.array([0.5, 0, 0]) * r["pelvis"] / scale,
-            rest[pelvis] + np.array([0.5, 0, 0]) * r["pelvis"] / scale,
-        ]
-    segs.append(
-        Segment(
-            "pelvis",
-            "pelvis",
-            -1,
-            pelvis,
-            P(rest[pelvis]),
-            (P(hip_pts[0]), P(hip_pts[1])),
-            r["pelvis"],
-            "" if upper_body else "free",
-            (names[pelvis],),
-        )
-    )
-    torso_origin = rest[waist] if waist is not None else rest[pelvis]
-    # the neck base; a head of one joint below a chest branch (no neck joint: the head joint is the
-    # skull's centre, as in nssjax.synth) pivots at the chest node, as a neck would
-    neck = rest[chest] if (len(head) == 1 and waist is not None) else rest[head[0]]
-    segs.append(
-        Segment(
-            "torso",
-            "torso",
-            0,
-            chest,
-            P(torso_origin),
-            (P(rest[pelvis]), P(neck)),
-            r["torso"],
-            "XYZ" if waist is not None else "",
-            tuple(names[k] for k in _path(bvh, pelvis, chest)),
-        )
-    )
-    segs.append(
-        Segment(
-            "head",
-            "head",
-            1,
-            head_driver,
-            P(neck),
-            (P(neck), P(head_end)),
-            r["head"],
-            "XYZ",
-            tuple(names[k] for k in _path(bvh, head[0], head_driver)),
-        )
-    )
-    limbs = [("arm", a, 1) for a in arms] + ([] if upper_body else [("leg", g, 0) for g in legs])
-    sides = {}
-    for kind in ("arm", "leg"):
-        group = [c for k, c, _ in limbs if k == kind]
-        s = [_side([names[j] for j in c]) for c in group]
-        sides[kind] = s if len(group) == 2 and set(s) == {"l", "r"} else [str(n + 1) for n in range(len(group))]
-    counters = {"arm": 0, "leg": 0}
-    for kind, chain, parent in limbs:
-        side = sides[kind][counters[kind]]
-        counters[kind] += 1
-        label = f"{side}_{kind}" if side in ("l", "r") else f"{kind}{side}"
-        pts, k = _limb_points(bvh, chain, children, rest, ends, kind)
-        joints_ = chain
-        up_kind, lo_kind = ("upper_arm", "forearm") if kind == "arm" else ("thigh", "shin")
-        segs.append(
-            Segment(
-                f"{label}_upper",
-                up_kind,
-                parent,
-                joints_[k],
-                P(pts[k]),
-                (P(pts[k]), P(pts[k + 1])),
-                r[up_kind],
-                "XYZ",
-                (names[joints_[k]],),
-            )
-        )
-        segs.append(
-            Segment(
-                f"{label}_lower",
-                lo_kind,
-                len(segs) - 1,
-                joints_[k + 1],
-                P(pts[k + 1]),
-                (P(pts[k + 1]), P(pts[k + 2])),
-                r[lo_kind],
-                "XYZ",
-                (names[joints_[k + 1]],),
-            )
-        )
-
+    if bvh.n_frames == 0:
+        raise InvalidInputError(f"{bvh.path or 'BVH'}: the BVH has no frames to simulate")
+    hm = map_humanoid(bvh, hints=_hints(), need_legs=False)
+    if not upper_body and not hm.legs:
+        raise InvalidInputError(f"{bvh.path or 'BVH'}: the file has no legs; simulate it with upper_body=True")
+    frames = posed_frames(bvh)
+    fk = forward_kinematics(bvh, frames)
+    scale = _unit_mm(_stature(hm), unit_mm) / 1000.0
+    C = _up_rotation(hm, up)
+    h_m = _stature(hm) * scale
+    segs = _segments(hm, C, scale, _radii(h_m, radii), upper_body)
     hum = Humanoid(tuple(segs), not upper_body, C, scale, np.zeros(3), float(h_m), bvh.path)
     # hinge orders farthest from gimbal lock, and the shift that puts the floor at z = 0
     L = _local_model_rotations(hum, fk.rotations)
@@ -424,49 +254,33 @@ def map_hierarchy(
     for i in hum.actuated:
         best = min(EULER_ORDERS, key=lambda o: float(np.abs(matrix_to_euler(L[:, i], o)[:, 1]).max()))
         segs[i] = _replace(segs[i], hinges=best)
-    root_world = (fk.positions[:, pelvis] * scale) @ C.T
-    if upper_body or not legs:
+    root_world = (fk.positions[:, hm.pelvis] * scale) @ C.T
+    if upper_body or not hm.legs:
         shift = np.array([0.0, 0.0, 1.0]) - np.array(segs[0].origin)  # fixed pelvis 1 m above the origin
     else:
         # lowest point of the shins over the clip sits on the floor
         low = []
-        for s in segs:
-            if s.kind == "shin":
-                k = s.driver
-                end_rel = np.asarray(s.capsule[1]) - np.asarray(s.origin)
+        for sg in segs:
+            if sg.kind == "shin":
+                k = sg.driver
+                end_rel = np.asarray(sg.capsule[1]) - np.asarray(sg.origin)
                 Rg = np.einsum("ij,tjk,lk->til", C, fk.rotations[:, k], C)
-                low.append(((fk.positions[:, k] * scale) @ C.T + Rg @ end_rel)[:, 2] - s.radius)
+                low.append(((fk.positions[:, k] * scale) @ C.T + Rg @ end_rel)[:, 2] - sg.radius)
         z0 = float(np.min(low))
         shift = np.array([-root_world[0, 0], -root_world[0, 1], -z0])
     return Humanoid(tuple(segs), hum.floating, C, scale, shift, hum.stature_m, bvh.path)
+
+
+def _hints():
+    from ..synth.skeleton import BVH_NAME_MAPS
+
+    return BVH_NAME_MAPS
 
 
 def _replace(s: Segment, **kw) -> Segment:
     from dataclasses import replace
 
     return replace(s, **kw)
-
-
-def _path(bvh: BVH, a: int, b: int) -> list[int]:
-    out = [b]
-    while out[-1] != a:
-        out.append(bvh.joints[out[-1]].parent)
-    return out[::-1]
-
-
-def _limb_points(bvh, chain, children, rest, ends, kind):
-    """Points along a limb chain (its joints, then its far end) and the chain position of the upper link."""
-    pts = [rest[c] for c in chain] + [_farthest(chain[-1], bvh, children, rest, ends)[0]]
-    if len(pts) < 3:
-        raise InvalidInputError(
-            f"{bvh.path or 'BVH'}: limb {[bvh.joints[c].name for c in chain]} has a single link; the simulated "
-            "humanoid needs two-link arms and legs"
-        )
-    k = _name_pair(bvh, chain, kind)
-    if k is None or k + 2 >= len(pts):
-        bones = np.linalg.norm(np.diff(np.array(pts), axis=0), axis=1)
-        k = int(np.argmax(bones[:-1] + bones[1:]))
-    return pts, k
 
 
 # --- motion --------------------------------------------------------------------------------
@@ -484,8 +298,77 @@ def _local_model_rotations(hum: Humanoid, G: np.ndarray) -> np.ndarray:
     return out
 
 
+TARGET_DAMPING = 0.05
+"""Damping (rad) of the hinge targets' least squares: near gimbal lock a frame's step is at most
+the frame's rotation over this, instead of the unbounded Euler-angle rates there."""
+
+
+def _axis_matrices(axes: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotations by angles ``q`` (N,) about coordinate axes ``axes`` (N,) (0, 1, 2)."""
+    c, s = np.cos(q), np.sin(q)
+    R = np.zeros((len(q), 3, 3))
+    n = np.arange(len(q))
+    i, j = (axes + 1) % 3, (axes + 2) % 3
+    R[n, axes, axes] = 1.0
+    R[n, i, i], R[n, j, j] = c, c
+    R[n, i, j], R[n, j, i] = -s, s
+    return R
+
+
+def _log(R: np.ndarray) -> np.ndarray:
+    """(N, 3) rotation vectors of (N, 3, 3) rotations (SciPy's for angles near 180 degrees)."""
+    v = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=-1)
+    s = np.linalg.norm(v, axis=-1)
+    c = 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0)
+    theta = np.arctan2(s, c)
+    out = v * np.where(s > 1e-12, theta / np.maximum(s, 1e-300), 1.0)[:, None]
+    far = c < -0.9
+    if far.any():
+        from scipy.spatial.transform import Rotation
+
+        out[far] = Rotation.from_matrix(R[far]).as_rotvec()
+    return out
+
+
+def hinge_angles(
+    R: Float[np.ndarray, "T S 3 3"], orders: list[str], *, damping: float = TARGET_DAMPING, iterations: int = 4
+) -> Float[np.ndarray, "T S 3"]:
+    """Hinge angles (radians) of rotations ``R[t, s]`` composed intrinsically in ``orders[s]``,
+    continuous over t: frame 0 is the Euler decomposition, every later frame ``iterations`` damped
+    least-squares steps from the previous frame's angles towards the frame's rotation (body-frame
+    Jacobian of the three hinges, ``dq = J^T (J J^T + damping^2)^-1 e``). Away from gimbal lock they
+    converge to the Euler angles nearest the previous frame (exact to rounding); at the lock a frame
+    moves the angles at most about its rotation over ``damping``, and the rotation error left there
+    is taken up on the next frames."""
+    T, S = R.shape[:2]
+    out = np.zeros((T, S, 3))
+    if T == 0 or S == 0:
+        return out
+    axes = np.array([["XYZ".index(a) for a in o] for o in orders])  # (S, 3)
+    out[0] = np.radians(np.stack([matrix_to_euler(R[0, k], orders[k]) for k in range(S)]))
+    unit = np.eye(3)
+    lam2 = float(damping) ** 2
+    q = out[0].copy()
+    for t in range(1, T):
+        for _ in range(iterations):
+            A = [_axis_matrices(axes[:, m], q[:, m]) for m in range(3)]
+            Rq = A[0] @ A[1] @ A[2]
+            e = _log(np.swapaxes(Rq, -1, -2) @ R[t])  # body-frame error
+            j3 = unit[axes[:, 2]]
+            j2 = np.einsum("sji,sj->si", A[2], unit[axes[:, 1]])
+            j1 = np.einsum("sji,sj->si", A[1] @ A[2], unit[axes[:, 0]])
+            J = np.stack([j1, j2, j3], axis=-1)  # (S, 3, 3): columns per hinge
+            JJt = J @ np.swapaxes(J, -1, -2) + lam2 * unit
+            dq = np.einsum("sji,sj->si", J, np.linalg.solve(JJt, e[..., None])[..., 0])
+            q = q + dq
+            if np.abs(e).max() < 1e-10:
+                break
+        out[t] = q
+    return out
+
+
 def joint_targets(hum: Humanoid, bvh: BVH) -> Targets:
-    """The BVH's motion as the humanoid's hinge angles (unwrapped over frames), per frame."""
+    """The BVH's motion as the humanoid's hinge angles (continuous over frames, :func:`hinge_angles`)."""
     if bvh.n_frames == 0:
         raise InvalidInputError(f"{bvh.path or 'BVH'}: no frames to simulate")
     drivers = {s.driver for s in hum.segments}
@@ -493,10 +376,9 @@ def joint_targets(hum: Humanoid, bvh: BVH) -> Targets:
         raise InvalidInputError("joint_targets: the BVH is not the one the humanoid was mapped from")
     fk = forward_kinematics(bvh)
     L = _local_model_rotations(hum, fk.rotations)
-    cols = []
-    for i in hum.actuated:
-        cols.append(np.radians(unwrap_euler(matrix_to_euler(L[:, i], hum.segments[i].hinges), axis=0)))
-    angles = np.concatenate(cols, axis=1) if cols else np.zeros((bvh.n_frames, 0))
+    act = hum.actuated
+    q = hinge_angles(L[:, act], [hum.segments[i].hinges for i in act])
+    angles = q.reshape(bvh.n_frames, 3 * len(act))
     root = hum.segments[0]
     pos = (fk.positions[:, root.driver] * hum.scale) @ hum.to_model.T + hum.shift
     quat = matrix_to_quaternion(L[:, 0])

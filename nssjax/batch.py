@@ -628,8 +628,8 @@ def main(args: argparse.Namespace) -> int:
         use_masks=not args.plate_free,
     )  # fmt: skip
 
-    def say(line: str) -> None:
-        print(f"nssjax batch: {line}", file=sys.stderr)
+    def say(line: str) -> None:  # on a terminal, over the progress bar's line
+        print(f"{chr(13) + chr(27) + '[K' if sys.stderr.isatty() else ''}nssjax batch: {line}", file=sys.stderr)
 
     result = run_many(
         args.inputs, args.out_dir, options, formats=args.formats, capture=capture, jobs=args.jobs,

@@ -240,6 +240,7 @@ def sequence_specs(draw) -> dict:
 def check_sequence(spec: dict) -> None:
     import nssjax
     from nssjax.errors import InvalidInputError
+    from nssjax.sequence import SequenceFailure
 
     vols = [make_volume(f) for f in spec["frames"]]
     with _own_errors_only("run_sequence(throw=False)"):
@@ -251,7 +252,7 @@ def check_sequence(spec: dict) -> None:
             return
         except _nssjax_error() as exc:
             raise Finding("throw=False raised", f"{type(exc).__name__}: {exc}") from exc
-        if not out.ok:
+        if isinstance(out, SequenceFailure):
             if not out.error or len(out.reasons) != len(vols):
                 raise Finding("invariant", "a SequenceFailure without its error or one reason a frame")
             return
@@ -920,10 +921,11 @@ def run_family(
     ``strategy`` replaces the family's own (e.g. ``cli_specs(quick=True)``)."""
     fam = FAMILIES[name]
     stats = stats or Stats()
-    last_failing: list = [None]
     k = 0
     seen = set()
+    last_failing: list = [None]  # the spec of the batch's last failing call (after shrinking: the smallest)
     while stats.cases < n_cases and time.monotonic() < deadline:
+        last_failing[0] = None
         count = min(fam.batch, n_cases - stats.cases)
 
         @settings(max_examples=count, database=None, deadline=None, suppress_health_check=list(HealthCheck),
@@ -931,7 +933,8 @@ def run_family(
         @seed(seed_ * 1_000_003 + k)
         @given(strategy if strategy is not None else fam.strategy())
         def prop(spec):
-            assume(time.monotonic() < deadline)
+            if last_failing[0] is None:  # once a case fails, shrinking runs to its end (else: flaky)
+                assume(time.monotonic() < deadline)
             t = time.perf_counter()
             try:
                 if name == "volume":
@@ -956,6 +959,13 @@ def run_family(
             if key not in seen:
                 seen.add(key)
                 stats.findings.append((exc.kind, exc.message, repr(last_failing[0])))
+        except Exception as exc:  # e.g. hypothesis's FlakyFailure: a case that failed once, not on replay
+            found = [e for e in getattr(exc, "exceptions", ()) if isinstance(e, Finding)]
+            kind = found[0].kind + " (flaky)" if found else "campaign error"
+            message = found[0].message if found else f"{type(exc).__name__}: {exc}"
+            if (kind, message[:120]) not in seen:
+                seen.add((kind, message[:120]))
+                stats.findings.append((kind, message, repr(last_failing[0])))
         k += 1
     return stats
 

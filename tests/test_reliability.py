@@ -4,6 +4,7 @@ natural order."""
 
 from __future__ import annotations
 
+import threading
 import zipfile
 
 import numpy as np
@@ -220,3 +221,25 @@ def test_an_output_where_no_file_can_be_made_is_refused(target):
 
     with pytest.raises(InvalidInputError, match="cannot write|not a regular file"):
         check_output_path(target)
+
+
+def test_an_interrupt_that_was_swallowed_still_stops_the_writes(tmp_path):
+    """A SIGINT that lands where Python ignores exceptions (a JAX garbage-collector callback; the
+    fuzz campaign's interrupt family) must not let the run write its outputs afterwards."""
+    import os
+    import signal
+
+    from nssjax.io.atomic import atomic_open, interrupt_guard
+
+    with interrupt_guard():
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            signal.pthread_kill(threading.main_thread().ident, 0)  # let the handler run here
+        except KeyboardInterrupt:
+            pass  # swallowed, as a callback whose exceptions are ignored would
+        with pytest.raises(KeyboardInterrupt), atomic_open(tmp_path / "x.bvh") as f:
+            f.write("HIERARCHY\n")
+    assert list(tmp_path.iterdir()) == []
+    with atomic_open(tmp_path / "y.bvh") as f:  # outside the guard: writes as before
+        f.write("x")
+    assert (tmp_path / "y.bvh").read_text() == "x"

@@ -8,14 +8,47 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import signal
 import tempfile
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
 from ..errors import InvalidInputError
 
-__all__ = ["atomic_path", "atomic_open", "check_output_path"]
+__all__ = ["atomic_path", "atomic_open", "check_output_path", "interrupt_guard"]
+
+_INTERRUPTED = [False]  # set by interrupt_guard's SIGINT handler
+
+
+@contextlib.contextmanager
+def interrupt_guard() -> Iterator[None]:
+    """For a command-line entry point: Ctrl-C (SIGINT) raises KeyboardInterrupt as usual and is
+    also remembered, so that one which lands where Python ignores exceptions (a garbage-collector
+    callback in JAX: Python prints "Exception ignored in ... KeyboardInterrupt" and the run goes
+    on, found by ``experiments/fuzz.py``) still stops the run at its next atomic write: no
+    output is written after an interrupt. Library code never installs it; off the main thread
+    (where signals cannot be handled) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        _INTERRUPTED[0] = True
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        _INTERRUPTED[0] = False
+
+
+def _check_interrupted() -> None:
+    if _INTERRUPTED[0]:
+        raise KeyboardInterrupt("interrupted (Ctrl-C) earlier in this run: the output is not written")
 
 
 def check_output_path(path: str | os.PathLike) -> Path:
@@ -70,6 +103,7 @@ def check_output_path(path: str | os.PathLike) -> Path:
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``."""
+    _check_interrupted()
     target = check_output_path(path)
     fd, tmp = tempfile.mkstemp(
         dir=target.parent if str(target.parent) else ".",
@@ -83,6 +117,7 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
     os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; give the file ordinary permissions
     try:
         yield tmp_path
+        _check_interrupted()  # an interrupt swallowed while the file was made
         os.replace(tmp_path, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -59,7 +59,7 @@ from nssjax.capture import Carver, VoxelGrid
 from nssjax.errors import NssjaxError
 from nssjax.kinematics.model import JOINT_NAMES
 from nssjax.sequence.motion import Fill
-from nssjax.synth.bvh_body import bvh_motion
+from nssjax.synth.bvh_body import body_problem, bvh_motion
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared" / "data"
@@ -405,12 +405,20 @@ def clips(args):
             yield name, None, f"no procedural motion {name!r}; known: {sorted(S.PROCEDURAL_MOTIONS)}"
             continue
         m = make(n_frames=args.max_frames, fps=args.fps)
+        problem = body_problem(m.joints)
+        if problem is not None:  # a body that is not a human's is refused, not scored
+            yield name, None, f"not a human's proportions: {problem}"
+            continue
         yield name, m.subset(range(0, m.n_frames, args.every)), None
     for path in args.bvh or ():
         try:
-            m = bvh_motion(path, fps=args.fps, max_frames=args.max_frames)
+            m = bvh_motion(path, fps=args.fps, max_frames=args.max_frames)  # refuses a non-human body itself
         except (NssjaxError, OSError) as exc:
             yield Path(path).stem, None, f"{type(exc).__name__}: {exc}"
+            continue
+        problem = body_problem(m.joints)
+        if problem is not None:
+            yield Path(path).stem, None, f"not a human's proportions: {problem}"
             continue
         yield Path(path).stem, m.subset(range(0, m.n_frames, args.every)), None
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import nssjax
-from nssjax.io.bvh import BVH, bvh_from_rotations, forward_kinematics, read_bvh
+from nssjax.io.bvh import BVH, bvh_from_rotations, forward_kinematics, read_bvh, write_bvh
 from nssjax.io.bvh_map import map_humanoid, proportions_problem
 from nssjax.kinematics.rotations import rotvec_to_matrix
 from nssjax.synth.bvh_body import body_problem, bvh_motion, bvh_up_axis, map_bvh_joints
@@ -241,3 +241,40 @@ def test_a_huge_frame_time_is_refused_before_allocating():
     slow = BVH(bvh.joints, 1e6, bvh.motion, None)
     with pytest.raises(nssjax.InvalidInputError, match="frames, more than"):
         bvh_motion(slow, fps=10.0)
+
+
+def test_the_accuracy_harness_refuses_a_non_human_body(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "experiments" / "eval_accuracy.py"
+    spec = importlib.util.spec_from_file_location("eval_accuracy_mapping", script)
+    harness = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(harness)
+    bad, good = tmp_path / "long_neck.bvh", tmp_path / "cmu_mb.bvh"
+    write_bvh(bad, _replace_offset(_cmu_motionbuilder(), "Neck1", (0, 14.0, 0)))
+    write_bvh(good, _cmu_motionbuilder())
+    args = harness.parser().parse_args(["--bvh", str(bad), str(good), "--max-frames", "3"])
+    (b_name, b_motion, b_reason), (g_name, g_motion, g_reason) = harness.clips(args)
+    assert b_motion is None and "human's proportions" in b_reason
+    assert g_motion is not None and g_reason is None and g_motion.n_frames == 3
+
+
+@pytest.mark.parametrize("rig", [_cmu_motionbuilder, _cmu_asf, _x_along])
+def test_rigs_simulate_with_the_head_at_the_real_neck(rig):
+    pytest.importorskip("mujoco")
+    from nssjax.sim import simulate
+
+    bvh = rig()
+    for upper_body in (True, False):
+        res = simulate(bvh, upper_body=upper_body, max_seconds=0.3)
+        assert res.stable, res.message
+        hum = res.humanoid
+        shoulders = np.mean([s.origin for s in hum.segments if s.kind == "upper_arm"], axis=0)
+        head = hum.segments[hum.index("head")]
+        a, b = (np.asarray(p) for p in hum.segments[hum.index("torso")].capsule)
+        axis = (b - a) / np.linalg.norm(b - a)  # along the trunk (the rest pose may lie along x)
+        assert abs((np.asarray(head.origin) - shoulders) @ axis) < 0.035 * hum.stature_m  # not in mid-back
+        assert 1.4 < hum.stature_m < 2.0
+        if upper_body:
+            assert max(res.rms_deg.values()) < 5.0, res.rms_deg

@@ -44,7 +44,9 @@ def test_shared_clips_simulate_stably_in_both_modes(shared_data, name):
         hum = res.humanoid
         torso, head = hum.segments[hum.index("torso")], hum.segments[hum.index("head")]
         shoulders = np.mean([s.origin for s in hum.segments if s.kind == "upper_arm"], axis=0)
-        assert abs(head.origin[2] - shoulders[2]) < 0.06 * hum.stature_m
+        a, b = (np.asarray(p) for p in hum.segments[hum.index("torso")].capsule)
+        axis = (b - a) / np.linalg.norm(b - a)  # along the trunk (the rest pose may lie along x)
+        assert abs((np.asarray(head.origin) - shoulders) @ axis) < 0.06 * hum.stature_m  # not in mid-back
         assert torso.length > 0.2 * hum.stature_m
 
 

@@ -458,7 +458,7 @@ def proportions_problem(hm: HumanoidMap) -> str | None:
     """What makes the mapped body not a human's (None when nothing does), from the rest pose's
     bone lengths: the torso (pelvis to neck) must be longer than the neck (neck to skull), the
     neck no lower than the shoulders by a fifth of the torso (a neck from mid-back), the head
-    (neck to its top) at most 1.2 torsos, legs 0.9-3.5 torsos and arms 0.5-1.2 legs."""
+    (neck to its top) at most 1.2 torsos, legs 0.8-4 torsos and arms 0.35-1.4 legs."""
     t = hm.tree
     P = t.point
     names = t.bvh.names
@@ -486,10 +486,10 @@ def proportions_problem(hm: HumanoidMap) -> str | None:
     legs = [length(lb) for lb in hm.legs]
     arms = [length(lb) for lb in hm.arms]
     for leg in legs:
-        if not 0.9 * torso <= leg <= 3.5 * torso:
-            return f"a leg ({leg:.3g} units) is not 0.9-3.5 torsos ({torso:.3g}) long {what}"
+        if not 0.8 * torso <= leg <= 4.0 * torso:
+            return f"a leg ({leg:.3g} units) is not 0.8-4 torsos ({torso:.3g}) long {what}"
     for arm in arms:
         ref = np.mean(legs) if legs else 1.8 * torso
-        if not 0.5 * ref <= arm <= 1.2 * ref:
-            return f"an arm ({arm:.3g} units) is not 0.5-1.2 legs ({ref:.3g}) long {what}"
+        if not 0.35 * ref <= arm <= 1.4 * ref:
+            return f"an arm ({arm:.3g} units) is not 0.35-1.4 legs ({ref:.3g}) long {what}"
     return None

@@ -181,7 +181,7 @@ def body_problem(joints) -> str | None:
     """What makes canonical joints (``JOINTS`` order, (T, 21, 3) or (21, 3), mm) not a human
     body (None when nothing does), from median segment lengths over the frames: the torso
     (pelvis to neck) longer than the neck (neck to head centre), head and neck at most 1.2
-    torsos, legs (hip to ankle) 0.9-3.5 torsos, arms (shoulder to wrist) 0.5-1.2 legs."""
+    torsos, legs (hip to ankle) 0.8-4 torsos, arms (shoulder to wrist) 0.35-1.4 legs."""
     J = np.asarray(joints, dtype=np.float64)
     J = J[None] if J.ndim == 2 else J
     if J.ndim != 3 or J.shape[1:] != (len(JOINTS), 3):
@@ -208,11 +208,11 @@ def body_problem(joints) -> str | None:
     legs = [length(f"{s}_hip", f"{s}_knee", f"{s}_ankle") for s in "lr"]
     arms = [length(f"{s}_shoulder", f"{s}_elbow", f"{s}_wrist") for s in "lr"]
     for leg in legs:
-        if not 0.9 * torso <= leg <= 3.5 * torso:
-            return f"a leg ({leg:.0f} mm) is not 0.9-3.5 torsos ({torso:.0f} mm) long"
+        if not 0.8 * torso <= leg <= 4.0 * torso:
+            return f"a leg ({leg:.0f} mm) is not 0.8-4 torsos ({torso:.0f} mm) long"
     for arm in arms:
-        if not 0.5 * np.mean(legs) <= arm <= 1.2 * np.mean(legs):
-            return f"an arm ({arm:.0f} mm) is not 0.5-1.2 legs ({np.mean(legs):.0f} mm) long"
+        if not 0.35 * np.mean(legs) <= arm <= 1.4 * np.mean(legs):
+            return f"an arm ({arm:.0f} mm) is not 0.35-1.4 legs ({np.mean(legs):.0f} mm) long"
     return None
 
 

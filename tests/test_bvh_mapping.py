@@ -8,8 +8,10 @@ that are not a human's (refused).
 
 from __future__ import annotations
 
+import hypothesis.strategies as st
 import numpy as np
 import pytest
+from hypothesis import given, settings
 
 import nssjax
 from nssjax.io.bvh import BVH, bvh_from_rotations, forward_kinematics, read_bvh, write_bvh
@@ -278,3 +280,47 @@ def test_rigs_simulate_with_the_head_at_the_real_neck(rig):
         assert 1.4 < hum.stature_m < 2.0
         if upper_body:
             assert max(res.rms_deg.values()) < 5.0, res.rms_deg
+
+
+_UNITS = {"mm": 1.0, "cm": 10.0, "inch": 25.4, "m": 1000.0}
+
+
+@settings(max_examples=6)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    unit=st.sampled_from(sorted(_UNITS)),
+    rest_axis=st.sampled_from(["x", "y", "z", "-x"]),
+    named=st.booleans(),
+)
+def test_any_humanoid_maps_whatever_its_proportions_unit_up_and_names(seed, unit, rest_axis, named):
+    """A Mixamo-like rig with every segment scaled by 0.75-1.25, in a random unit, its rest pose
+    along a random axis (turned upright along +Y by the root's rotation), with or without names."""
+    rng = np.random.default_rng(seed)
+    f = rng.uniform(0.75, 1.25, size=12)
+    mm = 1.0 / _UNITS[unit]
+    spec = [("Hips", None, (0, 0, 0)), ("Spine", "Hips", (0, 120 * f[0], 0)), ("Chest", "Spine", (0, 140 * f[0], 0)),
+            ("Neck", "Chest", (0, 220 * f[1], 0)), ("Head", "Neck", (0, 100 * f[2], 0))]  # fmt: skip
+    for s, x in (("Left", 1), ("Right", -1)):
+        spec += [
+            (f"{s}Shoulder", "Chest", (40 * x, 180 * f[1], 0)), (f"{s}Arm", f"{s}Shoulder", (140 * f[3] * x, 0, 0)),
+            (f"{s}ForeArm", f"{s}Arm", (290 * f[4] * x, 0, 0)), (f"{s}Hand", f"{s}ForeArm", (250 * f[5] * x, 0, 0)),
+            (f"{s}UpLeg", "Hips", (90 * f[6] * x, -60, 0)), (f"{s}Leg", f"{s}UpLeg", (0, -420 * f[7], 0)),
+            (f"{s}Foot", f"{s}Leg", (0, -410 * f[8], 0)),
+        ]  # fmt: skip
+    ends = {"Head": (0, 200 * f[2], 0), "LeftHand": (180 * f[5], 0, 0), "RightHand": (-180 * f[5], 0, 0),
+            "LeftFoot": (0, -60, 140 * f[9]), "RightFoot": (0, -60, 140 * f[9])}  # fmt: skip
+    # the rest pose's up (+Y) turned to rest_axis; the root's rotation turns it back upright
+    to_axis = {"x": [0, 0, -np.pi / 2], "y": [0, 0, 0], "z": [np.pi / 2, 0, 0], "-x": [0, 0, np.pi / 2]}[rest_axis]
+    lay = rotvec_to_matrix(np.array(to_axis, dtype=float))
+    spec = [(n, p, tuple(lay @ np.array(o, dtype=float) * mm)) for n, p, o in spec]
+    ends = {k: tuple(lay @ np.array(v, dtype=float) * mm) for k, v in ends.items()}
+    bvh = _rig(spec, ends, root_rotation=lay.T, root_height=950 * mm)
+    if not named:
+        bvh = _anonymous(bvh)
+    assert bvh_up_axis(bvh) == 1
+    m = bvh_motion(bvh, fps=10.0, stature_mm=None)
+    assert np.isclose(m.proportions.height_mm, 1700, rtol=0.3)  # the unit was found
+    _check_places(m)
+    mapping = map_bvh_joints(bvh)
+    knee = bvh.joints[mapping["l_knee"][0]]
+    assert np.isclose(np.linalg.norm(knee.offset) / mm, 420 * f[7], rtol=1e-9)  # the thigh: LeftLeg's offset

@@ -15,7 +15,9 @@ standing along Y. The steps, one function each:
    and two arms), or one branch with five limbs (nssjax's own BVH) or three (an upper body).
    The head is the chest's shortest limb; the legs are the pelvis's other limbs.
 3. :func:`two_links`: in an arm or a leg, the two consecutive bones with the longest sum (upper
-   arm and forearm, thigh and shin); a joint name of a known convention may say which they are.
+   arm and forearm, thigh and shin) whose upper joint is off the trunk's midline (a clavicle or a
+   hip joint starts on it: CMU ASF's ``lclavicle`` is longer than its forearm); a joint name of a
+   known convention may say which they are.
 4. :func:`find_neck`: the skull is the last joint of the head limb (before a zero-length end
    joint); the neck is the joint between the chest branch and the skull nearest the shoulders'
    height. A zero-offset ``Neck`` at the chest branch (CMU's MotionBuilder names put it in mid-back)
@@ -25,8 +27,8 @@ standing along Y. The steps, one function each:
    facing +z).
 
 :func:`map_humanoid` runs them and returns a :class:`HumanoidMap`. :func:`posed_up` gives the up
-direction from posed frames (mean pelvis-to-head direction), :func:`posed_stature` the body's
-height over posed frames, :func:`proportions_problem` what makes a mapped body not a human's.
+direction from posed frames (mean pelvis-to-head direction), :func:`proportions_problem` what
+makes a mapped body not a human's.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ from .bvh import BVH, forward_kinematics
 
 __all__ = [
     "PRUNE", "MIDLINE", "Ref", "Tree", "Limb", "HumanoidMap", "skeleton_tree", "find_branches", "two_links",
-    "find_neck", "limb_sides", "side_from_names", "map_humanoid", "posed_frames", "posed_up", "posed_stature",
+    "find_neck", "limb_sides", "side_from_names", "map_humanoid", "posed_frames", "posed_up",
     "proportions_problem", "axis_rotation_to_z",
 ]  # fmt: skip
 
@@ -419,23 +421,6 @@ def posed_up(hm: HumanoidMap, frames=None) -> tuple[np.ndarray, int, float]:
     u = u / np.linalg.norm(u)
     axis = int(np.argmax(np.abs(u)))
     return u, axis, float(np.sign(u[axis]) or 1.0)
-
-
-def posed_stature(hm: HumanoidMap, up: np.ndarray, frames=None, top: Ref | None = None) -> float:
-    """Height (file units) of the body over posed frames along ``up``: the 90th percentile over
-    frames of the head's top (``top``, default the head's far end) above the lowest foot point."""
-    bvh = hm.tree.bvh
-    fk = forward_kinematics(bvh, posed_frames(bvh) if frames is None else frames)
-    top = hm.head_end if top is None else top
-
-    def at(ref: Ref) -> np.ndarray:
-        return fk.end_sites[ref[0]] if ref[1] else fk.positions[:, ref[0]]
-
-    feet = [at(lb.tip) for lb in hm.legs] + [at(lb.end) for lb in hm.legs if lb.end is not None]
-    if not feet:
-        raise InvalidInputError(f"{hm.tree.where}: no legs to measure the stature from")
-    low = np.min(np.stack([f @ up for f in feet]), axis=0)
-    return float(np.percentile(at(top) @ up - low, 90))
 
 
 def axis_rotation_to_z(axis: int, sign: float) -> np.ndarray:

@@ -170,10 +170,8 @@ def bvh_unit_mm(bvh: BVH, up: int | None = None) -> float:
     of the rest pose when it stands, else over posed frames; ``up``: the up axis, default posed)."""
     hm = _humanoid_map(bvh)
     mapping = _joint_map(hm)
-    if up is None:
-        vec = np.eye(3)[posed_up(hm)[1]] * posed_up(hm)[2]
-    else:
-        vec = np.eye(3)[int(up)] * posed_up(hm)[2]
+    _, axis, sign = posed_up(hm)
+    vec = np.eye(3)[axis if up is None else int(up)] * sign
     return _unit_for(_statures(bvh, hm, mapping, vec)[0])
 
 

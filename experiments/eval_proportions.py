@@ -1,4 +1,4 @@
-"""The human-proportion rule's leg-to-torso ratio (``pipeline.LEG_TO_TORSO``) by leave-one-clip-out.
+"""The human-proportion rule's leg-to-torso ratio (``kinematics.proportions.LEG_TO_TORSO``) by leave-one-clip-out.
 
 ``nssjax.run`` refuses a posture whose legs are shorter than ``LEG_TO_TORSO`` x its torso: limbs
 fused to the body can join into five limbs with the chest and the pelvis swapped. On carved
@@ -39,10 +39,10 @@ import eval_accuracy as EA  # noqa: E402
 import eval_ghosts as EG  # noqa: E402
 
 import nssjax  # noqa: E402
-import nssjax.pipeline as PL  # noqa: E402
 import nssjax.synth as S  # noqa: E402
 from nssjax.kinematics.model import JOINT_NAMES, joint_positions  # noqa: E402
 from nssjax.kinematics.posture import posture  # noqa: E402
+from nssjax.kinematics.proportions import LEG_TO_TORSO, human_proportions  # noqa: E402
 from nssjax.synth.bvh_body import bvh_motion  # noqa: E402
 
 GRID = np.round(np.arange(0.40, 1.41, 0.02), 2)
@@ -55,7 +55,7 @@ def _candidate(res):
     if res.posture is not None:
         return res.posture
     if res.posture_error and res.posture_error.startswith("posture refused"):
-        return posture(PL._Partial(res.embedding, res.skeleton))
+        return posture(res.skeleton, res.embedding.points)
     return None
 
 
@@ -80,12 +80,7 @@ def _upright(P) -> bool:
 
 
 def _accepts(P, ratio: float) -> bool:
-    old = PL.LEG_TO_TORSO
-    try:
-        PL.LEG_TO_TORSO = float(ratio)
-        return PL._human_proportions(P) is None
-    finally:
-        PL.LEG_TO_TORSO = old
+    return human_proportions(P, leg_to_torso=float(ratio)) is None
 
 
 def _samples(vols, truth, rig) -> list[dict]:
@@ -166,7 +161,7 @@ def main(argv=None) -> int:
     clips["pose2sim_balancing (real, upright truth)"] = _real(args.voxel_mm)
     rows = []
     names = list(clips)
-    cur = PL.LEG_TO_TORSO
+    cur = LEG_TO_TORSO
     ci = int(np.argmin(np.abs(GRID - cur)))
     for held in names:
         x = choose([s for n in names if n != held for s in clips[n]])

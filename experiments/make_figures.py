@@ -36,7 +36,7 @@ VIEWS = {"walking": (10.0, -20.0)}  # the walker's legs swing along X: seen more
 def frame(motion: str, t: int, voxel: float):
     f = S.synthesize(getattr(S, motion)(), voxel, frames=[t]).frames[0]
     res = nssjax.run(f.volume)
-    return res, posture(res), f
+    return res, posture(res.skeleton, res.embedding.points), f
 
 
 def main(argv=None) -> None:
@@ -69,7 +69,8 @@ def main(argv=None) -> None:
         segs, radii = [], []
         for fr in seq.frames:
             try:
-                p = posture(nssjax.run(fr.volume))
+                r = nssjax.run(fr.volume)
+                p = posture(r.skeleton, r.embedding.points)
                 segs.append(p.segments)
                 radii.append(p.radii)
             except TopologyNotFoundError:

@@ -8,9 +8,10 @@ from typing import Literal
 import jax.numpy as jnp
 
 from .errors import InvalidInputError
+from .kinematics.settings import PostureConfig
 from .skeleton.nss import NSSConfig
 
-__all__ = ["Config", "NSSConfig"]
+__all__ = ["Config", "NSSConfig", "PostureConfig"]
 
 
 @dataclass(frozen=True)
@@ -28,6 +29,7 @@ class Config:
         min_voxels: volumes with fewer occupied voxels are refused.
         dtype: ``"float32"`` (default) or ``"float64"`` (needs JAX's x64 mode).
         nss: settings of the nonlinear spherical shells stage.
+        posture: settings of the posture stage (labelling the curve, splitting its limbs).
         retry_topology: when the curve is not a human's and so gives no posture (more than
             five limbs: ghost limbs of the visual hull, a forked hand; or five limbs at more than
             two branching nodes: the head's apart from the arms'), NSS is redone with
@@ -49,6 +51,7 @@ class Config:
     min_voxels: int = 50
     dtype: str = "float32"
     nss: NSSConfig = field(default_factory=NSSConfig)
+    posture: PostureConfig = field(default_factory=PostureConfig)
     retry_topology: bool = True
     ghost_threshold: float = 0.3
 
@@ -69,6 +72,8 @@ class Config:
             raise InvalidInputError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
         if not isinstance(self.nss, NSSConfig):
             raise InvalidInputError(f"nss must be an NSSConfig, got {type(self.nss).__name__}")
+        if not isinstance(self.posture, PostureConfig):
+            raise InvalidInputError(f"posture must be a PostureConfig, got {type(self.posture).__name__}")
         g = self.ghost_threshold
         if isinstance(g, bool) or not isinstance(g, int | float) or not 0.0 <= g <= 1.0:
             raise InvalidInputError(f"ghost_threshold must be a number in [0, 1], got {g!r}")

@@ -49,7 +49,7 @@ class DemoClip:
 def write_motion_figures(motion: Motion, folder: str | os.PathLike, name: str, *, ground_truth_joints=None):
     """The paper's Figs. 2-5 for the motion's first frame with a posture, Fig. 6 for three frames,
     and an animation of the recovered skeleton beside the input volumes (GIF)."""
-    from .kinematics.posture import BODIES
+    from .kinematics.body import BODIES
     from .viz import animate, figure_motion, write_frame_figures
 
     if motion.results is None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import Float
 
-__all__ = ["segment_distance"]
+__all__ = ["angle_deg", "line_distance", "segment_distance", "unit"]
 
 
 def segment_distance(
@@ -22,3 +22,26 @@ def segment_distance(
     t = np.clip(np.sum((p - a) * ab, axis=-1) / denom, 0.0, 1.0)
     closest = a + t[..., None] * ab
     return np.linalg.norm(p - closest, axis=-1)
+
+
+def unit(v: Float[np.ndarray, " 3"]) -> Float[np.ndarray, " 3"]:
+    """``v`` scaled to length 1 (a near-zero vector is returned as it is)."""
+    n = np.linalg.norm(v)
+    return v / n if n > 1e-12 else v
+
+
+def angle_deg(u: Float[np.ndarray, " 3"], v: Float[np.ndarray, "K 3"]) -> Float[np.ndarray, " K"]:
+    """Angle between ``u`` and each row of ``v``, in degrees."""
+    nu = np.linalg.norm(u)
+    nv = np.linalg.norm(v, axis=-1)
+    c = (v @ u) / np.maximum(nu * nv, 1e-12)
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def line_distance(
+    points: Float[np.ndarray, "N 3"], a: Float[np.ndarray, " 3"], b: Float[np.ndarray, " 3"]
+) -> Float[np.ndarray, " N"]:
+    """Distance of each point to the infinite line through ``a`` and ``b``."""
+    d = unit(b - a)
+    rel = points - a
+    return np.linalg.norm(rel - (rel @ d)[:, None] * d, axis=-1)

@@ -16,31 +16,18 @@ import numpy as np
 from .config import Config
 from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError, TopologyNotFoundError
 from .frozenmap import FrozenMap, pickles_read_only
-from .kinematics.posture import LIMB_LABELS, frame_lengths
+from .kinematics.body import HUMAN_BRANCHING, HUMAN_LIMBS
 from .kinematics.posture import posture as _posture
+from .kinematics.proportions import human_proportions as _human_proportions
 from .manifold.isomap import Embedding, isomap
 from .manifold.neighbours import Graph, Neighbours, neighbour_graph
 from .skeleton.ghosts import GhostReport, find_ghost_limbs
 from .skeleton.nss import nss_skeleton
-from .skeleton.refine import SkeletonCurve
+from .skeleton.prune import SkeletonCurve
 from .skeleton.tree import ShellTree
 from .types import Volume
 
 __all__ = ["Status", "Result", "run"]
-
-HUMAN_LIMBS = 5
-"""Head, two arms, two legs: the limbs ``kinematics.posture`` needs..."""
-
-HUMAN_BRANCHING = 2
-"""... at two branching nodes, the chest and the pelvis."""
-
-LEG_TO_HEAD = 1.5
-"""A posture's leg (hip to ankle) is at least this many times its head (chest to head centre):
-0.49 / 0.13 of the height standing, Drillis and Contini, about 3.8."""
-
-LEG_TO_TORSO = 1.0
-"""... and at least this many times its torso (pelvis to shoulders, 0.29 of the height: 1.7)."""
-
 
 class Status(Enum):
     """What NSS found; each member carries a message for people."""
@@ -109,34 +96,6 @@ def _retry_worthy(curve: SkeletonCurve, nss) -> bool:
     if nss.max_limbs is not None or nss.max_branching is not None:
         return False
     return curve.n_limbs > HUMAN_LIMBS or (curve.n_limbs == HUMAN_LIMBS and len(curve.branching) > HUMAN_BRANCHING)
-
-
-def _human_proportions(body) -> str | None:
-    """Why a posture is not a human's (None: it is): the head (chest to head centre) must be its
-    shortest part, each leg at least ``LEG_TO_HEAD`` times the head and ``LEG_TO_TORSO`` times
-    the torso, and each leg must hold more voxels than either arm (a thigh's cross-section is
-    about three times an upper arm's). Limbs fused to the body (hands on the thighs or hips) break the tree into
-    branches that NSS, or the retry's pruning and merging, can join into five limbs at two nodes
-    with the chest and the pelvis swapped: the "legs" are then arms, the "head" a leg's stub
-    (131_01 at 25 mm: legs of 240-460 mm beside a 360-400 mm torso)."""
-    torso, head, *limbs = (float(x) for x in frame_lengths(body))
-    length = {k: v for k, v in zip(LIMB_LABELS[1:], limbs, strict=True) if np.isfinite(v)}  # arms not seen: NaN
-    legs = min(length["leg1"], length["leg2"])
-    voxels = {lp.label: lp.n_points for lp in body.limbs if lp.label != "head"}
-    thin_leg = min(voxels["leg1"], voxels["leg2"]) <= max(voxels["arm1"], voxels["arm2"])
-    if (
-        head > min(torso, *length.values())
-        or legs < LEG_TO_HEAD * head
-        or legs < LEG_TO_TORSO * torso
-        or thin_leg
-    ):
-        parts = ", ".join(f"{k} {v:.0f} mm ({voxels[k]} voxels)" for k, v in length.items())
-        return (
-            f"its proportions are not a human's (head {head:.0f} mm, torso {torso:.0f}, {parts}): the head must be the "
-            f"shortest part, each leg at least {LEG_TO_HEAD:g} x the head and {LEG_TO_TORSO:g} x the torso and hold "
-            "more voxels than either arm; limbs touching the body joined into a wrong tree"
-        )
-    return None
 
 
 def _status(curve: SkeletonCurve) -> Status:
@@ -271,7 +230,7 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
         if status is Status.OK:
             t = time.perf_counter()
             try:
-                body = _posture(_Partial(emb, curve))
+                body = _posture(curve, emb.points, cfg.posture)
                 why = _human_proportions(body)
                 if why is not None:
                     refused, body, why = body, None, f"posture refused: {why}"
@@ -283,7 +242,7 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
                     dataclasses.replace(cfg.nss, max_limbs=HUMAN_LIMBS, max_branching=HUMAN_BRANCHING)
                 )
                 try:
-                    body = _posture(_Partial(emb, curve2))
+                    body = _posture(curve2, emb.points, cfg.posture)
                 except (TopologyNotFoundError, InvalidInputError):
                     body = None  # the retried curve gives none: the first curve stays
                 if body is not None and _human_proportions(body) is not None:
@@ -325,9 +284,3 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
         refinement=report, posture_error=None if body is not None else why,
         refused_posture=refused if body is None else None,
     )  # fmt: skip
-
-
-@dataclass(frozen=True)
-class _Partial:
-    embedding: Embedding
-    skeleton: SkeletonCurve

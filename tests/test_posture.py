@@ -10,6 +10,7 @@ import pytest
 import nssjax
 import nssjax.synth as S
 from nssjax.errors import TopologyNotFoundError
+from nssjax.kinematics import PostureConfig
 from nssjax.kinematics.posture import BODIES, BODY_PARENTS, Posture, posture
 from nssjax.synth.skeleton import LIMBS, PARTS
 
@@ -37,7 +38,7 @@ def frames():
         seq = S.synthesize(getattr(S, name)(), VOXEL, frames=fr)
         for t, f in zip(fr, seq.frames, strict=True):
             res = nssjax.run(f.volume)
-            out[(name, t)] = (res, f, posture(res))
+            out[(name, t)] = (res, f, posture(res.skeleton, res.embedding.points))
     return out
 
 
@@ -158,9 +159,9 @@ def test_four_limbs_raise(frames):
     legs = [k for k, limb in enumerate(sk.limbs) if sum(m.attach == limb.attach for m in sk.limbs) == 2]
     four = dataclasses.replace(sk, limbs=tuple(limb for k, limb in enumerate(sk.limbs) if k != legs[0]))
     with pytest.raises(TopologyNotFoundError, match="five limbs at two branching nodes"):
-        posture(dataclasses.replace(res, skeleton=four))
-    with pytest.raises(TopologyNotFoundError, match="has none"):
-        posture(dataclasses.replace(res, skeleton=None, status=nssjax.pipeline.Status.FAILED, error="boom"))
+        posture(four, res.embedding.points)
+    with pytest.raises(TopologyNotFoundError, match="needs a skeleton curve"):
+        posture(None, res.embedding.points)
 
 
 def _tip_errors(P: Posture, joints) -> dict[str, float]:
@@ -177,7 +178,7 @@ def test_real_frame_with_wrong_topology_raises():
     res = nssjax.run(seq.frames[0].volume, nssjax.Config(retry_topology=False))
     assert res.n_limbs == 6 and res.posture is None
     with pytest.raises(TopologyNotFoundError, match=f"has {res.n_limbs} limb"):
-        posture(res)
+        posture(res.skeleton, res.embedding.points)
     # by default the smallest side branch is pruned and the posture retried: it is right
     pruned = nssjax.run(seq.frames[0].volume)
     assert pruned.n_limbs == 5 and pruned.posture is not None
@@ -230,7 +231,8 @@ def test_arms_against_the_upper_torso_leave_the_chest_at_the_neck(folded_arms):
     moved = [n for n in sk.limbs[head.limb].nodes if n not in head.nodes]
     assert len(moved) >= 2  # the head limb's upper-torso nodes ...
     assert np.all(P.point_body[np.isin(sk.point_node, moved)] == 0)  # ... are the torso's
-    low = posture(res, neck_chest=False)  # the paper's chest: the arms' branching node
+    # the paper's chest: the arms' branching node
+    low = posture(res.skeleton, res.embedding.points, PostureConfig(neck_chest=False))
     assert low.arms_seen
     assert np.linalg.norm(low.chest - J[ji("neck")]) > 100.0
     assert np.linalg.norm(low.head_centre - J[ji("head")]) > 50.0
@@ -262,7 +264,7 @@ def test_a_torso_collapsed_into_one_branching_node_still_gives_the_posture():
 
 
 def test_a_leg_s_torso_wide_leading_nodes_go_to_the_torso():
-    from nssjax.kinematics.posture import _torso_in_leg
+    from nssjax.kinematics.labelling import torso_in_leg as _torso_in_leg
 
     thigh = [80.0, 78.0, 79.0, 77.0, 80.0, 76.0, 78.0, 79.0]
     assert _torso_in_leg(dict(enumerate([181.0, 175.0, *thigh])), range(10)) == 2
@@ -276,7 +278,8 @@ def test_the_head_is_the_widest_chest_limb_when_far_wider():
     the forearms the arms' limbs are; it is still the widest by far."""
     from types import SimpleNamespace
 
-    from nssjax.kinematics.posture import _head_limb, _node_widths
+    from nssjax.kinematics.labelling import head_limb as _head_limb
+    from nssjax.kinematics.labelling import node_widths as _node_widths
 
     rng = np.random.default_rng(0)
     pts, pnode, limbs = [], [], []
@@ -299,7 +302,7 @@ def test_the_head_is_the_widest_chest_limb_when_far_wider():
 def test_a_posture_without_a_human_s_proportions_is_refused(frames):
     """Limbs touching the body can join into five limbs at two nodes with the chest and the
     pelvis swapped; their posture's "legs" are arms or stubs. Such postures are refused."""
-    from nssjax.pipeline import _human_proportions
+    from nssjax.kinematics.proportions import human_proportions as _human_proportions
 
     for key, (_, _, P) in frames.items():
         assert _human_proportions(P) is None, key

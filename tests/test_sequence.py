@@ -127,7 +127,7 @@ def test_track_labels_undoes_swapped_labels(walking):
     for t, (res, P) in enumerate(zip(motion.results, motion.postures, strict=True)):
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
         order = (a2, a1, l2, l1) if t in swapped else (a1, a2, l1, l2)  # the whole body's sides
-        mixed.append(posture(res, limb_order=order))
+        mixed.append(posture(res.skeleton, res.embedding.points, limb_order=order))
     found = track_labels(mixed)
     assert {t for t, sw in enumerate(found) if sw[0]} == swapped
     assert all(sw[0] == sw[1] for sw in found)  # arms and legs together
@@ -140,11 +140,12 @@ def test_track_labels_takes_the_sides_from_the_legs_when_the_arms_are_not_seen(w
     P = list(motion.postures[:6])
     res = motion.results[4]
     a1, a2, l1, l2 = (P[4].limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
-    P[4] = dataclasses.replace(posture(res, limb_order=(a2, a1, l2, l1)), arms_seen=False)
+    swapped = posture(res.skeleton, res.embedding.points, limb_order=(a2, a1, l2, l1))
+    P[4] = dataclasses.replace(swapped, arms_seen=False)
     found = track_labels(P)
     assert found[4] == (True, True) and all(sw == (False, False) for k, sw in enumerate(found) if k != 4)
     # its arms moved across the body (where a forearm leaves the torso): the legs still decide
-    wrong = posture(res, limb_order=(a1, a2, l2, l1))
+    wrong = posture(res.skeleton, res.embedding.points, limb_order=(a1, a2, l2, l1))
     P[4] = dataclasses.replace(wrong, arms_seen=False)
     assert track_labels(P)[4] == (True, True)
 

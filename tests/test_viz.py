@@ -32,7 +32,7 @@ def frame():
     seq = S.synthesize(S.waving(), 50.0, frames=[0])
     f = seq.frames[0]
     res = nssjax.run(f.volume)
-    return res, posture(res), f
+    return res, posture(res.skeleton, res.embedding.points), f
 
 
 def _by_gid(ax, gid: str) -> list:

@@ -22,7 +22,7 @@ from jaxtyping import Array, Float
 
 from ..errors import InvalidInputError
 from ..types import frozen
-from .posture import BODIES, BODY_PARENTS
+from .body import BODIES, BODY_PARENTS, HEAD, TORSO, lower, upper
 
 __all__ = [
     "JOINT_NAMES",
@@ -52,9 +52,10 @@ the wrists (``WRIST_FRACTION``)."""
 
 # (body, fraction along it) of each joint in JOINT_NAMES: 0 = proximal, 1 = distal
 _JOINT_AT: tuple[tuple[int, float], ...] = (
-    (0, 0.0), (0, 1.0), (1, 1.0),
-    (2, 0.0), (2, 1.0), (3, WRIST_FRACTION), (3, 1.0), (4, 0.0), (4, 1.0), (5, WRIST_FRACTION), (5, 1.0),
-    (6, 0.0), (6, 1.0), (7, 1.0), (8, 0.0), (8, 1.0), (9, 1.0),
+    (TORSO, 0.0), (TORSO, 1.0), (HEAD, 1.0),
+    (upper(0), 0.0), (upper(0), 1.0), (lower(0), WRIST_FRACTION), (lower(0), 1.0),
+    (upper(1), 0.0), (upper(1), 1.0), (lower(1), WRIST_FRACTION), (lower(1), 1.0),
+    (upper(2), 0.0), (upper(2), 1.0), (lower(2), 1.0), (upper(3), 0.0), (upper(3), 1.0), (lower(3), 1.0),
 )  # fmt: skip
 
 

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..kinematics.body import HEAD
 from ..kinematics.model import KinematicModel, forward_kinematics, globals_from_locals
 
 __all__ = [
@@ -36,8 +37,6 @@ __all__ = [
     "surface_samples",
 ]
 
-HEAD = 1
-"""Index of the head body (a sphere around its distal end) in ``BODIES``."""
 
 ROOT_SCALE_MM = 100.0
 """The root's shift is ``ROOT_SCALE_MM * y[:3]``: one unit of ``y`` is 100 mm, so a root shift

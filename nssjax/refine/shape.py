@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ..kinematics.body import ARMS, HEAD, LEGS, LOWER, TORSO, UPPER
 from ..kinematics.model import KinematicModel
 from .model import ROOT_SCALE_MM
 
@@ -42,9 +43,10 @@ def apply_shape(model: KinematicModel, s: Float[Array, " 18"]) -> KinematicModel
     m = jnp.asarray(_MIRROR, dtype=dt)
     off = jnp.asarray(model.offsets, dtype=dt)
     z = jnp.zeros(2, dtype=dt)
-    off = off.at[1].set(jnp.concatenate([z, lengths[0:1]]))  # the head on the chest
-    off = off.at[2].add(m * d_arm).at[4].add(d_arm).at[6].add(m * d_leg).at[8].add(d_leg)
-    for lower in (3, 5, 7, 9):  # a lower limb on its bend
-        off = off.at[lower].set(jnp.concatenate([z, lengths[lower - 1 : lower]]))
+    off = off.at[HEAD].set(jnp.concatenate([z, lengths[TORSO : TORSO + 1]]))  # the head on the chest
+    (a1, a2), (l1, l2) = (tuple(UPPER[i] for i in side) for side in (ARMS, LEGS))
+    off = off.at[a1].add(m * d_arm).at[a2].add(d_arm).at[l1].add(m * d_leg).at[l2].add(d_leg)
+    for b in LOWER:  # a lower limb on its bend (its parent, the upper segment, one index before)
+        off = off.at[b].set(jnp.concatenate([z, lengths[b - 1 : b]]))
     aux = (model.arm1_side, model.bodies, model.parents)
     return KinematicModel.tree_unflatten(aux, (lengths, radii, off))

@@ -37,8 +37,8 @@ from jaxtyping import Float
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ..kinematics.body import BODIES, LIMB_LABELS
 from ..kinematics.model import KinematicModel, forward_kinematics, locals_from_globals
-from ..kinematics.posture import BODIES, LIMB_LABELS
 from ..kinematics.rotations import rotation_between
 
 __all__ = [

@@ -34,8 +34,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..errors import TopologyNotFoundError
+from ..kinematics.body import BODIES, HEAD, LOWER, TORSO, UPPER, lower, upper
 from ..kinematics.model import KinematicModel
-from ..kinematics.posture import BODIES, Posture, frame_lengths
+from ..kinematics.posture import Posture, frame_lengths
 
 __all__ = ["DEFAULT_UPPER_FRACTION", "frame_lengths", "normalized_model", "outliers"]
 
@@ -171,16 +172,16 @@ def normalized_model(
     L = np.stack([frame_lengths(P) for P in good])
     B = len(BODIES)
     lengths = np.zeros(B)
-    lengths[0] = float(np.median(L[torso_rows, 0]))
-    lengths[1] = float(np.median(L[:, 1]))
+    lengths[TORSO] = float(np.median(L[torso_rows, 0]))
+    lengths[HEAD] = float(np.median(L[:, 1]))
 
     # limb roots on the torso (torso frame, relative to the pelvis): the measured root (the first
     # curve node past the branching node) lies down the limb, so the root is the functional joint
     # centre, the point nearest to all frames' upper-segment lines (``functional_roots``)
     mirror = np.array([1.0, -1.0, 1.0])  # arm1's root is on the torso's -Y side (X = Z x (arm1 - arm2))
     offsets = np.zeros((B, 3))
-    offsets[1] = (0.0, 0.0, lengths[0])
-    r_torso = np.array([P.radii[0] for P in good])
+    offsets[HEAD] = (0.0, 0.0, lengths[TORSO])
+    r_torso = np.array([P.radii[TORSO] for P in good])
     r_torso = np.where(np.isfinite(r_torso), r_torso, np.nanmedian(r_torso) if np.any(np.isfinite(r_torso)) else 0.0)
 
     def fit(p, d, q):
@@ -192,7 +193,7 @@ def normalized_model(
         frames = arms_good if a == "arm1" else legs_good
         (pa, da), (pb, db) = _upper_lines(frames, a), _upper_lines(frames, b)
         if a == "arm1":  # the measured shoulders lie down the arm: the prior is where it meets the torso
-            qa, qb = (_shoulder_guess(p_, d_, r_torso[arm_rows], lengths[0]) for p_, d_ in ((pa, da), (pb, db)))
+            qa, qb = (_shoulder_guess(p_, d_, r_torso[arm_rows], lengths[TORSO]) for p_, d_ in ((pa, da), (pb, db)))
         else:  # the hips are already placed at the pelvis level (``posture``)
             qa, qb = pa, pb
         if symmetric:  # both sides pooled, arm1's (leg1's) mirrored onto arm2's side
@@ -213,7 +214,7 @@ def normalized_model(
             if not (seen if lab.startswith("arm") else torso):
                 continue
             lp = P.limb(lab)
-            r = P.pelvis + P.global_rotations[0] @ offsets[2 + 2 * i]
+            r = P.pelvis + P.global_rotations[TORSO] @ offsets[upper(i)]
             up, lo = np.linalg.norm(lp.bend - r), np.linalg.norm(lp.tip - lp.bend)
             total[lab].append(float(up + lo) if lp.bent else float(np.linalg.norm(lp.tip - r)))
             if lp.bent and lp.bend_angle_deg >= min_bend_deg and up + lo > 0:
@@ -242,15 +243,16 @@ def normalized_model(
                 f"frame(s) of this sequence{' (both sides counted together)' if symmetric else ''}, so where it "
                 f"bends is unknown: split at the human proportion {fracs[lab]:g}"
             )
-        lengths[2 + 2 * i] = fracs[lab] * totals[lab]
-        lengths[3 + 2 * i] = (1.0 - fracs[lab]) * totals[lab]
+        lengths[upper(i)] = fracs[lab] * totals[lab]
+        lengths[lower(i)] = (1.0 - fracs[lab]) * totals[lab]
 
     # radii: medians of the frames' fitted radii (NaN where a body had no voxels)
     R = np.stack([P.radii for P in good])
-    R[~arm_rows, 2:6] = np.nan  # arms not seen from the shoulder: their radii are the forearms' only
+    # arms not seen from the shoulder: their radii are the forearms' only
+    R[~arm_rows, upper(0) : lower(1) + 1] = np.nan
     radii = np.array([np.nanmedian(R[:, b]) if np.any(np.isfinite(R[:, b])) else np.nan for b in range(B)])
     if symmetric:
-        for a, b in ((2, 4), (3, 5), (6, 8), (7, 9)):
+        for a, b in ((UPPER[0], UPPER[1]), (LOWER[0], LOWER[1]), (UPPER[2], UPPER[3]), (LOWER[2], LOWER[3])):
             col = np.concatenate([R[:, a], R[:, b]])
             if np.any(np.isfinite(col)):
                 radii[a] = radii[b] = float(np.nanmedian(col))
@@ -259,6 +261,6 @@ def normalized_model(
         radii[missing] = 0.15 * lengths[missing]
         warnings.append(f"no voxels to measure the radius of {[BODIES[b] for b in np.flatnonzero(missing)]}")
 
-    for i in range(4):
-        offsets[3 + 2 * i] = (0.0, 0.0, lengths[2 + 2 * i])
+    for u, lo in zip(UPPER, LOWER, strict=True):
+        offsets[lo] = (0.0, 0.0, lengths[u])
     return KinematicModel(lengths=lengths, radii=radii, offsets=offsets, arm1_side=arm1_side), tuple(warnings)

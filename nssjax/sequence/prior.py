@@ -18,8 +18,8 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import TopologyNotFoundError
+from ..kinematics.body import BODIES, HEAD, TORSO
 from ..kinematics.model import KinematicModel, rest_rotations
-from ..kinematics.posture import BODIES
 
 __all__ = ["PROPORTIONS", "proportional_model", "standing_pose"]
 
@@ -55,11 +55,11 @@ def proportional_model(point_sets: Sequence[np.ndarray], voxel_mm: float) -> Kin
     lengths = np.zeros(B)
     radii = np.zeros(B)
     offsets = np.zeros((B, 3))
-    lengths[0], lengths[1] = p["torso"] * H, p["head"] * H
-    radii[0], radii[1] = _RADII["torso"] * H, _RADII["head"] * H
-    offsets[1] = (0.0, 0.0, lengths[0])
+    lengths[TORSO], lengths[HEAD] = p["torso"] * H, p["head"] * H
+    radii[TORSO], radii[HEAD] = _RADII["torso"] * H, _RADII["head"] * H
+    offsets[HEAD] = (0.0, 0.0, lengths[TORSO])
     for limb, (up, lo), root in (
-        ("arm", ("upper_arm", "lower_arm"), (0.0, p["shoulder_half_width"] * H, lengths[0])),
+        ("arm", ("upper_arm", "lower_arm"), (0.0, p["shoulder_half_width"] * H, lengths[TORSO])),
         ("leg", ("thigh", "shin"), (0.0, p["hip_half_width"] * H, 0.0)),
     ):
         for i, side in ((1, -1.0), (2, 1.0)):  # arm1 (leg1) on the torso's -Y side, as normalize has it
@@ -71,7 +71,7 @@ def proportional_model(point_sets: Sequence[np.ndarray], voxel_mm: float) -> Kin
     # radii scaled so that the capsules' volume is the voxels' (median frame)
     n = float(np.median([len(P) for P in point_sets if len(P)]))
     v_vox = n * voxel_mm**3
-    v_model = float(np.sum(np.pi * radii**2 * lengths) + 4.0 / 3.0 * np.pi * radii[1] ** 3)
+    v_model = float(np.sum(np.pi * radii**2 * lengths) + 4.0 / 3.0 * np.pi * radii[HEAD] ** 3)
     radii *= float(np.clip(np.sqrt(v_vox / v_model), 0.6, 1.6))
     return KinematicModel(lengths=lengths, radii=radii, offsets=offsets)
 

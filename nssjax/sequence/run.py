@@ -313,7 +313,7 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
             continue
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
         order = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
-        postures[k] = posture(results[k], limb_order=order)
+        postures[k] = posture(results[k].skeleton, results[k].embedding.points, cfg.posture, limb_order=order)
     side = arm1_side(postures, results)
     timings["correspondence"] = time.perf_counter() - t
 
@@ -374,7 +374,7 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
     timings["model"] = time.perf_counter() - t
     if fit_cfg is not None:
         t = time.perf_counter()
-        extra = _refused_starts(model, results, postures, root, G, how, seq_cfg.limb_pose)
+        extra = _refused_starts(model, results, postures, root, G, how, seq_cfg.limb_pose, cfg.posture)
         n_fit, n_stopped, n_dropped, _ = fit_filled(
             model, root, G, how, point_sets, centroids, fit_cfg, voxel, extra=extra
         )
@@ -476,7 +476,7 @@ def _size_warnings(vols) -> list[str]:
     return out
 
 
-def _refused_starts(model, results, postures, root, G, how, limb_pose) -> dict:
+def _refused_starts(model, results, postures, root, G, how, limb_pose, posture_cfg) -> dict:
     """One more fit start for each filled frame whose posture the proportion rule refused: the
     model posed from it, with the arm and leg labels (four orders) whose joints lie nearest the
     frame's interpolated or held pose (the sequence's labels)."""
@@ -490,7 +490,8 @@ def _refused_starts(model, results, postures, root, G, how, limb_pose) -> dict:
         best = None
         for order in ((a1, a2, l1, l2), (a2, a1, l1, l2), (a1, a2, l2, l1), (a2, a1, l2, l1)):
             try:
-                r, g = pose_model(model, posture(res, limb_order=order), limb_pose)
+                P = posture(res.skeleton, res.embedding.points, posture_cfg, limb_order=order)
+                r, g = pose_model(model, P, limb_pose)
             except NssjaxError:
                 continue
             d = float(np.nansum(np.linalg.norm(joint_positions(np.asarray(_fk(model, r, g))) - ref, axis=-1)))

@@ -35,7 +35,7 @@ import numpy as np
 
 from nssjax.io.atomic import atomic_open
 from nssjax.manifold import _gauss_seidel as gs
-from nssjax.manifold import geodesic, maxmin_landmarks, volume_graph
+from nssjax.manifold import gauss_seidel, maxmin_landmarks, relaxation, volume_graph
 from nssjax.manifold._padding import bucket_size, padded_lists
 from nssjax.synth import synthesize
 from nssjax.synth.motions import walking
@@ -58,7 +58,7 @@ def _frames(voxel_mm: float, n_frames: int, n_landmarks: int):
     gs_tabs, gs_src, rx_tabs, rx_src = [], [], [], []
     for g in graphs:
         lm = maxmin_landmarks(g.points, n_landmarks)
-        tables, pos, _ = geodesic._gauss_seidel_tables(g, n_pad, 16, jnp.float32)
+        tables, pos, _ = gauss_seidel._tables(g, n_pad, 16, jnp.float32)
         gs_tabs.append([np.asarray(t) for t in tables])
         gs_src.append(np.sort(pos[lm]).astype(np.int32))
         nbr, w = padded_lists(g, n_pad, jnp.float32)
@@ -97,7 +97,7 @@ def bench(voxel_mm: float, n_frames: int, n_landmarks: int, repeats: int, relax:
     chunk = min(128, n_landmarks)
     kernels = {
         "gauss_seidel": (partial(gs.gauss_seidel_sources_padded, group=16, chunk=chunk), gs_tabs, gs_src),
-        "relax": (partial(geodesic._relax_sources, chunk=chunk, check_every=4), rx_tabs, rx_src),
+        "relax": (partial(relaxation._relax_sources, chunk=chunk, check_every=4), rx_tabs, rx_src),
     }
     if not relax:
         del kernels["relax"]

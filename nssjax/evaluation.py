@@ -19,7 +19,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from .geometry import segment_distance
-from .skeleton.refine import SkeletonCurve
+from .skeleton.prune import SkeletonCurve
 from .synth.groundtruth import SynthFrame
 from .synth.skeleton import LIMBS, PARTS
 

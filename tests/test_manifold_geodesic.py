@@ -223,9 +223,11 @@ def test_point_cloud_graph_uses_plain_relaxation_and_equals_scipy(dtype):
     pts = np.random.default_rng(9).normal(size=(150, 3)) * 100
     g = point_graph(pts, k=6)
     assert g.grid_indices is None
-    before = geo._relax_sources._cache_size()
+    from nssjax.manifold.relaxation import _relax_sources
+
+    before = _relax_sources._cache_size()
     assert_close(all_pairs(g, method="relax", dtype=dtype), scipy_all_pairs(g), dtype)
-    assert geo._relax_sources._cache_size() >= before
+    assert _relax_sources._cache_size() >= before
     assert_close(all_pairs(g, method="gauss_seidel", dtype=dtype), scipy_all_pairs(g), dtype)
 
 
@@ -261,3 +263,29 @@ def test_colour_classes_halve_the_sweeps():
     Dj, jacobi = geo._padded_all_pairs(plain, "relax", "float64")
     np.testing.assert_allclose(np.asarray(Dc), np.asarray(Dj), rtol=1e-12)
     assert coloured["sweeps"] <= 0.6 * jacobi["sweeps"]
+
+
+def test_solver_objects_are_settings_and_report_their_counts():
+    """Each solver is a frozen settings object; its Geodesics record maps its own row order back
+    to the graph's and carries its sweep and (min,+) counts."""
+    from nssjax.manifold import FloydWarshall, GaussSeidel, Reference, Relaxation, isomap
+
+    g = body()
+    ref = scipy_all_pairs(g)
+    for s in (GaussSeidel(group=8, chunk=64), Relaxation(check_every=2), FloydWarshall(tile=32), Reference()):
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            s.name = "x"
+        out = s.all_pairs(g, "float64")
+        assert_close(geo.graph_order(out)[: g.n, : g.n], ref, "float64")
+        assert out.sweeps >= 1 and out.minplus_ops >= g.n * g.n
+        assert_close(all_pairs(g, method=s, dtype="float64"), ref, "float64")
+    fs = GaussSeidel().from_sources(g, np.array([5, 0, 3]), "float64")
+    assert fs.col_src is not None and fs.sweeps >= 1
+    with pytest.raises(InvalidInputError, match="multiple of group"):
+        GaussSeidel(group=16, chunk=40)
+    with pytest.raises(InvalidInputError, match="GaussSeidel.group must be an integer"):
+        GaussSeidel(group=0)
+    with pytest.raises(InvalidInputError, match="all pairs only"):
+        isomap(g, landmarks=40, geodesics=FloydWarshall())
+    exact = isomap(g, landmarks=None, geodesics=Relaxation(), dtype="float64")
+    assert exact.info["method"] == "relax"

@@ -166,7 +166,7 @@ def test_refine_tree_limits_limbs_and_branching_nodes():
     with a one-node stub at the arms: ``max_limbs`` prunes the stub, ``max_branching`` merges
     the two branching nodes joined by the shortest trunk (head's and arms', 3 apart; the
     pelvis is 4 below the head's)."""
-    from nssjax.skeleton.refine import refine_tree
+    from nssjax.skeleton.prune import refine_tree
 
     arm = lambda s: [(f"a{s}{k}", (s * k, 0, 5)) for k in range(1, 6)]  # noqa: E731
     leg = lambda s: [(f"l{s}{k}", (0.3 * s, 0, -2 - k)) for k in range(1, 7)]  # noqa: E731

@@ -22,7 +22,8 @@ from ..errors import EmptyVolumeError, InvalidInputError
 from ..frozenmap import FrozenMap, pickles_read_only
 from ..types import Volume, frozen
 from ._padding import resolve_dtype
-from .geodesic import Method, _padded_all_pairs_any_order, _padded_from_sources_any_order
+from .distances import GeodesicSolver
+from .geodesic import Method, solver
 from .landmarks import maxmin_landmarks
 from .mds import classical_mds, landmark_mds, residual_variance
 from .neighbours import Graph, Neighbours, neighbour_graph
@@ -128,7 +129,7 @@ def isomap(
     n_components: int = 3,
     neighbours: int | float | Neighbours | None = None,
     landmarks: int | Literal["auto"] | None = None,
-    method: Method = "auto",
+    geodesics: GeodesicSolver | Method = "auto",
     dtype=jnp.float32,
 ) -> Embedding:
     """Isomap embedding of a Volume's occupied voxels or of an ``(N, 3)`` point cloud (mm).
@@ -142,7 +143,9 @@ def isomap(
             float is an epsilon radius in mm). Disconnected graphs keep the largest component
             unless ``Neighbours(components="raise")``.
         landmarks: None (exact all-pairs), a number of MaxMin landmarks, or ``"auto"``.
-        method: all-pairs geodesic kernel for exact mode (see ``geodesic.all_pairs``).
+        geodesics: the geodesic solver (``nssjax.manifold.GaussSeidel()``, ``Relaxation()``,
+            ``FloydWarshall()``, ``Reference()``) or its name; ``"auto"``: ``GaussSeidel()``. Landmark mode
+            needs one that runs from sources (Gauss-Seidel or relaxation).
         dtype: float32 (default) or float64 (needs JAX's x64 mode).
 
     Example:
@@ -170,10 +173,10 @@ def isomap(
 
     if n_lm is None:
         t = time.perf_counter()
-        D, pos, ginfo = _padded_all_pairs_any_order(graph, method, dt)  # rows: pos[point]
-        D = jax.block_until_ready(D)
+        geo = solver(geodesics).all_pairs(graph, dt)  # rows in the kernel's order: row pos[point]
+        D, pos = jax.block_until_ready(geo.distances), geo.pos
         timings["geodesics"] = time.perf_counter() - t
-        info.update(ginfo)
+        info.update(geo.info)
         valid = jnp.arange(D.shape[0]) < n
         t = time.perf_counter()
         Yk, lam, iters = classical_mds(D, k, valid=valid)  # rows in the kernel's order
@@ -196,12 +199,12 @@ def isomap(
         t = time.perf_counter()
         # rows in the kernel's sweep order (row pos[point]), coordinates permuted back after;
         # columns in the kernel's order too (Landmark MDS does not care which is which)
-        DLn, pos, col_src, gstats = _padded_from_sources_any_order(graph, lm_idx, "auto", dt)
+        geo = solver(geodesics, sources=True).from_sources(graph, lm_idx, dt)
+        DLn, pos = geo.distances, geo.pos
         DLn = jax.block_until_ready(DLn if DLn.shape[1] == n_lm else DLn[:, :n_lm])
-        col_src = np.arange(n_lm) if col_src is None else np.asarray(col_src)[:n_lm]
+        col_src = np.arange(n_lm) if geo.col_src is None else np.asarray(geo.col_src)[:n_lm]
         timings["geodesics"] = time.perf_counter() - t
-        gmethod = gstats.pop("method")
-        info.update({"method": f"{gmethod}_landmarks", "n_landmarks": n_lm, **gstats})
+        info.update({**geo.info, "method": f"{geo.method}_landmarks", "n_landmarks": n_lm})
         valid = jnp.arange(DLn.shape[0]) < n
         lm_cols = lm_idx[col_src]  # the landmark of each column
         lm_rows = jnp.asarray(lm_cols if pos is None else np.asarray(pos)[lm_cols], jnp.int32)

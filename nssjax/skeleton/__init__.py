@@ -2,7 +2,7 @@
 
 from .clustering import clusters_within_shells, graph_pairs, sweep_and_prune_pairs
 from .nss import NSSConfig, nss_skeleton
-from .refine import LimbCurve, SkeletonCurve, refine_tree
+from .prune import LimbCurve, SkeletonCurve, refine_tree
 from .shells import Shells, shell_partition
 from .shepard import shepard, shepard_reference
 from .tree import ShellTree, principal_curve_tree

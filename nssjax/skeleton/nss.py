@@ -17,7 +17,7 @@ from scipy.sparse.csgraph import dijkstra
 from ..errors import InvalidInputError
 from ..types import frozen
 from .clustering import graph_pairs, sweep_and_prune_pairs
-from .refine import LimbCurve, SkeletonCurve, refine_tree
+from .prune import LimbCurve, SkeletonCurve, refine_tree
 from .shells import ShellRule, shell_partition
 from .shepard import shepard
 from .tree import ShellTree, principal_curve_tree

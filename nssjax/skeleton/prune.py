@@ -1,4 +1,5 @@
-"""Refinement of the principal-curve tree into a skeleton curve (Chu et al., step 5).
+"""Pruning the principal-curve tree into a skeleton curve (Chu et al., step 5, the paper's refinement;
+named apart from ``nssjax.refine``, the model-based fitting).
 
 1. *Noise branches*: a leaf chain that spans fewer than ``min_branch_shells`` shells from the
    node where it branches off, or holds less than ``min_branch_fraction`` of all points, is

@@ -141,7 +141,7 @@ def test_run_checks_outputs_and_overlay_before_any_work(tmp_path):
     occ = np.zeros((8, 8, 8), bool)
     src = save_sequence(tmp_path / "plain.npz", [Volume(occ, 50.0)], fps=10.0)
     for argv, message in [
-        (["-o", tmp_path / "x.bvh", "-o", tmp_path / "x.csv"], "unknown format '.csv'"),
+        (["-o", tmp_path / "x.bvh", "-o", tmp_path / "x.gif"], "unknown format '.gif'"),
         (["-o", tmp_path / "x.bvh", "-o", tmp_path / "x.bvh"], "the same file twice"),
         (["-o", tmp_path / "no" / "x.trc"], "does not exist"),
         (["-o", tmp_path / "x.trc", "--overlay", tmp_path / "ov"], "has no capture record"),

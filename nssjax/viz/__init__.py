@@ -1,18 +1,9 @@
 """Pictures: volumes, intrinsic spaces, skeleton curves, the paper's Figs. 2-6 and animations (matplotlib)."""
 
 from .animation import animate, mp4_available
-from .figures import (
-    FRONT,
-    SIDE,
-    body_colour,
-    draw_bodies,
-    figure_cylinders,
-    figure_intrinsic,
-    figure_limb_split,
-    figure_motion,
-    figure_shells,
-    write_frame_figures,
-)
+from .motion import figure_motion
+from .paper import figure_cylinders, figure_intrinsic, figure_limb_split, figure_shells, write_frame_figures
+from .plotting import FRONT, SIDE, body_colour, draw_bodies
 from .volumes import plot_volumes
 
 __all__ = [

@@ -3,7 +3,7 @@
 Plain arrays in, so any source of postures can use it: ``volumes`` is a sequence of ``T``
 :class:`~nssjax.Volume`, ``segments`` a ``(T, B, 2, 3)`` array of body axes in mm (proximal,
 distal end), ``radii`` ``(B,)`` or ``(T, B)`` cylinder radii in mm. With body ``names`` (e.g.
-:data:`nssjax.kinematics.posture.BODIES`) the bodies get the figures' colours and a body named
+:data:`nssjax.kinematics.body.BODIES`) the bodies get the figures' colours and a body named
 ``"head"`` is drawn as a sphere around its distal end. A frame whose segments are NaN (a
 failed frame) is drawn without a skeleton when ``allow_missing=True``.
 """
@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import InvalidInputError, NssjaxError
 from ..io.atomic import atomic_path
 from ..types import Volume
-from .figures import FRONT, _axes3d, _figure, _limits, _marker_size, _scatter, _subsample, draw_bodies
+from .plotting import FRONT, axes3d, draw_bodies, marker_size, new_figure, scatter, set_limits, subsample
 
 __all__ = ["animate", "mp4_available"]
 
@@ -138,7 +138,7 @@ def animate(
     head = list(names).index("head") if names is not None and "head" in names else None
 
     pts = [np.asarray(v.points(), dtype=np.float64) for v in volumes]
-    keeps = [_subsample(len(p), max_points, seed=t) for t, p in enumerate(pts)]
+    keeps = [subsample(len(p), max_points, seed=t) for t, p in enumerate(pts)]
     cols = []
     if labels is not None:
         import matplotlib
@@ -156,17 +156,17 @@ def animate(
     lo, hi = allp.min(0), allp.max(0)
     centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + max(vox, rmax)
 
-    fig = _figure(8.0, 4.4, dpi=dpi)
-    s = _marker_size(fig, 2, half, vox)
+    fig = new_figure(8.0, 4.4, dpi=dpi)
+    s = marker_size(fig, 2, half, vox)
 
     def draw(t: int):
         fig.clear()
-        ax = _axes3d(fig, 1, 2, 1, view=view, title="input volume")
+        ax = axes3d(fig, 1, 2, 1, view=view, title="input volume")
         p = pts[t][keeps[t]]
         grow = min(3.0, np.sqrt(len(pts[t]) / max(len(p), 1)))  # fewer points drawn larger: no see-through holes
-        _scatter(ax, p, cols[t] if cols else (0.12, 0.47, 0.71, 1.0), s * grow, alpha=0.5)
-        _limits(ax, allp, half, centre)
-        ax = _axes3d(fig, 1, 2, 2, view=view, title="recovered skeleton")
+        scatter(ax, p, cols[t] if cols else (0.12, 0.47, 0.71, 1.0), s * grow, alpha=0.5)
+        set_limits(ax, allp, half, centre)
+        ax = axes3d(fig, 1, 2, 2, view=view, title="recovered skeleton")
         ok = np.all(np.isfinite(segs[t]), axis=(1, 2))
         if np.any(ok):
             hc = segs[t, head, 1] if head is not None else None
@@ -176,7 +176,7 @@ def animate(
         if gt is not None:
             g = gt[t][np.all(np.isfinite(gt[t]), axis=1)]
             ax.scatter(g[:, 0], g[:, 1], g[:, 2], c="tab:red", marker="x", s=18, depthshade=False)
-        _limits(ax, allp, half, centre)
+        set_limits(ax, allp, half, centre)
         label = titles[t] if titles is not None else f"frame {t + 1}/{T}"
         fig.suptitle(f"{label}  ({t / fps:.2f} s)", fontsize=10)
         fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.9, wspace=0.0)

@@ -77,6 +77,10 @@ def main(args) -> int:
     paths = save_result(result, args.out, plot=not args.no_plot)
     print(result.report())
     print("wrote " + ", ".join(str(p) for p in paths.values()))
+    if not result.stable:  # exit 1: a failure nssjax explains, on stderr
+        print(f"nssjax simulate: error: the simulation went unstable at {result.unstable_at:.3f} s "
+              f"({result.message}); try a smaller --timestep or a lower frequency_hz ([simulate] of --config)",
+              file=sys.stderr)  # fmt: skip
     if result.stable and result.upright is False:  # the full body fell: say why on stderr, exit 1
         print(f"nssjax simulate: the full body fell at {result.fell_at:.3f} s: {result.fall}", file=sys.stderr)
     return 0 if result.ok else 1

@@ -19,6 +19,7 @@ import numpy as np
 from jaxtyping import Bool, Float
 
 from ..errors import InvalidInputError
+from ..types import frozen
 
 __all__ = ["Camera", "Rig"]
 
@@ -26,9 +27,7 @@ _DIST_LENGTHS = (0, 4, 5, 8, 12, 14)
 
 
 def _frozen(arr: np.ndarray) -> np.ndarray:
-    arr = np.array(arr, dtype=np.float64, copy=True)
-    arr.flags.writeable = False
-    return arr
+    return frozen(arr, np.float64)
 
 
 def _rotation_to_rvec(rotation) -> np.ndarray:

@@ -22,6 +22,7 @@ from ..errors import EmptyVolumeError, InvalidInputError
 from ..kinematics.model import KinematicModel, joint_positions, locals_from_globals
 from ..kinematics.posture import Posture
 from ..kinematics.rotations import nearest_rotation
+from ..types import frozen
 from .config import RefineConfig
 from .model import pose_from_increment
 from .residuals import Frame
@@ -217,6 +218,4 @@ def fit_poses(
 
 
 def _ro(a) -> np.ndarray:
-    out = np.array(a, dtype=np.float64)
-    out.flags.writeable = False
-    return out
+    return frozen(a, np.float64)

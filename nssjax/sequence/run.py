@@ -46,7 +46,7 @@ from ..kinematics.model import (
 )
 from ..kinematics.posture import posture
 from ..pipeline import run
-from ..types import Volume
+from ..types import Volume, frozen
 from .correspondence import arm1_side, track_labels
 from .fill import fill_gaps
 from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
@@ -511,6 +511,4 @@ def _points(res) -> np.ndarray:
 
 
 def _ro(a) -> np.ndarray:
-    out = np.array(a, dtype=np.float64)
-    out.flags.writeable = False
-    return out
+    return frozen(a, np.float64)

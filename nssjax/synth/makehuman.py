@@ -37,7 +37,8 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from ..errors import DataNotFoundError, InvalidInputError
-from ..types import Volume
+from ..kinematics.rotations import rotation_between
+from ..types import Volume, frozen
 from .artifacts import ArtifactModel
 from .groundtruth import SynthFrame, SynthSequence, separability
 from .motions import JointMotion
@@ -125,9 +126,7 @@ _CAPSULE_SEGMENTS: tuple[tuple[str, str, str], ...] = (
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, copy=True)
-    a.flags.writeable = False
-    return a
+    return frozen(a)
 
 
 @dataclass(frozen=True, eq=False)
@@ -370,24 +369,6 @@ def _unit(v: np.ndarray) -> np.ndarray | None:
     return v / n if n > 1e-9 else None
 
 
-def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """The minimal rotation taking direction ``u`` to direction ``v``."""
-    u = u / np.linalg.norm(u)
-    v = v / np.linalg.norm(v)
-    c = float(np.dot(u, v))
-    axis = np.cross(u, v)
-    s = float(np.linalg.norm(axis))
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        perp = np.cross(u, np.eye(3)[int(np.argmin(np.abs(u)))])  # half turn about any normal
-        perp /= np.linalg.norm(perp)
-        return 2.0 * np.outer(perp, perp) - np.eye(3)
-    k = axis / s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
-
-
 def _frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray | None:
     """Orthonormal columns (e1 along ``primary``, e2 the part of ``secondary`` normal to it)."""
     e1 = _unit(primary)
@@ -497,14 +478,14 @@ def pose_makehuman(
         elif name == "Neck":  # links neck -> head and head -> head_top through Neck and Head
             u_head = R[p] @ (rest_J[ix("head_top")] - rest_J[ix("head")])
             d2 = target_dir("head", "head_top")
-            head_R = R[p] if d2 is None else _rotation_between(u_head, d2) @ R[p]
+            head_R = R[p] if d2 is None else rotation_between(u_head, d2) @ R[p]
             d1 = target_dir("neck", "head")
             if d1 is not None:
                 jh = body.bone_heads[bi["Head"]]
                 u = R[p] @ (jh - body.bone_heads[b])
                 w = head_R @ (rest_J[ix("head")] - jh)
                 v = _aim(u, H[b], H[b], d1, w)
-                R[b] = _rotation_between(u, v) @ R[p]
+                R[b] = rotation_between(u, v) @ R[p]
         elif name == "Head" and head_R is not None:
             R[b] = head_R
         elif name in _AIMED:
@@ -514,7 +495,7 @@ def pose_makehuman(
                 # the child joint is fixed in this bone or in a descendant that keeps its frame
                 u = R[p] @ (rest_J[ix(c)] - body.bone_heads[b])
                 v = _aim(u, H[b], posed_joint(a), d, np.zeros(3))
-                R[b] = _rotation_between(u, v) @ R[p]
+                R[b] = rotation_between(u, v) @ R[p]
                 if name in _HINGED:
                     bend, n_t = _bend(T, *_HINGED[name])
                     _, n_r = _bend(rest_J, *_HINGED[name])

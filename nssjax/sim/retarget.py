@@ -35,11 +35,11 @@ from jaxtyping import Float
 from ..errors import InvalidInputError
 from ..io.bvh import BVH, forward_kinematics
 from ..io.bvh_map import HumanoidMap, axis_rotation_to_z, map_humanoid, posed_frames, posed_up, side_from_names
-from ..kinematics.rotations import EULER_ORDERS, matrix_to_euler, matrix_to_quaternion
+from ..kinematics.rotations import EULER_ORDERS, matrix_to_euler, matrix_to_quaternion, unwrap_euler
 
 __all__ = [
     "Segment", "Humanoid", "Targets", "map_hierarchy", "joint_targets", "hinge_angles", "UNIT_CANDIDATES_MM",
-    "TARGET_DAMPING",
+    "TARGET_DAMPING", "LOCK_COS",
 ]  # fmt: skip
 
 UNIT_CANDIDATES_MM = {"mm": 1.0, "cm": 10.0, "inch": 25.4, "cmu": 1000.0 / 0.45 * 0.0254, "m": 1000.0}
@@ -330,40 +330,76 @@ def _log(R: np.ndarray) -> np.ndarray:
     return out
 
 
+LOCK_COS = 0.2
+"""Frames whose middle hinge angle has a cosine below this (within about 12 degrees of gimbal
+lock) get their hinge targets by damped least squares; the others by the Euler decomposition."""
+
+
+def _dls_step(axes: np.ndarray, q: np.ndarray, R: np.ndarray, lam2: float, iterations: int) -> tuple[np.ndarray, float]:
+    """Damped least-squares steps of hinge angles ``q`` (N, 3) about ``axes`` (N, 3) towards ``R``
+    (N, 3, 3), and the rotation error (rad) left."""
+    unit = np.eye(3)
+    err = np.inf
+    for _ in range(iterations):
+        A = [_axis_matrices(axes[:, m], q[:, m]) for m in range(3)]
+        e = _log(np.swapaxes(A[0] @ A[1] @ A[2], -1, -2) @ R)  # body-frame error
+        err = float(np.abs(e).max())
+        if err < 1e-10:
+            break
+        j2 = np.einsum("sji,sj->si", A[2], unit[axes[:, 1]])
+        j1 = np.einsum("sji,sj->si", A[1] @ A[2], unit[axes[:, 0]])
+        J = np.stack([j1, j2, unit[axes[:, 2]]], axis=-1)  # (N, 3, 3): a column per hinge
+        JJt = J @ np.swapaxes(J, -1, -2) + lam2 * unit
+        q = q + np.einsum("sji,sj->si", J, np.linalg.solve(JJt, e[..., None])[..., 0])
+    return q, err
+
+
+def _equivalent_nearest(track: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``track`` (N, 3, radians, Tait-Bryan) moved as a whole to the equivalent angles (the other
+    branch ``(a + pi, pi - b, c + pi)`` and multiples of 2 pi) whose first frame is nearest ``q``."""
+    best, cost = track, np.inf
+    for cand in (track, np.array([np.pi, np.pi, np.pi]) + np.array([1.0, -1.0, 1.0]) * track):
+        shifted = cand + 2 * np.pi * np.round((q - cand[0]) / (2 * np.pi))
+        c = float(np.sum((shifted[0] - q) ** 2))
+        if c < cost:
+            best, cost = shifted, c
+    return best
+
+
 def hinge_angles(
     R: Float[np.ndarray, "T S 3 3"], orders: list[str], *, damping: float = TARGET_DAMPING, iterations: int = 4
 ) -> Float[np.ndarray, "T S 3"]:
     """Hinge angles (radians) of rotations ``R[t, s]`` composed intrinsically in ``orders[s]``,
-    continuous over t: frame 0 is the Euler decomposition, every later frame ``iterations`` damped
-    least-squares steps from the previous frame's angles towards the frame's rotation (body-frame
-    Jacobian of the three hinges, ``dq = J^T (J J^T + damping^2)^-1 e``). Away from gimbal lock they
-    converge to the Euler angles nearest the previous frame (exact to rounding); at the lock a frame
-    moves the angles at most about its rotation over ``damping``, and the rotation error left there
-    is taken up on the next frames."""
+    continuous over t. Away from gimbal lock: the Euler decomposition, unwrapped (``unwrap_euler``:
+    no 360-degree wraps, no switch of branch), exact to rounding. Where the middle angle comes within
+    ``LOCK_COS`` of the lock, each frame takes ``iterations`` damped least-squares steps from the
+    previous frame's angles towards its rotation (body-frame Jacobian of the three hinges,
+    ``dq = J^T (J J^T + damping^2)^-1 e``): a frame moves the angles at most about its rotation over
+    ``damping``, the rotation error left at the lock is taken up on the next frames, and the Euler
+    track resumes, moved to the equivalent angles nearest, once the error is gone."""
     T, S = R.shape[:2]
     out = np.zeros((T, S, 3))
-    if T == 0 or S == 0:
-        return out
-    axes = np.array([["XYZ".index(a) for a in o] for o in orders])  # (S, 3)
-    out[0] = np.radians(np.stack([matrix_to_euler(R[0, k], orders[k]) for k in range(S)]))
-    unit = np.eye(3)
     lam2 = float(damping) ** 2
-    q = out[0].copy()
-    for t in range(1, T):
-        for _ in range(iterations):
-            A = [_axis_matrices(axes[:, m], q[:, m]) for m in range(3)]
-            Rq = A[0] @ A[1] @ A[2]
-            e = _log(np.swapaxes(Rq, -1, -2) @ R[t])  # body-frame error
-            j3 = unit[axes[:, 2]]
-            j2 = np.einsum("sji,sj->si", A[2], unit[axes[:, 1]])
-            j1 = np.einsum("sji,sj->si", A[1] @ A[2], unit[axes[:, 0]])
-            J = np.stack([j1, j2, j3], axis=-1)  # (S, 3, 3): columns per hinge
-            JJt = J @ np.swapaxes(J, -1, -2) + lam2 * unit
-            dq = np.einsum("sji,sj->si", J, np.linalg.solve(JJt, e[..., None])[..., 0])
-            q = q + dq
-            if np.abs(e).max() < 1e-10:
-                break
-        out[t] = q
+    for k in range(S):
+        order = orders[k]
+        exact = np.radians(unwrap_euler(matrix_to_euler(R[:, k], order), axis=0))
+        near = np.abs(np.cos(exact[:, 1])) < LOCK_COS
+        axes = np.array([["XYZ".index(a) for a in order]])
+        track = out[:, k]
+        track[:] = exact
+        t = 1
+        while t < T:
+            if not near[t]:
+                t += 1
+                continue
+            q, err = track[t - 1][None], np.inf
+            while t < T and (near[t] or err > 1e-9):
+                q, err = _dls_step(axes, q, R[t, k][None], lam2, iterations)
+                track[t] = q[0]
+                t += 1
+            if t < T:  # back on the Euler track, continuous with the last damped frame
+                track[t:] = _equivalent_nearest(exact[t:], track[t - 1])
+                exact = track.copy()
     return out
 
 

@@ -18,10 +18,11 @@ neck the joint nearest the shoulders' height, the limbs' two links the longest c
 pair off the trunk's midline (joint names of a known convention, ``BVH_NAME_MAPS``, may say
 which). The torso runs from the pelvis to the neck; the head from the neck to the head's far end.
 
-Targets. Each segment's rotation relative to its parent becomes its three hinge angles by
-damped least squares from the previous frame (:func:`hinge_angles`): continuous over time by
-construction, exact away from gimbal lock, and near it a bounded step with a small rotation
-error instead of the 180-degree jumps of a per-frame Euler decomposition.
+Targets. Each segment's rotation relative to its parent becomes its three hinge angles
+(:func:`hinge_angles`): the unwrapped Euler decomposition away from gimbal lock (exact), damped
+least squares from the previous frame near it (a bounded step with a small rotation error that
+the next frames take up, instead of the 180-degree jumps of a per-frame decomposition), so the
+targets are continuous over time.
 """
 
 from __future__ import annotations

@@ -243,3 +243,13 @@ def test_an_interrupt_that_was_swallowed_still_stops_the_writes(tmp_path):
     with atomic_open(tmp_path / "y.bvh") as f:  # outside the guard: writes as before
         f.write("x")
     assert (tmp_path / "y.bvh").read_text() == "x"
+
+
+@pytest.mark.parametrize(("key", "value"), [("origin", np.array("o")), ("voxel_size", np.array(["50"]))])
+def test_a_stored_grid_that_is_not_numbers_is_refused(tmp_path, key, value):
+    """Found by experiments/fuzz.py: an origin stored as a string gave a raw ValueError."""
+    arrays = {"occupancy": np.ones((2, 3, 3, 3), bool), "voxel_size": np.full(3, 50.0), "origin": np.zeros(3)}
+    arrays[key] = value
+    np.savez(tmp_path / "odd.npz", **arrays)
+    with pytest.raises(InvalidInputError, match=f"odd.npz: the {key.replace('_', ' ')} is not numbers"):
+        load_sequence(tmp_path / "odd.npz")

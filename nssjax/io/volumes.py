@@ -144,12 +144,21 @@ def _occupancy(p: Path, data: dict[str, np.ndarray]) -> np.ndarray:
     return occ
 
 
+def _numbers(p: Path, value, what: str) -> np.ndarray:
+    """A stored (or given) grid value as float64, or nssjax's error naming the file."""
+    arr = np.asarray(value)
+    if arr.dtype == np.bool_ or not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        raise InvalidInputError(f"{p}: the {what} is not numbers (dtype {arr.dtype}, shape {arr.shape}); save volumes "
+                                "with nssjax, or pass it when loading")  # fmt: skip
+    return arr.astype(np.float64)
+
+
 def _grid(p: Path, data, voxel_size, origin):
     vs = data.get("voxel_size", voxel_size) if voxel_size is None else voxel_size
     if vs is None:
         raise InvalidInputError(f"{p}: the file stores no voxel size; pass voxel_size= (mm) when loading")
     org = data.get("origin", np.zeros(3)) if origin is None else origin
-    return vs, org
+    return _numbers(p, vs, "voxel size"), _numbers(p, org, "origin")
 
 
 def save_volume(path: str | os.PathLike, volume: Volume) -> Path:

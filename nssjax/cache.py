@@ -33,9 +33,9 @@ CACHE_DIR_ENV = "NSSJAX_CACHE_DIR"
 CACHE_SWITCH_ENV = "NSSJAX_CACHE"
 _OFF = {"0", "off", "false", "no"}
 
-MIN_COMPILE_SECONDS = 0.2
-"""Kernels that compile faster than this are not written (JAX's default, 1 s, leaves out most of
-nssjax's per-size geodesic and fit kernels, 0.2-1 s each, whose sum is what a warm start saves)."""
+MIN_COMPILE_SECONDS = 0.0
+"""Every kernel is written, however fast it compiled: JAX's default (1 s) left 14 of the 22 kernels of a
+20-frame ``nssjax run`` at 50 mm out of the cache, and a warm run compiled them again (0.9 s of its 6 s)."""
 
 
 MAX_BYTES = 2 * 1024**3

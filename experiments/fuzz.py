@@ -846,7 +846,7 @@ def check_interrupt(spec: dict) -> None:
 @st.composite
 def determinism_specs(draw) -> dict:
     return {
-        "voxel": draw(st.sampled_from([75.0, 100.0, 150.0])),
+        "voxel": draw(st.sampled_from([50.0, 75.0])),  # coarser bodies have too few voxels for a posture
         "frames": draw(st.integers(1, 3)),
         "subprocess": draw(st.booleans()),
     }
@@ -879,7 +879,9 @@ def check_determinism(spec: dict) -> None:
         files = [Path(f"{a}{s}") for s in (".bvh", ".trc")]
         outs.append((rc, [f.read_bytes() if f.exists() else b"" for f in files]))
     if outs[0] != outs[1]:
-        raise Finding("determinism", f"two runs of the same input gave different files ({spec})")
+        raise Finding("determinism", f"two runs of the same input gave different files or exit statuses ({spec})")
+    if outs[0][0] != 0:
+        raise Finding("invariant", f"nssjax run failed (exit {outs[0][0]}) on the built-in body ({spec}): {err[-800:]}")
 
 
 # --------------------------------------------------------------------------- the campaign
@@ -893,9 +895,7 @@ class Family:
     batch: int  # hypothesis examples a run (the time budget is checked between them)
 
 
-FAMILIES: dict[str, Family] = {
-    "volume": Family(volume_specs, check_volume, 0.30, 25),
-    "sequence": Family(sequence_specs, check_sequence, 0.04, 5),
+FAMILIES: dict[str, Family] = {  # run in this order: the costly ones last, so that time left passes on to them
     "npz": Family(npz_specs, check_npz, 0.18, 50),
     "npy": Family(npy_specs, check_npy, 0.08, 50),
     "bvh": Family(bvh_specs, check_bvh, 0.22, 50),
@@ -903,6 +903,8 @@ FAMILIES: dict[str, Family] = {
     "cli": Family(cli_specs, check_cli, 0.07, 10),
     "interrupt": Family(interrupt_specs, check_interrupt, 0.0005, 1),
     "determinism": Family(determinism_specs, check_determinism, 0.0005, 1),
+    "volume": Family(volume_specs, check_volume, 0.30, 25),
+    "sequence": Family(sequence_specs, check_sequence, 0.04, 5),
 }
 
 

@@ -70,7 +70,10 @@ def _hint(bvh: BVH, canon: str, ok) -> tuple[int, bool] | None:
 
 
 def _humanoid_map(bvh: BVH) -> HumanoidMap:
-    return map_humanoid(bvh, hints=BVH_NAME_MAPS, need_legs=True)
+    try:
+        return map_humanoid(bvh, hints=BVH_NAME_MAPS, need_legs=True)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"cannot map joints onto the canonical skeleton by structure: {exc}") from exc
 
 
 def _joint_map(hm: HumanoidMap) -> dict[str, tuple[int, bool]]:

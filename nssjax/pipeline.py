@@ -209,17 +209,9 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
             if k in emb.timings:
                 timings[k] = float(emb.timings[k])
         t = time.perf_counter()
-        radius = (
-            cfg.epsilon_mm
-            if cfg.epsilon_mm is not None
-            else float(np.sqrt({6: 1, 18: 2, 26: 3}[cfg.connectivity]) * volume.voxel_size.max())
-        )
 
         def skeleton(nss_cfg):
-            return nss_skeleton(
-                graph.points, emb.coords, neighbours=graph.neighbours, mask=graph.mask, weights=graph.weights,
-                neighbourhood_mm=radius, config=nss_cfg, dtype=cfg.jax_dtype,
-            )  # fmt: skip
+            return nss_skeleton(graph, emb, nss_cfg, dtype=cfg.jax_dtype)
 
         tree, curve = skeleton(cfg.nss)
         timings["nss"] = time.perf_counter() - t

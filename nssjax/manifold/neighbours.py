@@ -55,6 +55,9 @@ class Graph:
         dropped: sizes of the connected components that were dropped, largest first.
         grid_indices: ``(N, 3)`` voxel indices of the points for voxel graphs, else None
             (the geodesic kernels use their parity to order updates).
+        radius_mm: the neighbourhood's radius, the scale later stages work at (a voxel
+            graph's: sqrt(1), sqrt(2) or sqrt(3) x the largest voxel edge for 6, 18 or 26
+            neighbours, or epsilon; a kNN graph's: None, see ``neighbourhood_mm``).
     """
 
     points: Float[np.ndarray, "N 3"]
@@ -65,6 +68,7 @@ class Graph:
     n_input: int
     dropped: tuple[int, ...] = ()
     grid_indices: Int[np.ndarray, "N 3"] | None = None
+    radius_mm: float | None = None
 
     def __post_init__(self):
         n, k = self.neighbours.shape
@@ -83,6 +87,13 @@ class Graph:
     @property
     def width(self) -> int:
         return self.neighbours.shape[1]
+
+    @property
+    def neighbourhood_mm(self) -> float:
+        """The neighbourhood radius (mm): ``radius_mm``, else the longest edge."""
+        if self.radius_mm is not None:
+            return float(self.radius_mm)
+        return float(self.weights[self.mask].max()) if self.mask.any() else 0.0
 
     @property
     def n_edges(self) -> int:
@@ -189,6 +200,7 @@ def _finish(
     components: Components,
     what: str,
     grid: np.ndarray | None = None,
+    radius: float | None = None,
 ) -> Graph:
     n = len(points)
     rows = np.repeat(np.arange(n), nbr.shape[1])[mask.ravel()]
@@ -197,7 +209,7 @@ def _finish(
     )
     n_comp, labels = connected_components(adj, directed=False)
     if n_comp == 1:
-        return Graph(points, nbr, wt, mask, np.arange(n), n, (), grid)
+        return Graph(points, nbr, wt, mask, np.arange(n), n, (), grid, radius)
     sizes = np.bincount(labels)
     order = np.argsort(-sizes, kind="stable")
     if components == "raise":
@@ -223,7 +235,7 @@ def _finish(
     sub_mask = np.take_along_axis(sub_mask, sub_order, axis=1)
     dropped = tuple(int(s) for s in sizes[order[1:]])
     sub_grid = None if grid is None else grid[keep]
-    return Graph(points[keep], sub_nbr, sub_wt, sub_mask, keep, n, dropped, sub_grid)
+    return Graph(points[keep], sub_nbr, sub_wt, sub_mask, keep, n, dropped, sub_grid, radius)
 
 
 def volume_graph(
@@ -274,7 +286,12 @@ def volume_graph(
     cand = np.take_along_axis(cand, order, axis=1)
     wt = np.where(mask, length[order], 0.0)
     nbr = np.where(mask, cand, np.arange(n)[:, None]).astype(np.int32)
-    return _finish(volume.points(), nbr, wt, mask, rule.components, "volume", idx)
+    radius = (
+        float(rule.epsilon_mm)
+        if rule.epsilon_mm is not None
+        else float(np.sqrt({6: 1, 18: 2, 26: 3}[rule.connectivity]) * np.max(volume.voxel_size))
+    )
+    return _finish(volume.points(), nbr, wt, mask, rule.components, "volume", idx, radius)
 
 
 def point_graph(
@@ -310,7 +327,8 @@ def point_graph(
     key = s2.astype(np.int64) * n + d2
     _, first = np.unique(key, return_index=True)
     nbr, wt, mask = _from_edges(n, s2[first], d2[first], w2[first])
-    return _finish(pts, nbr, wt, mask, rule.components, "point cloud")
+    radius = None if rule.epsilon_mm is None else float(rule.epsilon_mm)
+    return _finish(pts, nbr, wt, mask, rule.components, "point cloud", None, radius)
 
 
 def neighbour_graph(data, neighbours: int | float | Neighbours | None = None) -> Graph:

@@ -11,10 +11,11 @@ from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
-from jaxtyping import Float, Int
 from scipy.sparse.csgraph import dijkstra
 
 from ..errors import InvalidInputError
+from ..manifold.isomap import Embedding
+from ..manifold.neighbours import Graph
 from ..types import frozen
 from .clustering import graph_pairs, sweep_and_prune_pairs
 from .prune import LimbCurve, SkeletonCurve, refine_tree
@@ -174,32 +175,40 @@ def _snap(far, X, Y):
 
 
 def nss_skeleton(
-    points: Float[np.ndarray, "N 3"],
-    intrinsic: Float[np.ndarray, "N 3"],
-    *,
-    neighbours: Int[np.ndarray, "N K"] | None = None,
-    mask=None,
-    weights=None,
-    neighbourhood_mm: float,
-    config: NSSConfig | None = None,
-    dtype=None,
+    graph: Graph, embedding: Embedding, config: NSSConfig | None = None, *, dtype=None
 ) -> tuple[ShellTree, SkeletonCurve]:
-    """The shell tree and skeleton curve of ``N`` voxel centres and their intrinsic coordinates.
+    """The shell tree and skeleton curve of a neighbourhood graph's points and their Isomap
+    embedding (Chu et al., steps 3-5): spherical shells in the intrinsic space, clusters of each
+    shell's points, the principal-curve tree through them, pruned into the skeleton curve, and
+    the curve's nodes mapped back into the volume by Shepard interpolation.
 
-    ``neighbourhood_mm`` is the neighbourhood radius of the graph (sqrt(3) x voxel for 26
-    neighbours): the scale of the sweep-and-prune boxes. ``neighbours``/``mask`` (the graph's
-    fixed-width lists) are needed by the ``"graph"`` clustering; with ``weights`` too they
-    place the limbs' tips geodesically.
+    ``embedding`` must be the graph's (``isomap(graph)``: its coordinates in the graph's point
+    order). The graph's neighbourhood radius (``Graph.neighbourhood_mm``, sqrt(3) x voxel for 26
+    neighbours) is the scale of the sweep-and-prune boxes and of the thinnest shell; its
+    neighbour lists serve the ``"graph"`` clustering and place the limbs' tips geodesically.
     """
     cfg = config or NSSConfig()
-    X = np.asarray(points, dtype=np.float64)
-    Y = np.asarray(intrinsic, dtype=np.float64)
+    if not isinstance(cfg, NSSConfig):
+        raise InvalidInputError(f"config must be an NSSConfig, got {type(cfg).__name__}")
+    X = np.asarray(graph.points, dtype=np.float64)
+    Y = np.asarray(embedding.coords, dtype=np.float64)
     if X.shape != Y.shape or X.ndim != 2 or X.shape[1] != 3:
-        raise InvalidInputError(f"points and intrinsic must both be (N, 3), got {X.shape} and {Y.shape}")
+        raise InvalidInputError(
+            f"the embedding must be the graph's: (N, 3) coordinates for its {len(X)} points, got {Y.shape}"
+        )
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(Y))):
         raise InvalidInputError("points or intrinsic coordinates contain NaN or infinite values")
-    # shells thinner than the neighbourhood scale break a limb's cross-section into pieces: a
-    # small body gets fewer shells
+    r = graph.neighbourhood_mm
+    shells, extra = _shells(Y, r, cfg)
+    tree = principal_curve_tree(
+        Y, shells, _cluster_pairs(Y, graph, r, cfg), max_gap=cfg.max_gap, max_loop_shells=cfg.max_loop_shells
+    )
+    return tree, _curve(tree, shells, X, Y, graph, r, cfg, dtype, extra)
+
+
+def _shells(Y: np.ndarray, neighbourhood_mm: float, cfg: NSSConfig):
+    """The spherical shells: fewer than ``cfg.n_shells`` for a small body, since shells thinner
+    than the neighbourhood scale break a limb's cross-section into pieces."""
     r_max = float(np.linalg.norm(Y - Y.mean(axis=0), axis=1).max())
     min_width = cfg.min_shell_width_scale * float(neighbourhood_mm)
     n_shells = int(min(cfg.n_shells, max(2, np.floor(r_max / max(min_width, 1e-12)))))
@@ -209,16 +218,21 @@ def nss_skeleton(
             f"used {n_shells} shells instead of {cfg.n_shells}: the body's intrinsic radius ({r_max:.0f} mm) "
             f"allows no more shells of at least {min_width:.0f} mm"
         )
-    shells = shell_partition(Y, n_shells, cfg.shell_rule)
+    return shell_partition(Y, n_shells, cfg.shell_rule), extra
+
+
+def _cluster_pairs(Y: np.ndarray, graph: Graph, neighbourhood_mm: float, cfg: NSSConfig) -> np.ndarray:
+    """Point pairs that join a shell's clusters: graph edges and/or sweep-and-prune box overlaps."""
     pairs = []
     if cfg.clustering in ("graph", "both"):
-        if neighbours is None or mask is None:
-            raise InvalidInputError(f"clustering={cfg.clustering!r} needs the graph's neighbours and mask")
-        pairs.append(graph_pairs(neighbours, mask))
+        pairs.append(graph_pairs(graph.neighbours, graph.mask))
     if cfg.clustering in ("sweep_and_prune", "both"):
         pairs.append(sweep_and_prune_pairs(Y, 0.5 * cfg.box_scale * float(neighbourhood_mm)))
-    pairs = np.unique(np.concatenate(pairs), axis=0)
-    tree = principal_curve_tree(Y, shells, pairs, max_gap=cfg.max_gap, max_loop_shells=cfg.max_loop_shells)
+    return np.unique(np.concatenate(pairs), axis=0)
+
+
+def _curve(tree, shells, X, Y, graph: Graph, neighbourhood_mm: float, cfg: NSSConfig, dtype, extra) -> SkeletonCurve:
+    """The pruned tree as a skeleton curve, its nodes in the volume (Shepard), tips extended."""
     t, root, branching, limbs = refine_tree(
         tree,
         min_branch_shells=cfg.min_branch_shells,
@@ -244,16 +258,15 @@ def nss_skeleton(
     kw = {} if dtype is None else {"dtype": dtype}
     E = np.asarray(shepard(Yn, Y, X, power=cfg.shepard_power, k=cfg.shepard_k, **kw), dtype=np.float64)
     via = [np.zeros((0, 3)) for _ in range(len(E))]
-    if neighbours is not None and mask is not None:
-        nb, ok = np.asarray(neighbours), np.asarray(mask)  # to the host once, not once per limb
-        for limb in limb_nodes:
-            j = _junction(limb[0], limb[1], point_node, X, nb, ok)
-            if j is not None:
-                via[limb[1]] = j[None]
+    nb, ok = np.asarray(graph.neighbours), np.asarray(graph.mask)  # to the host once, not once per limb
+    for limb in limb_nodes:
+        j = _junction(limb[0], limb[1], point_node, X, nb, ok)
+        if j is not None:
+            via[limb[1]] = j[None]
     if cfg.extend_tips:
         tol = 0.5 * float(neighbourhood_mm) / np.sqrt(3.0)
         new_nodes = [
-            _tip(limb, point_node, X, Y, E, neighbours, mask, weights, tol, cfg.tip_direction_nodes)
+            _tip(limb, point_node, X, Y, E, graph.neighbours, graph.mask, graph.weights, tol, cfg.tip_direction_nodes)
             for limb in limb_nodes
         ]
         new_nodes = [
@@ -276,7 +289,7 @@ def nss_skeleton(
         branch[list(nodes)] = j
         path = E[[attach, *nodes]]
         limb_curves.append(LimbCurve(nodes, attach, float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())))
-    curve = SkeletonCurve(
+    return SkeletonCurve(
         euclidean=E,
         intrinsic=Yn,
         parent=parent.astype(np.int64),
@@ -290,4 +303,3 @@ def nss_skeleton(
         warnings=tuple(extra + t.warnings),
         via=tuple(frozen(v, np.float64) for v in via),
     )
-    return tree, curve

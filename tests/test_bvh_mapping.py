@@ -23,9 +23,10 @@ from nssjax.synth.skeleton import JOINTS
 SHARED = ["10_01.bvh", "131_01.bvh", "131_03.bvh", "fair1_jumping.bvh", "fair1_wave_hello.bvh", "fair1_zombie.bvh"]
 
 
-def _rig(spec, ends, T=12, root_rotation=None, root_height=17.0, swing=True) -> BVH:
+def _rig(spec, ends, T=12, root_rotation=None, root_height=17.0, swing=True, local=None) -> BVH:
     """A BVH from ``[(name, parent name, offset)]``: small arm and leg swings over ``T`` frames,
-    the root turned by ``root_rotation`` (3x3) on every frame."""
+    the root turned by ``root_rotation`` (3x3) on every frame, joints of ``local`` (name -> 3x3)
+    turned by theirs."""
     names = [n for n, _, _ in spec]
     parents = [-1 if p is None else names.index(p) for _, p, _ in spec]
     offsets = np.array([o for _, _, o in spec], dtype=float)
@@ -38,6 +39,8 @@ def _rig(spec, ends, T=12, root_rotation=None, root_height=17.0, swing=True) -> 
                 R[:, j] = rotvec_to_matrix(np.outer(0.4 * np.sin(2 * np.pi * t), [1.0, 0, 0]))
     if root_rotation is not None:
         R[:, 0] = root_rotation @ R[:, 0]
+    for name, M in (local or {}).items():
+        R[:, names.index(name)] = M @ R[:, names.index(name)]
     root = np.tile([0.0, root_height, 0.0], (T, 1))
     return bvh_from_rotations(names, parents, offsets, root, R, 1 / 30, "ZXY", ends)
 
@@ -98,22 +101,26 @@ def _cmu_asf() -> BVH:
     return _rig(spec, ends)
 
 
-def _x_along() -> BVH:
+def _x_along(legs_bent: bool = False) -> BVH:
     """A rest pose lying along +X (the spine along X, legs along -X, arms along +-Y), in cm, that
-    the root's rotation (90 degrees about Z) stands upright along +Y on every frame."""
+    the root's rotation (90 degrees about Z) stands upright along +Y on every frame. With
+    ``legs_bent`` the rest pose's legs point along +Z (a lying L, its extent along X half a body)
+    and the hips' rotations bring them down on every frame."""
     spec = [("Hips", None, (0, 0, 0)), ("Spine", "Hips", (12, 0, 0)), ("Chest", "Spine", (14, 0, 0)),
             ("Neck", "Chest", (22, 0, 0)), ("Head", "Neck", (10, 0, 0))]  # fmt: skip
+    leg, shin, foot = ((0, 0, 42), (0, 0, 41), (14, 0, 8)) if legs_bent else ((-42, 0, 0), (-41, 0, 0), (-8, 0, 14))
     for s, y in (("Left", -1), ("Right", 1)):
         spec += [
             (f"{s}Collar", "Chest", (18, 4 * y, 0)), (f"{s}Arm", f"{s}Collar", (0, 14 * y, 0)),
             (f"{s}ForeArm", f"{s}Arm", (0, 28 * y, 0)), (f"{s}Hand", f"{s}ForeArm", (0, 25 * y, 0)),
-            (f"{s}UpLeg", "Hips", (-6, 9 * y, 0)), (f"{s}Leg", f"{s}UpLeg", (-42, 0, 0)),
-            (f"{s}Foot", f"{s}Leg", (-41, 0, 0)),
+            (f"{s}UpLeg", "Hips", (-6, 9 * y, 0)), (f"{s}Leg", f"{s}UpLeg", leg), (f"{s}Foot", f"{s}Leg", shin),
         ]  # fmt: skip
-    ends = {"Head": (20, 0, 0), "LeftHand": (0, -18, 0), "RightHand": (0, 18, 0), "LeftFoot": (-8, 0, 14),
-            "RightFoot": (-8, 0, 14)}  # fmt: skip
+    ends = {"Head": (20, 0, 0), "LeftHand": (0, -18, 0), "RightHand": (0, 18, 0), "LeftFoot": foot,
+            "RightFoot": foot}  # fmt: skip
     up = rotvec_to_matrix(np.array([0, 0, np.pi / 2]))  # +X -> +Y
-    return _rig(spec, ends, root_rotation=up, root_height=95.0)
+    down = rotvec_to_matrix(np.array([0, -np.pi / 2, 0]))  # +Z -> -X
+    local = {"LeftUpLeg": down, "RightUpLeg": down} if legs_bent else None
+    return _rig(spec, ends, root_rotation=up, root_height=95.0, local=local)
 
 
 def _check_places(m) -> None:
@@ -161,8 +168,9 @@ def test_cmu_asf_names_map():
     _check_places(bvh_motion(bvh, fps=10.0))
 
 
-def test_rest_pose_along_x_is_stood_up_by_the_motion():
-    bvh = _x_along()
+@pytest.mark.parametrize("legs_bent", [False, True])
+def test_rest_pose_along_x_is_stood_up_by_the_motion(legs_bent):
+    bvh = _x_along(legs_bent)
     assert bvh_up_axis(bvh) == 1  # the motion stands along +Y; the rest pose lies along X
     m = bvh_motion(bvh, fps=10.0, stature_mm=None)
     _check_places(m)

@@ -172,50 +172,14 @@ def isomap(
     info: dict[str, object] = {"dtype": str(dt), "n_graph_edges": graph.n_edges}
 
     if n_lm is None:
-        t = time.perf_counter()
-        geo = solver(geodesics).all_pairs(graph, dt)  # rows in the kernel's order: row pos[point]
-        D, pos = jax.block_until_ready(geo.distances), geo.pos
-        timings["geodesics"] = time.perf_counter() - t
-        info.update(geo.info)
-        valid = jnp.arange(D.shape[0]) < n
-        t = time.perf_counter()
-        Yk, lam, iters = classical_mds(D, k, valid=valid)  # rows in the kernel's order
-        Y = jax.block_until_ready(Yk if pos is None else _take_rows(Yk, pos))  # graph order
-        timings["mds"] = time.perf_counter() - t
-        info["mds_iterations"] = int(iters)
-        t = time.perf_counter()
-        rv = float(residual_variance(D, Yk, Yk, valid, valid))
-        timings["residual"] = time.perf_counter() - t
-        eig = np.asarray(lam)
-        method_name, lm_idx = "exact", None
+        Y, eig, rv, lm_idx = _exact(graph, k, solver(geodesics), dt, timings, info)
+        method_name = "exact"
     else:
         if n_lm <= k:
             raise InvalidInputError(
                 f"landmarks must exceed n_components ({k}) for a {k}-D embedding, got {n_lm}"
             )
-        t = time.perf_counter()
-        lm_idx = maxmin_landmarks(graph.points, n_lm)
-        timings["landmarks"] = time.perf_counter() - t
-        t = time.perf_counter()
-        # rows in the kernel's sweep order (row pos[point]), coordinates permuted back after;
-        # columns in the kernel's order too (Landmark MDS does not care which is which)
-        geo = solver(geodesics, sources=True).from_sources(graph, lm_idx, dt)
-        DLn, pos = geo.distances, geo.pos
-        DLn = jax.block_until_ready(DLn if DLn.shape[1] == n_lm else DLn[:, :n_lm])
-        col_src = np.arange(n_lm) if geo.col_src is None else np.asarray(geo.col_src)[:n_lm]
-        timings["geodesics"] = time.perf_counter() - t
-        info.update({**geo.info, "method": f"{geo.method}_landmarks", "n_landmarks": n_lm})
-        valid = jnp.arange(DLn.shape[0]) < n
-        lm_cols = lm_idx[col_src]  # the landmark of each column
-        lm_rows = jnp.asarray(lm_cols if pos is None else np.asarray(pos)[lm_cols], jnp.int32)
-        t = time.perf_counter()
-        Yk, lam = landmark_mds(DLn, lm_rows, k, valid=valid, rank=col_src)
-        Y = jax.block_until_ready(Yk if pos is None else _take_rows(Yk, pos))  # graph order
-        timings["mds"] = time.perf_counter() - t
-        t = time.perf_counter()
-        rv = float(residual_variance(DLn, Yk, Yk[lm_rows], valid))
-        timings["residual"] = time.perf_counter() - t
-        eig = np.asarray(lam)
+        Y, eig, rv, lm_idx = _landmark(graph, k, n_lm, solver(geodesics, sources=True), dt, timings, info)
         method_name = "landmark"
     coords = np.asarray(Y)[:n]
     if not np.all(np.isfinite(coords)):
@@ -239,3 +203,51 @@ def isomap(
         timings=FrozenMap(timings),
         info=FrozenMap(info),
     )
+
+
+def _exact(graph: Graph, k: int, geo_solver, dt, timings: dict, info: dict):
+    """Classical MDS of all-pairs geodesics: ``(Y padded, eigenvalues, residual variance, None)``."""
+    n = graph.n
+    t = time.perf_counter()
+    geo = geo_solver.all_pairs(graph, dt)  # rows in the kernel's order: row pos[point]
+    D, pos = jax.block_until_ready(geo.distances), geo.pos
+    timings["geodesics"] = time.perf_counter() - t
+    info.update(geo.info)
+    valid = jnp.arange(D.shape[0]) < n
+    t = time.perf_counter()
+    Yk, lam, iters = classical_mds(D, k, valid=valid)  # rows in the kernel's order
+    Y = jax.block_until_ready(Yk if pos is None else _take_rows(Yk, pos))  # graph order
+    timings["mds"] = time.perf_counter() - t
+    info["mds_iterations"] = int(iters)
+    t = time.perf_counter()
+    rv = float(residual_variance(D, Yk, Yk, valid, valid))
+    timings["residual"] = time.perf_counter() - t
+    return Y, np.asarray(lam), rv, None
+
+
+def _landmark(graph: Graph, k: int, n_lm: int, geo_solver, dt, timings: dict, info: dict):
+    """Landmark MDS from ``n_lm`` MaxMin landmarks: ``(Y padded, eigenvalues, residual variance,
+    landmark indices)``. Rows in the kernel's sweep order (row pos[point]), coordinates permuted
+    back after; columns in the kernel's order too (Landmark MDS does not care which is which)."""
+    n = graph.n
+    t = time.perf_counter()
+    lm_idx = maxmin_landmarks(graph.points, n_lm)
+    timings["landmarks"] = time.perf_counter() - t
+    t = time.perf_counter()
+    geo = geo_solver.from_sources(graph, lm_idx, dt)
+    DLn, pos = geo.distances, geo.pos
+    DLn = jax.block_until_ready(DLn if DLn.shape[1] == n_lm else DLn[:, :n_lm])
+    col_src = np.arange(n_lm) if geo.col_src is None else np.asarray(geo.col_src)[:n_lm]
+    timings["geodesics"] = time.perf_counter() - t
+    info.update({**geo.info, "method": f"{geo.method}_landmarks", "n_landmarks": n_lm})
+    valid = jnp.arange(DLn.shape[0]) < n
+    lm_cols = lm_idx[col_src]  # the landmark of each column
+    lm_rows = jnp.asarray(lm_cols if pos is None else np.asarray(pos)[lm_cols], jnp.int32)
+    t = time.perf_counter()
+    Yk, lam = landmark_mds(DLn, lm_rows, k, valid=valid, rank=col_src)
+    Y = jax.block_until_ready(Yk if pos is None else _take_rows(Yk, pos))  # graph order
+    timings["mds"] = time.perf_counter() - t
+    t = time.perf_counter()
+    rv = float(residual_variance(DLn, Yk, Yk[lm_rows], valid))
+    timings["residual"] = time.perf_counter() - t
+    return Y, np.asarray(lam), rv, lm_idx

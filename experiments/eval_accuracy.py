@@ -1,6 +1,6 @@
 """Accuracy of the whole pipeline (issue 7): synthetic bodies performing BVH clips and
 procedural motions, voxelized directly or carved from a virtual rig, through
-``nssjax.run_sequence``, scored against the bodies' own joints (``nssjax.accuracy``).
+``nssjax.run_sequence``, scored against the bodies' own joints (``nssjax.evaluation``).
 
     python experiments/eval_accuracy.py --bvh FILE [FILE ...] --voxel-mm 25 \\
         --body capsules|makehuman --cameras 0|N --fps 10 --max-frames 60 --json OUT.json
@@ -26,7 +26,7 @@ clips in ``summary``):
   posture of the frame's own); ``topology_success_separable``: the same over separable frames;
 - ``posture_coverage``: frames with a pose in the motion, measured or filled;
 - ``mpjpe_mm``: mean position error of the target joints (head, elbows, wrists, knees,
-  ankles: ``nssjax.accuracy.TARGET_JOINTS``) over frames with a pose; ``mpjpe_all_mm`` the
+  ankles: ``nssjax.evaluation.TARGET_JOINTS``) over frames with a pose; ``mpjpe_all_mm`` the
   same over all 17 joints of the model. Recovered joints are matched to ground-truth joints by
   the model's labels, one side assignment per sequence (``score_motion``);
 - ``bone_dir_err_deg_median``: median angle between recovered and true bone directions;
@@ -54,9 +54,9 @@ import numpy as np
 
 import nssjax
 import nssjax.synth as S
-from nssjax.accuracy import BONES, TARGET_JOINTS, score_motion
 from nssjax.capture import Carver, VoxelGrid
 from nssjax.errors import NssjaxError
+from nssjax.evaluation import BONES, TARGET_JOINTS, score_motion
 from nssjax.kinematics.model import JOINT_NAMES
 from nssjax.sequence.motion import Fill
 from nssjax.synth.bvh_body import body_problem, bvh_motion

@@ -21,7 +21,7 @@ import numpy as np
 
 import nssjax
 import nssjax.synth as S
-from nssjax.accuracy import TARGET_JOINTS, score_motion
+from nssjax.evaluation import TARGET_JOINTS, score_motion
 from nssjax.kinematics.model import JOINT_NAMES
 from nssjax.refine import RefineConfig, refine_motion_with_report
 

@@ -1,6 +1,6 @@
 """The sequence pass's low-pass cutoff against ground truth: one unfiltered run per clip, then
 the zero-phase Butterworth filter of ``run_sequence`` (step 5, joint rotations and root) at each
-``--cutoffs`` value, scored as ``eval_accuracy.py`` scores (``nssjax.accuracy.score_motion``).
+``--cutoffs`` value, scored as ``eval_accuracy.py`` scores (``nssjax.evaluation.score_motion``).
 
 Filtering is the last step before forward kinematics, so filtering an unfiltered motion's
 rotations and root afterwards is exactly ``run_sequence`` with that ``cutoff_hz`` (0: none),
@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import eval_accuracy as E  # noqa: E402
 
 import nssjax  # noqa: E402
-from nssjax.accuracy import TARGET_JOINTS, score_motion  # noqa: E402
+from nssjax.evaluation import TARGET_JOINTS, score_motion  # noqa: E402
 from nssjax.io.atomic import atomic_open  # noqa: E402
 from nssjax.kinematics.model import JOINT_NAMES, forward_kinematics, globals_from_locals, joint_positions  # noqa: E402
 from nssjax.sequence.filtering import lowpass, lowpass_rotations  # noqa: E402

@@ -3,7 +3,7 @@
 Synthesizes waving, walking and jumping jacks (10 Hz) on the procedural capsule body,
 voxelizes them, runs ``nssjax.run_sequence`` on each, writes the BVH files, the paper's
 figures and an animation per motion, and scores the recovered motion against the ground
-truth the synthesis knows (``nssjax.accuracy``).
+truth the synthesis knows (``nssjax.evaluation``).
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from . import synth as S
-from .accuracy import score_motion
 from .errors import InvalidInputError
+from .evaluation import score_motion
 from .sequence import Fill, Motion, run_sequence
 
 __all__ = ["DEMO_MOTIONS", "DemoClip", "run_demo", "write_motion_figures"]

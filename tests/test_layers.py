@@ -34,7 +34,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.sequence.run",),  # run_sequence: pipeline.run on every frame, then the sequence pass
     ("nssjax.io",),
     ("nssjax.synth",),
-    ("nssjax.accuracy", "nssjax.evaluation"),  # scores against synthetic ground truth
+    ("nssjax.evaluation",),  # scores against synthetic ground truth
     ("nssjax.sim",),
     ("nssjax.viz",),
     ("nssjax.baselines",),
@@ -207,6 +207,6 @@ def test_facades_are_traced():
     """The graph sees through the facades: the check itself cannot silently go blind."""
     graph = import_graph()
     assert {"nssjax.sequence.motion", "nssjax.sequence.run"} <= graph["nssjax.demo"].keys()  # from .sequence import
-    assert "nssjax.synth.skeleton" in graph["nssjax.evaluation"]  # a lazy import inside a function
+    assert "nssjax.synth.skeleton" in graph["nssjax.evaluation.curve"]  # a lazy import inside a function
     assert _resolve("nssjax.sequence", "Motion") == {"nssjax.sequence.motion"}
     assert _resolve("nssjax.kinematics", "quaternion_to_matrix") == {"nssjax.kinematics.rotations"}

@@ -12,8 +12,8 @@ from scipy.spatial import cKDTree
 
 import nssjax
 import nssjax.synth as S
-from nssjax.accuracy import TARGET_JOINTS, score_motion
 from nssjax.errors import EmptyVolumeError, InvalidInputError
+from nssjax.evaluation import TARGET_JOINTS, score_motion
 from nssjax.kinematics.model import JOINT_NAMES, KinematicModel, forward_kinematics, locals_from_globals
 from nssjax.kinematics.rotations import rotvec_to_matrix
 from nssjax.refine import (

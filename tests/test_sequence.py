@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 import nssjax
 import nssjax.synth as S
-from nssjax.accuracy import BONES, score_motion
 from nssjax.errors import InvalidInputError, NssjaxError, TopologyNotFoundError
+from nssjax.evaluation import BONES, score_motion
 from nssjax.io.bvh import forward_kinematics as bvh_fk
 from nssjax.io.bvh import read_bvh
 from nssjax.kinematics.model import (

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from .geometry import segment_distance
-from .skeleton.prune import SkeletonCurve
-from .synth.groundtruth import SynthFrame
-from .synth.skeleton import LIMBS, PARTS
+from ..geometry import segment_distance
+from ..skeleton.prune import SkeletonCurve
+from ..synth.groundtruth import SynthFrame
+from ..synth.skeleton import LIMBS, PARTS
 
 __all__ = ["CurveScore", "LimbScore", "SkeletonScore", "sample_segments", "score_curve", "score_skeleton"]
 
@@ -49,7 +49,7 @@ class SkeletonScore:
 
 
 def _bones(frame: SynthFrame) -> tuple[np.ndarray, np.ndarray]:
-    from .synth.skeleton import JOINT_PARENTS
+    from ..synth.skeleton import JOINT_PARENTS
 
     a, b = [], []
     for j, p in JOINT_PARENTS.items():
@@ -160,7 +160,7 @@ def score_curve(
     ``frame.volume``, the tolerance the tests use for limb ends); its coverage is the covered
     fraction of its length, whichever part of the curve covers it.
     """
-    from .types import as_points
+    from ..types import as_points
 
     p = as_points(nodes, "curve nodes")
     e = np.asarray(edges, dtype=np.int64).reshape(-1, 2)

@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 from jaxtyping import Float
 
-from .errors import InvalidInputError
-from .kinematics.model import JOINT_NAMES
-from .synth.skeleton import JOINTS
+from ..errors import InvalidInputError
+from ..kinematics.model import JOINT_NAMES
+from ..synth.skeleton import JOINTS
 
 __all__ = ["GT_JOINTS", "MotionScore", "TARGET_JOINTS", "BONES", "gt_joint_names", "score_motion"]
 

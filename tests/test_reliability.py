@@ -253,3 +253,13 @@ def test_a_stored_grid_that_is_not_numbers_is_refused(tmp_path, key, value):
     np.savez(tmp_path / "odd.npz", **arrays)
     with pytest.raises(InvalidInputError, match=f"odd.npz: the {key.replace('_', ' ')} is not numbers"):
         load_sequence(tmp_path / "odd.npz")
+
+
+def test_a_stored_origin_of_the_wrong_length_is_refused(tmp_path):
+    """Found by experiments/fuzz.py: an origin of 2 numbers gave a raw broadcasting ValueError."""
+    occ = np.ones((2, 3, 3, 3), bool)
+    np.savez(tmp_path / "odd.npz", occupancy=occ, voxel_size=np.full(3, 50.0), origin=np.zeros(2))
+    with pytest.raises(InvalidInputError, match=r"origin has shape \(2,\), expected \(3,\) or \(T, 3\)"):
+        load_sequence(tmp_path / "odd.npz")
+    np.savez(tmp_path / "one.npz", occupancy=occ, voxel_size=np.full(3, 50.0), origin=np.array(7.0))
+    assert [v.origin.tolist() for v in load_sequence(tmp_path / "one.npz")] == [[7.0] * 3] * 2

@@ -260,7 +260,7 @@ def load_sequence(path: str | os.PathLike, *, voxel_size=None, origin=None) -> l
         raise InvalidInputError(f"{p}: occupancy must be (T, X, Y, Z), got shape {occ.shape}")
     vs, org = _grid(p, data, voxel_size, origin)
     org = np.asarray(org, dtype=np.float64)
-    if org.ndim == 1:
+    if org.ndim <= 1 and org.size in (1, 3):  # one origin (or one number) for every frame
         org = np.broadcast_to(org, (occ.shape[0], 3))
     if org.shape != (occ.shape[0], 3):
         raise InvalidInputError(f"{p}: origin has shape {org.shape}, expected (3,) or (T, 3)")

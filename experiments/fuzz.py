@@ -981,10 +981,12 @@ def campaign(n_cases: int, seed_: int, budget_s: float, families=None) -> dict[s
     for i, name in enumerate(names):
         share = FAMILIES[name].weight / total
         n = max(1, round(n_cases * share))
-        # each family gets its share of what is left of the budget (unused time passes on)
+        # each family gets its share of what is left of the budget (unused time passes on), at least
+        # an even share's half (the subprocess families have few cases of many seconds each)
         left = budget_s - (time.monotonic() - start)
         rest = sum(FAMILIES[m].weight for m in names[i:])
-        deadline = time.monotonic() + max(left * FAMILIES[name].weight / rest, 1.0)
+        part = max(FAMILIES[name].weight / rest, 0.5 / (len(names) - i))
+        deadline = time.monotonic() + max(left * part, 1.0)
         out[name] = run_family(name, n, seed_, deadline)
         s = out[name]
         print(f"{name:12s} {s.cases:6d} cases {s.seconds:8.1f} s {len(s.findings)} finding(s)", flush=True)
@@ -1029,12 +1031,15 @@ def main(argv=None) -> int:
     ap.add_argument("--time-budget", type=float, default=1200.0, help="seconds for the whole campaign")
     ap.add_argument("--families", nargs="*", default=None, choices=sorted(FAMILIES))
     ap.add_argument("--out", type=Path, default=RESULTS)
+    ap.add_argument("--append", action="store_true", help="add this run's report below the file's (a second run)")
     args = ap.parse_args(argv)
     t0 = time.monotonic()
     stats = campaign(args.cases, args.seed, args.time_budget, args.families)
     text = report(stats, n_cases=args.cases, seed_=args.seed, budget_s=args.time_budget, wall_s=time.monotonic() - t0)
     from nssjax.io.atomic import atomic_open
 
+    if args.append and args.out.exists():
+        text = args.out.read_text(encoding="utf-8") + "\n" + text.replace("# Fuzz campaign", "## A further run", 1)
     with atomic_open(args.out, "w", encoding="utf-8") as f:
         f.write(text)
     print(text)

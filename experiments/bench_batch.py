@@ -62,8 +62,9 @@ def make_artifact_sequence(folder: Path, n_frames: int = N_FRAMES) -> Path:
     return save_sequence(folder / "walking_artifacts.npz", seq.volumes, fps=seq.fps)
 
 
-def cli_run(seq: Path, out: Path, cache: Path) -> float:
-    """Wall seconds of ``python -m nssjax run SEQ -o OUT.bvh --quiet`` in a new process."""
+def cli_run(seq: Path, out: Path, cache: Path) -> tuple[float, str]:
+    """Wall seconds of ``python -m nssjax run SEQ -o OUT.bvh --quiet`` in a new process, and the motion's
+    summary it prints (``SEQ: T frames at F Hz: n measured, m fitted, ...``)."""
     env = {k: v for k, v in os.environ.items() if k not in ("JAX_COMPILATION_CACHE_DIR", "NSSJAX_CACHE")}
     env["NSSJAX_CACHE_DIR"] = str(cache)
     t = time.perf_counter()
@@ -72,28 +73,26 @@ def cli_run(seq: Path, out: Path, cache: Path) -> float:
     seconds = time.perf_counter() - t
     if r.returncode != 0:
         raise RuntimeError(f"nssjax run failed: {r.stderr[-2000:]}")
-    return seconds
+    summary = next((ln[len(str(seq)) + 2 :] for ln in r.stdout.splitlines() if ln.startswith(f"{seq}: ")), "")
+    return seconds, summary
 
 
 def cold_warm(seq: Path, work: Path, repeats: int, label: str) -> list[dict]:
     """``repeats`` pairs of a cold run (a new empty cache folder) and a warm one (the same folder)."""
-    from nssjax.io.report import read_report
-
     rows = []
     for k in range(repeats):
         cache = work / f"cache_{label}{k}"
         cold_bvh, warm_bvh = work / f"{label}{k}_cold" / "m.bvh", work / f"{label}{k}_warm" / "m.bvh"
         cold_bvh.parent.mkdir()
         warm_bvh.parent.mkdir()
-        cold = cli_run(seq, cold_bvh, cache)
+        cold, summary = cli_run(seq, cold_bvh, cache)
         entries = sum(1 for p in cache.iterdir() if p.name.endswith("-cache"))
-        warm = cli_run(seq, warm_bvh, cache)
-        counts = read_report(cold_bvh.parent / "report.json")["counts"]
+        warm, _ = cli_run(seq, warm_bvh, cache)
         rows.append({
             "sequence": label, "repeat": k, "cold_s": cold, "warm_s": warm, "cache_entries": entries,
-            "same_bvh": cold_bvh.read_bytes() == warm_bvh.read_bytes(), "counts": counts,
+            "same_bvh": cold_bvh.read_bytes() == warm_bvh.read_bytes(), "summary": summary,
         })  # fmt: skip
-        print(f"{label}: cold {cold:.1f} s, warm {warm:.1f} s ({entries} kernels cached), {counts}", flush=True)
+        print(f"{label}: cold {cold:.1f} s, warm {warm:.1f} s ({entries} kernels cached), {summary}", flush=True)
     return rows
 
 
@@ -166,7 +165,7 @@ def markdown(meta: dict, coldwarm: list[dict], warmup: dict, rows: list[dict]) -
     what = {"clean": "the walk", "artifacts": "the walk with capture artifacts"}
     for label in labels:
         rs = [r for r in coldwarm if r["sequence"] == label]
-        fill = ", ".join(f"{n} {k}" for k, n in rs[0]["counts"].items())
+        fill = rs[0]["summary"].split(" Hz: ")[-1].split(", arm1")[0].split(", sides")[0]
         lines += [
             f"| {what[label]} | {fill} | cold (empty cache) | {med(r['cold_s'] for r in rs):.1f} | "
             f"{_each(rs, 'cold_s')} |",

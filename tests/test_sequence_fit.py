@@ -10,6 +10,7 @@ from nssjax.kinematics.model import forward_kinematics, locals_from_globals
 from nssjax.kinematics.rotations import rotvec_to_matrix
 from nssjax.refine import RefineConfig, fit_poses
 from nssjax.sequence.fit import fit_filled, fit_score, reaimed
+from nssjax.sequence.motion import Fill, FramePoses
 
 VOXEL = 25.0
 ARM2 = (4, 5)
@@ -75,15 +76,16 @@ def test_fill_recovers_an_arm_raised_between_two_postures(frames):
     true = np.asarray(forward_kinematics(model, root, Gr))
     single = _angles_deg(np.asarray(forward_kinematics(model, r1[0], g1[0]))[[4, 5]], true[[4, 5]])
     assert single.max() > 45.0  # the single fit does not find the arm (what the module is for)
-    roots, Gs = np.tile(root, (3, 1)), np.stack([G, G, G])
-    how = np.array([0, 1, 0], dtype=np.int8)
+    M, I = Fill.MEASURED, Fill.INTERPOLATED
+    poses = FramePoses(np.tile(root, (3, 1)), np.stack([G, G, G]), (M, I, M))
     pts = [V0, V, V0]
-    n_fit, _, dropped, runs = fit_filled(model, roots, Gs, how, pts, np.array([p.mean(0) for p in pts]), cfg, VOXEL)
-    assert (n_fit, dropped) == (1, 0) and list(how) == [0, 3, 0]
-    assert runs >= 3  # interpolated, tracked forwards and backwards, and the re-aimed limbs
-    got = np.asarray(forward_kinematics(model, roots[1], Gs[1]))
+    out, report = fit_filled(model, poses, pts, np.array([p.mean(0) for p in pts]), cfg, VOXEL)
+    assert (report.fitted, report.dropped) == (1, 0) and out.fill == (M, Fill.FITTED, M)
+    assert report.runs >= 3  # interpolated, tracked forwards and backwards, and the re-aimed limbs
+    got = np.asarray(forward_kinematics(model, out.root[1], out.rotations[1]))
     assert _angles_deg(got, true).max() < 10.0
-    np.testing.assert_array_equal(Gs[0], G)  # posed frames untouched
+    np.testing.assert_array_equal(out.rotations[0], G)  # posed frames untouched
+    np.testing.assert_array_equal(poses.rotations[1], G)  # and the caller's poses are not changed
 
 
 def test_prepared_fields_give_the_same_fit(frames):
@@ -149,11 +151,10 @@ def test_a_refused_posture_is_one_more_start_kept_only_where_it_explains_better(
     cen = np.array([p.mean(0) for p in pts])
 
     def fill(extra):
-        roots, Gs = np.tile(root, (2, 1)), np.stack([G, G])
-        how = np.array([0, 2], dtype=np.int8)
-        n_fit, _, _, runs = fit_filled(model, roots, Gs, how, pts, cen, cfg, VOXEL, extra=extra)
-        assert n_fit == 1 and list(how) == [0, 3]
-        return roots[1], Gs[1], runs
+        poses = FramePoses(np.tile(root, (2, 1)), np.stack([G, G]), (Fill.MEASURED, Fill.HELD))
+        out, report = fit_filled(model, poses, pts, cen, cfg, VOXEL, extra=extra)
+        assert report.fitted == 1 and out.fill == (Fill.MEASURED, Fill.FITTED)
+        return out.root[1], out.rotations[1], report.runs
 
     r_a, g_a, runs_a = fill(None)
     r_b, g_b, runs_b = fill({1: (root, Gr)})  # the true pose as the refused posture's start

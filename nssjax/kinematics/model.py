@@ -28,11 +28,14 @@ __all__ = [
     "JOINT_NAMES",
     "WRIST_FRACTION",
     "KinematicModel",
+    "body_axes",
     "bvh_names",
     "forward_kinematics",
     "globals_from_locals",
+    "globals_of",
     "joint_positions",
     "locals_from_globals",
+    "locals_of",
     "rest_rotations",
 ]
 
@@ -148,6 +151,27 @@ def forward_kinematics(
         prox[b] = root if p < 0 else prox[p] + G[..., p, :, :] @ off[b]
         seg.append(jnp.stack([prox[b], prox[b] + G[..., b, :, 2] * lengths[b]], axis=-2))
     return jnp.stack(seg, axis=-3)
+
+
+_forward_kinematics = jax.jit(forward_kinematics)
+_globals = jax.jit(globals_from_locals, static_argnums=1)
+_locals = jax.jit(locals_from_globals, static_argnums=1)
+
+
+def body_axes(model: KinematicModel, root_positions, global_rotations) -> np.ndarray:
+    """:func:`forward_kinematics` compiled (once per shape, the one compiled copy every stage
+    shares), as a NumPy array for host-side code."""
+    return np.asarray(_forward_kinematics(model, root_positions, global_rotations))
+
+
+def globals_of(local_rotations, parents: tuple[int, ...] = BODY_PARENTS) -> np.ndarray:
+    """:func:`globals_from_locals` compiled, as a NumPy array."""
+    return np.asarray(_globals(local_rotations, tuple(parents)))
+
+
+def locals_of(global_rotations, parents: tuple[int, ...] = BODY_PARENTS) -> np.ndarray:
+    """:func:`locals_from_globals` compiled, as a NumPy array."""
+    return np.asarray(_locals(global_rotations, tuple(parents)))
 
 
 def joint_positions(segments: Float[Array, "... B 2 3"]) -> Float[Array, "... J 3"]:

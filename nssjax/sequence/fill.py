@@ -15,6 +15,7 @@ import numpy as np
 from jaxtyping import Bool, Float
 
 from ..kinematics.rotations import matrix_to_quaternion, quaternion_to_matrix
+from .motion import Fill, FramePoses
 
 __all__ = ["fill_gaps", "slerp"]
 
@@ -40,8 +41,8 @@ def fill_gaps(
     rotations: Float[np.ndarray, "T B 3 3"],
     measured: Bool[np.ndarray, " T"],
     anchors: Float[np.ndarray, "T 3"] | None = None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Fill unmeasured frames: (positions, rotations, how) with how 0 measured, 1 interpolated, 2 held.
+) -> FramePoses:
+    """Fill unmeasured frames: every frame's pose, ``Fill.MEASURED``, ``INTERPOLATED`` or ``HELD``.
 
     ``anchors`` (optional, NaN where unknown): per frame a point observed in every frame; the
     positions of unmeasured frames with an anchor follow it (see the module docstring).
@@ -53,7 +54,7 @@ def fill_gaps(
         raise ValueError("fill_gaps needs at least one measured frame")
     pos = np.array(positions, dtype=np.float64)
     rot = np.array(rotations, dtype=np.float64)
-    how = np.zeros(T, dtype=np.int8)
+    fill = [Fill.MEASURED] * T
     if anchors is None:
         anc = np.full((T, 3), np.nan)
     else:
@@ -68,7 +69,7 @@ def fill_gaps(
         if k == 0 or k == idx.size:  # before the first / after the last measured frame
             src = idx[0] if k == 0 else idx[-1]
             pos[t] = anc[t] + off[src] if has[t] and has[src] else pos[src]
-            rot[t], how[t] = rot[src], 2
+            rot[t], fill[t] = rot[src], Fill.HELD
             continue
         a, b = idx[k - 1], idx[k]
         u = (t - a) / (b - a)
@@ -77,5 +78,5 @@ def fill_gaps(
         else:
             pos[t] = (1.0 - u) * pos[a] + u * pos[b]
         rot[t] = quaternion_to_matrix(slerp(q[a], q[b], np.full(q.shape[1], u)))
-        how[t] = 1
-    return pos, rot, how
+        fill[t] = Fill.INTERPOLATED
+    return FramePoses(pos, rot, tuple(fill))

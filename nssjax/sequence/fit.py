@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
 import numpy as np
 import scipy.sparse as sp
 from jaxtyping import Float
@@ -38,16 +37,15 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..kinematics.body import BODIES, LIMB_LABELS
-from ..kinematics.model import KinematicModel, forward_kinematics, locals_from_globals
+from ..kinematics.model import KinematicModel, body_axes, locals_of
 from ..kinematics.rotations import rotation_between
+from .motion import Fill, FramePoses
 
 __all__ = [
     "RESEED_FRACTION", "RESEED_GAIN", "RESEED_ROUNDS", "UNEXPLAINED_LIMIT",
     "fit_filled", "fit_score", "misfit", "reaimed",
 ]  # fmt: skip
 
-_fk = jax.jit(forward_kinematics)
-_locals = jax.jit(locals_from_globals, static_argnums=1)
 
 UNEXPLAINED_LIMIT = 0.25
 """A filled frame's fit is kept only if at most this fraction of its voxels lie more than two
@@ -75,7 +73,7 @@ LIMBS = tuple((BODIES.index(f"{lab}_upper"), BODIES.index(f"{lab}_lower")) for l
 
 
 def _segments(model: KinematicModel, root, G) -> np.ndarray:
-    return np.asarray(_fk(model, root, G), dtype=np.float64)
+    return np.asarray(body_axes(model, root, G), dtype=np.float64)
 
 
 def _axis_points(seg: np.ndarray, n: int = 11) -> np.ndarray:
@@ -158,109 +156,149 @@ class _Fit:
     score: float
 
 
+@dataclasses.dataclass(frozen=True)
+class FitReport:
+    """What :func:`fit_filled` did: frames fitted, fits that stopped before converging, fits not
+    kept (their frame keeps its interpolated or held pose), fits run."""
+
+    fitted: int = 0
+    stopped: int = 0
+    dropped: int = 0
+    runs: int = 0
+
+
 def fit_filled(
-    model, root, G, how, point_sets, centroids, cfg, voxel: float, extra: dict | None = None
-) -> tuple[int, int, int, int]:
-    """Fit the model into the voxels of filled frames, in place (``how`` set to 3 where fitted;
-    the module docstring says from where). ``extra`` maps a frame to one more start ``(root,
-    G)``: the model posed from a posture the proportion rule refused, which may still be the
-    frame's pose (merged thighs lengthen the torso), and is kept only where it explains the
-    voxels best. In the proportional-model case (no frame measured) the first frame with voxels
-    is fitted from the given pose and every fit is kept. Returns (frames fitted, fits that
-    stopped before converging, fits not kept, fits run)."""
-    extra = extra or {}
-    from ..refine import fit_poses, make_frames
-    from ..refine.sdf import grid_shape, lattice_spacing
+    model, poses: FramePoses, point_sets, centroids, cfg, voxel: float, extra: dict | None = None
+) -> tuple[FramePoses, FitReport]:
+    """The model fitted into the voxels of the filled frames of ``poses`` (the module docstring
+    says from where); fitted frames become ``Fill.FITTED``. ``extra`` maps a frame to one more
+    start ``(root, G)``: the model posed from a posture the proportion rule refused, which may
+    still be the frame's pose (merged thighs lengthen the torso), and is kept only where it
+    explains the voxels best. In the proportional-model case (no frame measured) the first frame
+    with voxels is fitted from the given pose and every fit is kept."""
+    return _Filler(model, poses, point_sets, centroids, cfg, voxel, extra or {}).run()
 
-    T = len(point_sets)
-    enough = np.array([len(p) >= cfg.min_points for p in point_sets])
-    todo = np.flatnonzero((how != 0) & enough)
-    if todo.size == 0:
-        return 0, 0, 0, 0
-    shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in todo]
-    shape = tuple(int(max(d)) for d in zip(*shapes, strict=True))  # one field shape for every fit
-    n_runs = 0
-    fields: dict = {}  # a frame's points and field, built once for all its starts
 
-    def once(k, r0, g0, c=cfg) -> _Fit:
-        nonlocal n_runs
-        n_runs += 1
-        L0 = np.asarray(_locals(np.asarray(g0)[None], model.parents))
+_POSED = (Fill.MEASURED, Fill.FITTED)  # poses a neighbour may track from
+
+
+class _Filler:
+    """The state of one :func:`fit_filled` call: the poses being filled, each frame's field
+    (built once for all its starts), and the counts."""
+
+    def __init__(self, model, poses: FramePoses, point_sets, centroids, cfg, voxel: float, extra: dict):
+        from ..refine.sdf import grid_shape, lattice_spacing
+
+        self.model, self.point_sets, self.centroids, self.cfg, self.voxel = model, point_sets, centroids, cfg, voxel
+        self.extra = extra
+        self.root = np.array(poses.root, dtype=np.float64)
+        self.G = np.array(poses.rotations, dtype=np.float64)
+        self.fill = list(poses.fill)
+        self.T = len(point_sets)
+        self.enough = np.array([len(p) >= cfg.min_points for p in point_sets])
+        self.todo = np.flatnonzero(~np.array([f is Fill.MEASURED for f in self.fill]) & self.enough)
+        shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in self.todo]
+        self.shape = tuple(int(max(d)) for d in zip(*shapes, strict=True)) if shapes else ()  # one field shape
+        self.fields: dict = {}
+        self.runs = self.stopped = self.dropped = 0
+        self.seed: int | None = None
+
+    def run(self) -> tuple[FramePoses, FitReport]:
+        if self.todo.size:
+            self._between()
+            self._outwards()
+        fitted = sum(f is Fill.FITTED for f in self.fill)
+        report = FitReport(fitted, self.stopped, self.dropped, self.runs)
+        return FramePoses(self.root, self.G, tuple(self.fill)), report
+
+    def _once(self, k, r0, g0, c=None) -> _Fit:
+        from ..refine import fit_poses, make_frames
+
+        c = self.cfg if c is None else c
+        self.runs += 1
+        L0 = locals_of(np.asarray(g0)[None], self.model.parents)
         key = (k, c.n_points, c.min_points, c.seed)  # what make_frames reads of the settings
-        if key not in fields:
-            fields[key] = make_frames(np.asarray(r0)[None], L0, [point_sets[k]], c, "fit", grid_at_least=shape)
-        r, g, _, ok = fit_poses(model, np.asarray(r0)[None], L0, [point_sets[k]], c, prepared=fields[key])
-        return _Fit(r[0], g[0], bool(ok[0]), fit_score(model, r[0], g[0], point_sets[k], voxel))
+        if key not in self.fields:
+            self.fields[key] = make_frames(
+                np.asarray(r0)[None], L0, [self.point_sets[k]], c, "fit", grid_at_least=self.shape
+            )
+        pts = [self.point_sets[k]]
+        r, g, _, ok = fit_poses(self.model, np.asarray(r0)[None], L0, pts, c, prepared=self.fields[key])
+        return _Fit(r[0], g[0], bool(ok[0]), fit_score(self.model, r[0], g[0], self.point_sets[k], self.voxel))
 
-    def reaim(k, best: _Fit) -> _Fit:
+    def _reaim(self, k, best: _Fit) -> _Fit:
         """Re-aimed limbs while they gain."""
         for _ in range(RESEED_ROUNDS):
-            tried = [once(k, best.root, g) for g in reaimed(model, best.root, best.G, point_sets[k], voxel)]
+            starts = reaimed(self.model, best.root, best.G, self.point_sets[k], self.voxel)
+            tried = [self._once(k, best.root, g) for g in starts]
             better = [f for f in tried if f.score < (1.0 - RESEED_GAIN) * best.score]
             if not better:
                 break
             best = min(better, key=lambda f: f.score)
         return best
 
-    def tracked(src, k):  # the root follows the voxel centroid (both frames have voxels)
-        return root[src] + (centroids[k] - centroids[src]), G[src]
+    def _tracked(self, src, k):
+        """The pose of frame ``src`` with the root moved by the voxel centroid's motion."""
+        return self.root[src] + (self.centroids[k] - self.centroids[src]), self.G[src]
 
-    stopped = dropped = 0
-    seed = None
-
-    def keep(k, f: _Fit) -> bool:
-        nonlocal stopped, dropped
-        if seed is not None or misfit(model, f.root, f.G, point_sets[k], voxel) <= UNEXPLAINED_LIMIT:
-            root[k], G[k], how[k] = f.root, f.G, 3
-            stopped += int(not f.converged)
+    def _keep(self, k, f: _Fit) -> bool:
+        """Take fit ``f`` for frame ``k`` unless it leaves too much unexplained (the seed's fits
+        are all kept)."""
+        explained = misfit(self.model, f.root, f.G, self.point_sets[k], self.voxel) <= UNEXPLAINED_LIMIT
+        if self.seed is not None or explained:
+            self.root[k], self.G[k], self.fill[k] = f.root, f.G, Fill.FITTED
+            self.stopped += int(not f.converged)
             return True
-        dropped += 1
+        self.dropped += 1
         return False
 
-    # frames between posed frames: interpolated start, tracked forwards, then backwards
-    gap = np.flatnonzero((how == 1) & enough)
-    start = {int(k): (root[k].copy(), G[k].copy()) for k in gap}
-    best: dict[int, _Fit] = {}
+    def _between(self) -> None:
+        """Frames between posed frames: from the interpolated start, tracked forwards, then
+        backwards; the best kept."""
+        gap = np.flatnonzero(np.array([f is Fill.INTERPOLATED for f in self.fill]) & self.enough)
+        start = {int(k): (self.root[k].copy(), self.G[k].copy()) for k in gap}
+        best: dict[int, _Fit] = {}
 
-    def posed(j) -> bool:
-        return 0 <= j < T and enough[j] and (how[j] == 0 or j in best)
+        def posed(j) -> bool:
+            return 0 <= j < self.T and self.enough[j] and (self.fill[j] is Fill.MEASURED or j in best)
 
-    for k in gap:
-        fits = [once(k, *start[k])] + ([once(k, *tracked(k - 1, k))] if posed(k - 1) else [])
-        fits += [once(k, *extra[k])] if k in extra else []
-        best[k] = reaim(k, min(fits, key=lambda f: f.score))
-        root[k], G[k] = best[k].root, best[k].G  # the next frame tracks from it
-    for k in gap[::-1]:
-        if posed(k + 1):
-            f = once(k, *tracked(k + 1, k))
-            if f.score < best[k].score:
-                best[k] = f
-                root[k], G[k] = f.root, f.G
-    for k in gap:
-        if not keep(k, best[k]):
-            root[k], G[k] = start[k]
+        for k in gap:
+            fits = [self._once(k, *start[k])] + ([self._once(k, *self._tracked(k - 1, k))] if posed(k - 1) else [])
+            fits += [self._once(k, *self.extra[k])] if k in self.extra else []
+            best[k] = self._reaim(k, min(fits, key=lambda f: f.score))
+            self.root[k], self.G[k] = best[k].root, best[k].G  # the next frame tracks from it
+        for k in gap[::-1]:
+            if posed(k + 1):
+                f = self._once(k, *self._tracked(k + 1, k))
+                if f.score < best[k].score:
+                    best[k] = f
+                    self.root[k], self.G[k] = f.root, f.G
+        for k in gap:
+            if not self._keep(k, best[k]):
+                self.root[k], self.G[k] = start[k]
 
-    measured = np.flatnonzero(np.isin(how, (0, 3)))  # measured or fitted from its own posture
-    if measured.size == 0:  # nothing measured (``prior``): the first frame with voxels, from the given pose
-        k = int(todo[0])
-        # from a standing pose the limbs may be far from their voxels, beyond the reach of the
-        # robust loss: first plain least squares without priors, then the configured fit
-        coarse = dataclasses.replace(cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
-        f = once(k, root[k], G[k], coarse)
-        f = reaim(k, once(k, f.root, f.G))
-        root[k], G[k], how[k] = f.root, f.G, 0  # the seed the others start from (marked fitted below)
-        seed = k
-        stopped += int(not f.converged)
-        measured = np.array([k])
-    # frames before the first and after the last posed frame: tracked outwards
-    for run_ in (range(measured[-1] + 1, T, 1), range(measured[0] - 1, -1, -1)):
-        for k in run_:
-            src = k - run_.step
-            if how[k] != 2 or not enough[k] or how[src] not in (0, 3):
-                break  # a held frame without voxels ends the propagation: the rest stay held
-            fits = [once(k, *tracked(src, k))] + ([once(k, *extra[k])] if k in extra else [])
-            if not keep(k, reaim(k, min(fits, key=lambda f: f.score))):
-                break
-    if seed is not None:
-        how[seed] = 3
-    return int(np.count_nonzero(how == 3)), stopped, dropped, n_runs
+    def _outwards(self) -> None:
+        """Frames before the first and after the last posed frame, tracked outwards; with
+        nothing measured (``prior``) the first frame with voxels is fitted first, from the given
+        pose, and seeds the rest."""
+        measured = np.flatnonzero([f in _POSED for f in self.fill])  # measured or fitted from its own posture
+        if measured.size == 0:
+            k = int(self.todo[0])
+            # from a standing pose the limbs may be far from their voxels, beyond the reach of the
+            # robust loss: first plain least squares without priors, then the configured fit
+            coarse = dataclasses.replace(self.cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+            f = self._once(k, self.root[k], self.G[k], coarse)
+            f = self._reaim(k, self._once(k, f.root, f.G))
+            self.root[k], self.G[k], self.fill[k] = f.root, f.G, Fill.FITTED  # the seed the others start from
+            self.seed = k
+            self.stopped += int(not f.converged)
+            measured = np.array([k])
+        for run_ in (range(measured[-1] + 1, self.T, 1), range(measured[0] - 1, -1, -1)):
+            for k in run_:
+                src = k - run_.step
+                if self.fill[k] is not Fill.HELD or not self.enough[k] or self.fill[src] not in _POSED:
+                    break  # a held frame without voxels ends the propagation: the rest stay held
+                fits = [self._once(k, *self._tracked(src, k))]
+                fits += [self._once(k, *self.extra[k])] if k in self.extra else []
+                if not self._keep(k, self._reaim(k, min(fits, key=lambda f: f.score))):
+                    break

@@ -39,6 +39,21 @@ class Fill(Enum):
     FITTED = "no posture in this frame: the sequence's model fitted into its voxels"
 
 
+@dataclass(frozen=True, eq=False)
+class FramePoses:
+    """Every frame's pose during the sequence pass: the root position (mm), each body's global
+    rotation and how the pose was obtained (the steps fill and fit it; ``Motion`` holds the
+    final one)."""
+
+    root: Float[np.ndarray, "T 3"]
+    rotations: Float[np.ndarray, "T B 3 3"]
+    fill: tuple[Fill, ...]
+
+    def where(self, *kinds: Fill) -> np.ndarray:
+        """``(T,)`` True where the frame's fill is one of ``kinds``."""
+        return np.array([f in kinds for f in self.fill], dtype=bool)
+
+
 @pickles_read_only
 @dataclass(frozen=True, eq=False)
 class Motion:

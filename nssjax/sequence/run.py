@@ -32,26 +32,21 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import jax
 import numpy as np
 
 from .._progress import progress as _progress
 from ..config import Config
 from ..errors import InvalidInputError, NssjaxError, TopologyNotFoundError
 from ..frozenmap import FrozenMap
-from ..kinematics.model import (
-    JOINT_NAMES,
-    globals_from_locals,
-    joint_positions,
-)
+from ..kinematics.model import JOINT_NAMES, body_axes, globals_of, joint_positions, locals_of
 from ..kinematics.posture import posture
 from ..pipeline import run
 from ..types import Volume, frozen
 from .correspondence import arm1_side, track_labels
 from .fill import fill_gaps
 from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
-from .fit import UNEXPLAINED_LIMIT, _fk, _locals, fit_filled
-from .motion import Fill, Motion
+from .fit import UNEXPLAINED_LIMIT, fit_filled
+from .motion import Fill, FramePoses, Motion
 from .normalize import normalized_model, outliers
 from .pose import LIMB_POSES, pose_model
 from .prior import proportional_model, standing_pose
@@ -60,11 +55,6 @@ if TYPE_CHECKING:
     from ..refine import RefineConfig
 
 __all__ = ["SequenceConfig", "SequenceFailure", "run_sequence"]
-
-# one compilation per sequence length each (eager jnp ops would compile op by op; ``fit`` has
-# forward kinematics and local rotations)
-_globals = jax.jit(globals_from_locals, static_argnums=1)
-
 
 @dataclass(frozen=True)
 class SequenceConfig:
@@ -289,11 +279,72 @@ class SequenceFailure:
 
 def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timings, t0) -> Motion:
     """Steps 2-6 of the module docstring on the frames' ``results``."""
-    T = len(vols)
     warnings: list[str] = _size_warnings(vols)
-
-    # 2. outliers, then labels corresponded between the frames kept
     t = time.perf_counter()
+    postures, reasons, side = _correspond(results, cfg, seq_cfg)
+    timings["correspondence"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    point_sets = [_points(r) for r in results]
+    centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])
+    voxel = float(np.max(vols[0].voxel_size))
+    fit_cfg = seq_cfg.fill_fit_config()
+    model, poses, measured_joints, partial = _model_and_poses(
+        postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings
+    )
+    timings["model"] = time.perf_counter() - t
+    if fit_cfg is not None:
+        t = time.perf_counter()
+        extra = _refused_starts(model, results, postures, poses, seq_cfg.limb_pose, cfg.posture)
+        poses, report = fit_filled(model, poses, point_sets, centroids, fit_cfg, voxel, extra=extra)
+        # measured frames whose arms are not seen whose fit was not kept: the pose from their own posture
+        fill = [Fill.MEASURED if p and f is Fill.INTERPOLATED else f for p, f in zip(partial, poses.fill, strict=True)]
+        poses = FramePoses(poses.root, poses.rotations, tuple(fill))
+        if report.fitted:
+            timings["fit_filled"] = time.perf_counter() - t
+        warnings.extend(_fit_warnings(report))
+
+    L, root, used_cutoff = _filter(poses, model, fps, seq_cfg, timings, warnings)
+    t = time.perf_counter()
+    G = globals_of(L, model.parents)
+    segments = body_axes(model, root, G)
+    timings["forward_kinematics"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    measured = np.array([P is not None for P in postures])
+    n_filled = int(np.count_nonzero(~measured))
+    if n_filled:
+        n_fit = sum(f is Fill.FITTED for f in poses.fill)
+        how_s = f", {n_fit} of them by fitting the model into their voxels" if n_fit else ""
+        warnings.append(
+            f"{n_filled} of {len(vols)} frames had no posture of their own and were filled{how_s} (see Motion.fill)"
+        )
+    motion = Motion(
+        model=model,
+        fps=fps,
+        root_positions=_ro(root),
+        global_rotations=_ro(G),
+        local_rotations=_ro(L),
+        segments=_ro(segments),
+        fill=poses.fill,
+        reasons=tuple(reasons),
+        postures=tuple(postures),
+        measured_joints=_ro(measured_joints),
+        results=tuple(results) if keep_results else None,
+        warnings=tuple(warnings),
+        timings=FrozenMap(timings),
+        cutoff_hz=used_cutoff,
+    )
+    if refine is None:
+        return motion
+    from .refinement import refine_motion
+
+    return refine_motion(motion, refine, points=[r.volume.points() for r in results])
+
+
+def _correspond(results, cfg: Config, seq_cfg: SequenceConfig) -> tuple[list, list, str | None]:
+    """Step 2: the frames' postures with outliers (and, unless asked for, collapsed torsos)
+    set aside, their labels tracked between frames and the postures rebuilt with them; the
+    reason each frame has none; the side of arm1."""
     postures: list = [r.posture for r in results]
     reasons = [_why_filled(r) for r in results]
     if not seq_cfg.collapsed_torso:
@@ -314,17 +365,17 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
         order = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
         postures[k] = posture(results[k].skeleton, results[k].embedding.points, cfg.posture, limb_order=order)
-    side = arm1_side(postures, results)
-    timings["correspondence"] = time.perf_counter() - t
+    return postures, reasons, arm1_side(postures, results)
 
-    # 3. the model, posed in each measured frame
-    t = time.perf_counter()
-    point_sets = [_points(r) for r in results]
-    centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])
-    voxel = float(np.max(vols[0].voxel_size))
-    fit_cfg = seq_cfg.fill_fit_config()
+
+def _model_and_poses(postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings):
+    """Steps 3 and the first half of 4: the sequence's model, posed in each measured frame, the
+    other frames filled from their neighbours (``fill_gaps``). ``(model, poses, measured joints,
+    partial)``: ``partial`` marks measured frames whose arms are not seen, given to the fit as
+    ``INTERPOLATED`` from their own pose. ``reasons`` and ``warnings`` are added to in place."""
+    T = len(postures)
     measured = np.array([P is not None for P in postures])
-    partial = np.zeros(T, dtype=bool)  # measured frames whose arms are not seen (fitted from their pose)
+    partial = np.zeros(T, dtype=bool)
     measured_joints = np.full((T, len(JOINT_NAMES), 3), np.nan)
     limbs_seen = max((r.n_limbs for r in results if r.skeleton is not None), default=0)
     if not measured.any() and fit_cfg is not None and limbs_seen >= 3:
@@ -338,65 +389,59 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
                 f"no frame has a posture or {fit_cfg.min_points} voxels to fit a body model into; check the volumes"
             )
         r0, g0 = standing_pose(model, point_sets[first])
-        root, G = np.tile(r0, (T, 1)), np.tile(g0, (T, 1, 1, 1))
-        how = np.full(T, 2, dtype=np.int8)
+        poses = FramePoses(np.tile(r0, (T, 1)), np.tile(g0, (T, 1, 1, 1)), (Fill.HELD,) * T)
         warnings.append(
             "no frame has a posture (five limbs at a chest and a pelvis: the limbs touch the body throughout), so "
             "the model is a proportional one (Drillis and Contini) of the volumes' height, fitted into every frame"
         )
-        reasons = [
+        reasons[:] = [
             (r or "no posture") + "; no frame of the sequence has one: a proportional model was fitted" for r in reasons
         ]
-    else:
-        model, model_warnings = normalized_model(
-            postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side,
-            min_bent_frames=seq_cfg.min_bent_frames, min_bent_share=seq_cfg.min_bent_share,
-        )
-        warnings.extend(model_warnings)
-        B = len(model.bodies)
-        G = np.tile(np.eye(3), (T, B, 1, 1))
-        root = np.zeros((T, 3))
-        for k, P in enumerate(postures):
-            if P is not None:
-                root[k], G[k] = pose_model(model, P, seq_cfg.limb_pose)
-                measured_joints[k] = joint_positions(P.segments)
-        # 4. fill
-        root, G, how = fill_gaps(root, G, measured, anchors=centroids)
-        if fit_cfg is not None:  # arms against the torso: the model is fitted, from this pose, into the voxels
-            partial[:] = [P is not None and not P.arms_seen for P in postures]
-            how[partial] = 1
-            for k in np.flatnonzero(partial):
-                reasons[k] = (
-                    f"arms against the torso (they leave it {postures[k].arm_drop_mm:.0f} mm below the neck): the "
-                    "model fitted from the frame's torso, head, legs and hands"
-                )
-    fill = [{0: Fill.MEASURED, 1: Fill.INTERPOLATED, 2: Fill.HELD}[int(h)] for h in how]
-    timings["model"] = time.perf_counter() - t
-    if fit_cfg is not None:
-        t = time.perf_counter()
-        extra = _refused_starts(model, results, postures, root, G, how, seq_cfg.limb_pose, cfg.posture)
-        n_fit, n_stopped, n_dropped, _ = fit_filled(
-            model, root, G, how, point_sets, centroids, fit_cfg, voxel, extra=extra
-        )
-        for k in np.flatnonzero(how == 3):
-            fill[k] = Fill.FITTED
-        for k in np.flatnonzero(partial & (how == 1)):  # fit not kept: the pose from its own posture
-            how[k], fill[k] = 0, Fill.MEASURED
-        if n_fit:
-            timings["fit_filled"] = time.perf_counter() - t
-        if n_stopped:
-            warnings.append(f"{n_stopped} of {n_fit} filled frames' model fits stopped before converging")
-        if n_dropped:
-            warnings.append(
-                f"{n_dropped} filled frame(s) kept their interpolated pose: the model fitted into them left more "
-                f"than {UNEXPLAINED_LIMIT:.0%} of their voxels, or of the model, unmatched (no body pose)"
+        return model, poses, measured_joints, partial
+    model, model_warnings = normalized_model(
+        postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side,
+        min_bent_frames=seq_cfg.min_bent_frames, min_bent_share=seq_cfg.min_bent_share,
+    )  # fmt: skip
+    warnings.extend(model_warnings)
+    G = np.tile(np.eye(3), (T, len(model.bodies), 1, 1))
+    root = np.zeros((T, 3))
+    for k, P in enumerate(postures):
+        if P is not None:
+            root[k], G[k] = pose_model(model, P, seq_cfg.limb_pose)
+            measured_joints[k] = joint_positions(P.segments)
+    poses = fill_gaps(root, G, measured, anchors=centroids)
+    if fit_cfg is not None:  # arms against the torso: the model is fitted, from this pose, into the voxels
+        partial[:] = [P is not None and not P.arms_seen for P in postures]
+        fill = [Fill.INTERPOLATED if p else f for p, f in zip(partial, poses.fill, strict=True)]
+        poses = FramePoses(poses.root, poses.rotations, tuple(fill))
+        for k in np.flatnonzero(partial):
+            reasons[k] = (
+                f"arms against the torso (they leave it {postures[k].arm_drop_mm:.0f} mm below the neck): the "
+                "model fitted from the frame's torso, head, legs and hands"
             )
-    fill = tuple(fill)
+    return model, poses, measured_joints, partial
 
-    # 5. filter joint angles and the root
+
+def _fit_warnings(report) -> list[str]:
+    out = []
+    if report.stopped:
+        out.append(f"{report.stopped} of {report.fitted} filled frames' model fits stopped before converging")
+    if report.dropped:
+        out.append(
+            f"{report.dropped} filled frame(s) kept their interpolated pose: the model fitted into them left more "
+            f"than {UNEXPLAINED_LIMIT:.0%} of their voxels, or of the model, unmatched (no body pose)"
+        )
+    return out
+
+
+def _filter(poses: FramePoses, model, fps: float, seq_cfg: SequenceConfig, timings: dict, warnings: list):
+    """Step 5: joint angles (relative to the parent) and the root low-pass filtered.
+    ``(local rotations, root, the cutoff used or None)``."""
     t = time.perf_counter()
+    T = len(poses.fill)
     cutoff = seq_cfg.cutoff_for(fps)
-    L = np.asarray(_locals(G, model.parents))
+    L = locals_of(poses.rotations, model.parents)
+    root = poses.root
     used_cutoff: float | None = None
     if cutoff > 0:
         if T < min_frames(seq_cfg.order):
@@ -414,41 +459,7 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
             except NssjaxError as exc:
                 warnings.append(f"the motion is not filtered: {exc}")
     timings["filter"] = time.perf_counter() - t
-
-    # 6. forward kinematics, all frames at once
-    t = time.perf_counter()
-    G = np.asarray(_globals(L, model.parents))
-    segments = np.asarray(_fk(model, root, G))
-    timings["forward_kinematics"] = time.perf_counter() - t
-    timings["total"] = time.perf_counter() - t0
-    n_filled = int(np.count_nonzero(~measured))
-    if n_filled:
-        n_fit = sum(f is Fill.FITTED for f in fill)
-        how_s = f", {n_fit} of them by fitting the model into their voxels" if n_fit else ""
-        warnings.append(
-            f"{n_filled} of {T} frames had no posture of their own and were filled{how_s} (see Motion.fill)"
-        )
-    motion = Motion(
-        model=model,
-        fps=fps,
-        root_positions=_ro(root),
-        global_rotations=_ro(G),
-        local_rotations=_ro(L),
-        segments=_ro(segments),
-        fill=fill,
-        reasons=tuple(reasons),
-        postures=tuple(postures),
-        measured_joints=_ro(measured_joints),
-        results=tuple(results) if keep_results else None,
-        warnings=tuple(warnings),
-        timings=FrozenMap(timings),
-        cutoff_hz=used_cutoff,
-    )
-    if refine is None:
-        return motion
-    from .refinement import refine_motion
-
-    return refine_motion(motion, refine, points=[r.volume.points() for r in results])
+    return L, root, used_cutoff
 
 
 BODY_EXTENT_MM = (300.0, 5000.0)
@@ -476,16 +487,16 @@ def _size_warnings(vols) -> list[str]:
     return out
 
 
-def _refused_starts(model, results, postures, root, G, how, limb_pose, posture_cfg) -> dict:
+def _refused_starts(model, results, postures, poses: FramePoses, limb_pose, posture_cfg) -> dict:
     """One more fit start for each filled frame whose posture the proportion rule refused: the
     model posed from it, with the arm and leg labels (four orders) whose joints lie nearest the
     frame's interpolated or held pose (the sequence's labels)."""
     out = {}
     for k, res in enumerate(results):
         P0 = getattr(res, "refused_posture", None)
-        if P0 is None or postures[k] is not None or how[k] == 0:
+        if P0 is None or postures[k] is not None or poses.fill[k] is Fill.MEASURED:
             continue
-        ref = joint_positions(np.asarray(_fk(model, root[k], G[k])))
+        ref = joint_positions(body_axes(model, poses.root[k], poses.rotations[k]))
         a1, a2, l1, l2 = (P0.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
         best = None
         for order in ((a1, a2, l1, l2), (a2, a1, l1, l2), (a1, a2, l2, l1), (a2, a1, l2, l1)):
@@ -494,7 +505,7 @@ def _refused_starts(model, results, postures, root, G, how, limb_pose, posture_c
                 r, g = pose_model(model, P, limb_pose)
             except NssjaxError:
                 continue
-            d = float(np.nansum(np.linalg.norm(joint_positions(np.asarray(_fk(model, r, g))) - ref, axis=-1)))
+            d = float(np.nansum(np.linalg.norm(joint_positions(body_axes(model, r, g)) - ref, axis=-1)))
             if best is None or d < best[0]:
                 best = (d, r, g)
         if best is not None:

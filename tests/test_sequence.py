@@ -255,13 +255,14 @@ def test_fill_gaps_roots_follow_the_anchors():
     root = anchors + [0.0, 0.0, 900.0]  # the root 900 mm above the centroid
     root[~measured] = 0.0  # unknown
     R = np.tile(np.eye(3), (T, 2, 1, 1))
-    pos, _, how = fill_gaps(root, R, measured, anchors=anchors)
-    np.testing.assert_allclose(pos, anchors + [0.0, 0.0, 900.0])
-    assert how.tolist() == [0, 1, 1, 0, 2, 2]
-    pos0, _, _ = fill_gaps(root, R, measured)  # without anchors the held frames stand still
+    poses = fill_gaps(root, R, measured, anchors=anchors)
+    np.testing.assert_allclose(poses.root, anchors + [0.0, 0.0, 900.0])
+    M, I, H = Fill.MEASURED, Fill.INTERPOLATED, Fill.HELD
+    assert poses.fill == (M, I, I, M, H, H)
+    pos0 = fill_gaps(root, R, measured).root  # without anchors the held frames stand still
     np.testing.assert_allclose(pos0[4:], np.tile(root[3], (2, 1)))
     anchors[4] = np.nan  # a frame without an anchor is filled the plain way
-    pos1, _, _ = fill_gaps(root, R, measured, anchors=anchors)
+    pos1 = fill_gaps(root, R, measured, anchors=anchors).root
     np.testing.assert_allclose(pos1[4], root[3])
     np.testing.assert_allclose(pos1[5], anchors[5] + [0.0, 0.0, 900.0])
 

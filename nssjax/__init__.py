@@ -17,7 +17,7 @@ from .errors import (
 )
 from .manifold import Embedding, isomap
 from .pipeline import Result, Status, run
-from .sequence import Fill, Motion, SequenceConfig, run_sequence
+from .sequence import Fill, Motion, SequenceConfig, SequenceFailure, run_sequence
 from .types import Volume
 
 __version__ = "0.1.0"
@@ -37,6 +37,7 @@ __all__ = [
     "NssjaxError",
     "Result",
     "SequenceConfig",
+    "SequenceFailure",
     "Status",
     "TopologyNotFoundError",
     "Volume",

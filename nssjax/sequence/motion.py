@@ -83,6 +83,8 @@ class Motion:
     timings: FrozenMap
     cutoff_hz: float | None
 
+    ok = True  # ``run_sequence(..., throw=False)`` returns a Motion or a SequenceFailure (ok False)
+
     @property
     def n_frames(self) -> int:
         return int(self.root_positions.shape[0])

@@ -536,7 +536,7 @@ def bvh_bytes(spec: dict) -> bytes:
 
 
 def check_bvh(spec: dict) -> None:
-    from nssjax.io.bvh import format_bvh, forward_kinematics, parse_bvh, read_bvh
+    from nssjax.io.bvh import bvh_forward_kinematics, format_bvh, parse_bvh, read_bvh
 
     p = _scratch() / "case.bvh"
     p.write_bytes(bvh_bytes(spec))
@@ -545,8 +545,8 @@ def check_bvh(spec: dict) -> None:
             bvh = read_bvh(p)
         except _nssjax_error():
             return
-    with _own_errors_only("forward_kinematics / format_bvh of a parsed file"):
-        fk = forward_kinematics(bvh)
+    with _own_errors_only("bvh_forward_kinematics / format_bvh of a parsed file"):
+        fk = bvh_forward_kinematics(bvh)
         if not (np.all(np.isfinite(fk.positions)) and np.all(np.isfinite(fk.rotations))):
             raise Finding("invariant", f"a BVH that parses has non-finite forward kinematics ({p.name})")
         again = parse_bvh(format_bvh(bvh))

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings
 
 import nssjax
-from nssjax.io.bvh import BVH, bvh_from_rotations, forward_kinematics, read_bvh, write_bvh
+from nssjax.io.bvh import BVH, bvh_forward_kinematics, bvh_from_rotations, read_bvh, write_bvh
 from nssjax.io.bvh_map import map_humanoid, proportions_problem
 from nssjax.kinematics.rotations import rotvec_to_matrix
 from nssjax.synth.bvh_body import body_problem, bvh_motion, bvh_up_axis, map_bvh_joints
@@ -197,7 +197,7 @@ def test_shared_clips_map_by_structure_without_names(shared_data, name):
     assert same or swapped, {c: (bvh.names[named[c][0]], bvh.names[anonymous[c][0]]) for c in structural}
     hm = map_humanoid(bvh)
     assert proportions_problem(hm) is None
-    fk = forward_kinematics(bvh, [0])
+    fk = bvh_forward_kinematics(bvh, [0])
     # the head is the skull: its far end is farther from the pelvis than the neck is
     p = fk.positions[0]
     assert np.linalg.norm(p[hm.skull] - p[hm.pelvis]) > np.linalg.norm(p[hm.neck] - p[hm.pelvis])

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import nssjax
-from nssjax.io.bvh import euler_to_matrix, forward_kinematics, parse_bvh, read_bvh
+from nssjax.io.bvh import bvh_forward_kinematics, parse_bvh, read_bvh
+from nssjax.kinematics.rotations import euler_to_matrix
 
 SMALL = """HIERARCHY
 ROOT Hips
@@ -39,7 +40,7 @@ def test_small_file_structure_and_fk():
     assert bvh.names == ["Hips", "Chest"]
     assert bvh.parents.tolist() == [-1, 0]
     assert bvh.n_frames == 2 and bvh.fps == pytest.approx(10.0)
-    fk = forward_kinematics(bvh)
+    fk = bvh_forward_kinematics(bvh)
     np.testing.assert_allclose(fk.positions[0], [[0, 0, 0], [0, 10, 0]], atol=1e-12)
     # frame 1: root at (1, 2, 3) turned 90 deg about Z: +Y offsets point along -X
     np.testing.assert_allclose(fk.positions[1, 1], [1 - 10, 2, 3], atol=1e-12)
@@ -59,7 +60,7 @@ def test_fk_matches_bvhio(shared_data, name):
     path = shared_data / "bvh" / name
     bvh = read_bvh(path)
     frames = np.arange(0, bvh.n_frames, 50)
-    fk = forward_kinematics(bvh, frames)
+    fk = bvh_forward_kinematics(bvh, frames)
     root = bvhio.readAsHierarchy(str(path))
     layout = [j for j, _, _ in root.layout()]
     assert sorted(j.Name for j in layout) == sorted(bvh.names)

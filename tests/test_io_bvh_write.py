@@ -12,14 +12,13 @@ import nssjax
 from nssjax.io.bvh import (
     BVH,
     BVHJoint,
+    bvh_forward_kinematics,
     bvh_from_rotations,
-    euler_to_matrix,
     format_bvh,
-    forward_kinematics,
     read_bvh,
     write_bvh,
 )
-from nssjax.kinematics.rotations import EULER_ORDERS
+from nssjax.kinematics.rotations import EULER_ORDERS, euler_to_matrix
 
 # a small branching skeleton in mm, deliberately not in depth-first order (l_knee after r_hip)
 NAMES = ["pelvis", "chest", "l_hip", "r_hip", "l_knee", "head", "l_shoulder", "l_elbow", "r_knee"]
@@ -81,7 +80,7 @@ def test_bvh_from_rotations_structure_and_fk():
     assert (
         bvh.joints[bvh.index("head")].end_site == (0.0, 0.0, 180.0) and bvh.joints[bvh.index("chest")].end_site is None
     )
-    fk = forward_kinematics(bvh)
+    fk = bvh_forward_kinematics(bvh)
     P, ends = _direct_fk(PARENTS, OFFSETS, root, local, END_SITES, NAMES)
     for k, name in enumerate(NAMES):
         np.testing.assert_allclose(fk.positions[:, bvh.index(name)], P[:, k], atol=1e-9)
@@ -127,7 +126,7 @@ def test_joints_out_of_depth_first_order_are_reordered_with_their_columns(tmp_pa
         np.testing.assert_array_equal(
             back.motion[:, back.channel_slices()[back.index(name)]], motion[:, bvh.channel_slices()[bvh.index(name)]]
         )
-    fk_a, fk_b = forward_kinematics(bvh), forward_kinematics(back)
+    fk_a, fk_b = bvh_forward_kinematics(bvh), bvh_forward_kinematics(back)
     for name in bvh.names:
         np.testing.assert_allclose(fk_b.positions[:, back.index(name)], fk_a.positions[:, bvh.index(name)], atol=1e-9)
 
@@ -139,7 +138,7 @@ def test_bvhio_reproduces_the_joint_positions(tmp_path, order):
     root, local = _random_motion(T, seed=2 + EULER_ORDERS.index(order))
     bvh = bvh_from_rotations(NAMES, PARENTS, OFFSETS, root, local, 1 / 25, order, end_sites=END_SITES)
     path = write_bvh(tmp_path / f"{order}.bvh", bvh)
-    ours = forward_kinematics(read_bvh(path)).positions
+    ours = bvh_forward_kinematics(read_bvh(path)).positions
     direct, _ = _direct_fk(PARENTS, OFFSETS, root, local)
     hierarchy = bvhio.readAsHierarchy(str(path))
     layout = [j for j, _, _ in hierarchy.layout()]
@@ -177,7 +176,7 @@ def test_real_clips_read_write_read(shared_data, tmp_path, name):
     assert [j.channels for j in back.joints] == [j.channels for j in bvh.joints]
     assert [j.end_site for j in back.joints] == [j.end_site for j in bvh.joints]
     np.testing.assert_allclose(back.motion, bvh.motion, rtol=0, atol=5e-7)
-    a, b = forward_kinematics(bvh), forward_kinematics(back)
+    a, b = bvh_forward_kinematics(bvh), bvh_forward_kinematics(back)
     scale = np.abs(a.positions).max()
     np.testing.assert_allclose(b.positions, a.positions, rtol=0, atol=1e-7 * scale)
     np.testing.assert_allclose(b.rotations, a.rotations, rtol=0, atol=1e-7)
@@ -187,7 +186,7 @@ def test_real_clips_read_write_read(shared_data, tmp_path, name):
     local = np.where((parents < 0)[None, :, None, None], G, np.swapaxes(G[:, np.maximum(parents, 0)], -1, -2) @ G)
     ends = {j.name: j.end_site for j in bvh.joints if j.end_site is not None}
     again = bvh_from_rotations(bvh.names, parents, bvh.offsets, a.positions[:, 0], local, bvh.frame_time, "XZY", ends)
-    c = forward_kinematics(read_bvh(write_bvh(tmp_path / f"xzy_{name}", again)))
+    c = bvh_forward_kinematics(read_bvh(write_bvh(tmp_path / f"xzy_{name}", again)))
     np.testing.assert_allclose(c.positions, a.positions, rtol=0, atol=1e-6 * scale)
 
 

@@ -15,7 +15,7 @@ import nssjax
 import nssjax.synth as S
 from nssjax.errors import InvalidInputError, NssjaxError, TopologyNotFoundError
 from nssjax.evaluation import BONES, score_motion
-from nssjax.io.bvh import forward_kinematics as bvh_fk
+from nssjax.io.bvh import bvh_forward_kinematics as bvh_fk
 from nssjax.io.bvh import read_bvh
 from nssjax.kinematics.model import (
     JOINT_NAMES,

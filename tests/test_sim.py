@@ -11,7 +11,7 @@ mujoco = pytest.importorskip("mujoco")
 
 from nssjax.cli import main  # noqa: E402
 from nssjax.errors import InvalidInputError  # noqa: E402
-from nssjax.io.bvh import BVH, bvh_from_rotations, forward_kinematics, read_bvh, write_bvh  # noqa: E402
+from nssjax.io.bvh import BVH, bvh_forward_kinematics, bvh_from_rotations, read_bvh, write_bvh  # noqa: E402
 from nssjax.sim import (  # noqa: E402
     DENSITY,
     SimSettings,
@@ -71,7 +71,7 @@ def test_hinges_at_the_target_angles_reproduce_the_bvh_rotations(wave_bvh):
     model = load_model(build_mjcf(hum))
     data = mujoco.MjData(model)
     tg = joint_targets(hum, wave_bvh)
-    fk = forward_kinematics(wave_bvh)
+    fk = bvh_forward_kinematics(wave_bvh)
     C = hum.to_model
     for k in (0, 12, 29):
         data.qpos[:3], data.qpos[3:7] = tg.root_position[k], tg.root_quaternion[k]

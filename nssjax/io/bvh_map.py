@@ -41,7 +41,7 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import InvalidInputError
-from .bvh import BVH, forward_kinematics
+from .bvh import BVH, bvh_forward_kinematics
 
 __all__ = [
     "PRUNE", "MIDLINE", "Ref", "Tree", "Limb", "HumanoidMap", "skeleton_tree", "find_branches", "two_links",
@@ -189,7 +189,7 @@ def skeleton_tree(bvh: BVH) -> Tree:
     for i, j in enumerate(bvh.joints):
         if j.parent >= 0:
             children[j.parent].append(i)
-    fk = forward_kinematics(BVH(bvh.joints, bvh.frame_time, np.zeros((1, bvh.motion.shape[1]))))
+    fk = bvh_forward_kinematics(BVH(bvh.joints, bvh.frame_time, np.zeros((1, bvh.motion.shape[1]))))
     rest = fk.positions[0]
     ends = {i: e[0] for i, e in fk.end_sites.items()}
     reach = np.zeros(J)
@@ -410,7 +410,7 @@ def posed_up(hm: HumanoidMap, frames=None) -> tuple[np.ndarray, int, float]:
     signed axis nearest it (``axis``, ``sign``). The rest pose is not used: a rest pose lying
     along x and stood up by the motion's rotations gives the axis the motion stands along."""
     bvh = hm.tree.bvh
-    fk = forward_kinematics(bvh, posed_frames(bvh) if frames is None else frames)
+    fk = bvh_forward_kinematics(bvh, posed_frames(bvh) if frames is None else frames)
     d = fk.positions[:, hm.skull] - fk.positions[:, hm.pelvis]
     norm = np.linalg.norm(d, axis=1, keepdims=True)
     if not np.any(norm > 0):

@@ -34,7 +34,7 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import InvalidInputError
-from ..io.bvh import BVH, forward_kinematics
+from ..io.bvh import BVH, bvh_forward_kinematics
 from ..io.bvh_map import HumanoidMap, axis_rotation_to_z, map_humanoid, posed_frames, posed_up, side_from_names
 from ..kinematics.rotations import EULER_ORDERS, matrix_to_euler, matrix_to_quaternion, unwrap_euler
 
@@ -243,7 +243,7 @@ def map_hierarchy(
     if not upper_body and not hm.legs:
         raise InvalidInputError(f"{bvh.path or 'BVH'}: the file has no legs; simulate it with upper_body=True")
     frames = posed_frames(bvh)
-    fk = forward_kinematics(bvh, frames)
+    fk = bvh_forward_kinematics(bvh, frames)
     scale = _unit_mm(_stature(hm), unit_mm) / 1000.0
     C = _up_rotation(hm, up)
     h_m = _stature(hm) * scale
@@ -411,7 +411,7 @@ def joint_targets(hum: Humanoid, bvh: BVH) -> Targets:
     drivers = {s.driver for s in hum.segments}
     if max(drivers) >= len(bvh.joints):
         raise InvalidInputError("joint_targets: the BVH is not the one the humanoid was mapped from")
-    fk = forward_kinematics(bvh)
+    fk = bvh_forward_kinematics(bvh)
     L = _local_model_rotations(hum, fk.rotations)
     act = hum.actuated
     q = hinge_angles(L[:, act], [hum.segments[i].hinges for i in act])

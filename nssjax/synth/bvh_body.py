@@ -22,7 +22,7 @@ import os
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..io.bvh import BVH, forward_kinematics, read_bvh
+from ..io.bvh import BVH, bvh_forward_kinematics, read_bvh
 from ..io.bvh_map import (
     HumanoidMap,
     axis_rotation_to_z,
@@ -118,7 +118,7 @@ def map_bvh_joints(bvh: BVH) -> dict[str, tuple[int, bool]]:
 
 
 def _raw_joints(bvh: BVH, mapping, frames=None) -> np.ndarray:
-    fk = forward_kinematics(bvh, frames)
+    fk = bvh_forward_kinematics(bvh, frames)
     T = fk.positions.shape[0]
     J = np.full((T, len(JOINTS), 3), np.nan)
     for c, (i, use_end) in mapping.items():

@@ -26,15 +26,19 @@ def _synth_parser(sub) -> None:
         ),
     )
     src = p.add_mutually_exclusive_group()
-    src.add_argument("--motion", choices=sorted(PROCEDURAL_MOTIONS), default="waving")
+    src.add_argument(
+        "--motion", choices=sorted(PROCEDURAL_MOTIONS), default="waving",
+        help="procedural motion to synthesize (default waving)",
+    )  # fmt: skip
     src.add_argument("--bvh", type=Path, help="a BVH clip to put the body on (resampled to --fps)")
     p.add_argument("--voxel-mm", type=float, default=50.0, help="voxel edge in mm (paper: 50)")
     p.add_argument("--frames", type=int, default=None, help="number of frames (default: the motion's)")
     p.add_argument("--fps", type=float, default=10.0, help="capture rate in Hz (paper: 10)")
     p.add_argument("--height-mm", type=float, default=1750.0, help="body height in mm")
     p.add_argument("--artifacts", action="store_true", help="add ghost/shadow voxels and dropout")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("nssjax-out"), help="output folder (created)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the artifacts' random draws (default 0)")
+    p.add_argument("-o", "--out", type=Path, default=Path("nssjax-out"), help="output folder (created)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_synth_main)
 
 
@@ -67,7 +71,7 @@ def _synth_main(args) -> int:
     rng = np.random.default_rng(args.seed)
     frames = [
         S.synthesize_frame(J, args.voxel_mm, prop=motion.proportions, grid=grid, artifacts=artifacts, rng=rng)
-        for J in progress(motion.joints, label=f"synth {motion.name}")
+        for J in progress(motion.joints, label=f"synth {motion.name}", enabled=not args.quiet)
     ]
     name = motion.name
     vol_path = save_sequence(args.out / f"{name}_volumes.npz", [f.volume for f in frames], fps=motion.fps)
@@ -100,57 +104,57 @@ def _synth_main(args) -> int:
 
 
 def _load_frames(path: Path, voxel_mm: float | None):
-    """Frames of a volume file, a sequence file or a folder of frame files, and the stored fps."""
-    from .capture.masks import natural_key
-    from .errors import DataNotFoundError
-    from .io import load_sequence, sequence_fps
+    """Frames of a volume file, a sequence file or a folder of frame files, and the stored fps
+    (:func:`nssjax.runner.load_frames`)."""
+    from .runner import load_frames
 
-    vs = None if voxel_mm is None else float(voxel_mm)
-    if path.is_dir():
-        files = sorted(
-            (p for p in path.iterdir() if p.suffix in (".npz", ".npy") and not p.name.startswith(".")),
-            key=lambda p: natural_key(p.name),
-        )  # frame1, frame2, frame10
-        if not files:
-            raise DataNotFoundError(f"{path} holds no .npz or .npy volume files")
-        vols = [v for f in files for v in load_sequence(f, voxel_size=vs)]
-        return vols, None  # mixed voxel sizes: run_sequence warns
-    if not path.exists():
-        raise DataNotFoundError(f"input {path} does not exist")
-    return load_sequence(path, voxel_size=vs), sequence_fps(path)
-
-
-OUTPUT_FORMATS = {".bvh": "BVH motion (rotations of the normalized model)", ".trc": "TRC markers (Pose2Sim names)"}
+    return load_frames(path, voxel_mm)
 
 
 def _run_parser(sub) -> None:
+    from .io.outputs import OUTPUT_FORMATS
+    from .refine.config import SOLVERS
+
+    formats = "; ".join(f"{ext} {what}" for ext, what in OUTPUT_FORMATS.items())
     p = sub.add_parser(
         "run",
-        help="volumes to motion: NSS skeleton curves, the sequence pass, BVH and TRC files",
+        help="volumes to motion: NSS skeleton curves, the sequence pass; BVH, TRC, CSV, NPZ, C3D, PLY and a run report",
         description=(
             "Run nssjax on a volume file (.npz/.npy), a sequence file (T x X x Y x Z .npz, e.g. from `nssjax synth` "
-            "or `nssjax capture`) or a folder of frame files (sorted by name), and write the motion as BVH and/or "
-            "TRC (-o once per file; the format from the extension). Prints a per-frame summary: which frames had "
-            "their own posture and why the others were filled."
+            "or `nssjax capture`) or a folder of frame files (natural order: frame1, frame2, frame10), and write the "
+            "motion (-o once per file; the format from the extension) and a run report (report.json beside the "
+            "first output: every frame's status and fill, the settings, versions, device and timings). Prints a "
+            "per-frame summary: which frames had their own posture and why the others were filled. "
+            f"Formats: {formats}."
         ),
     )
-    p.add_argument("input", type=Path, help="volume file, sequence file or folder of frames")
+    p.add_argument("input", type=Path, help="volume file, sequence file or folder of frame files")
     p.add_argument(
-        "-o", "--output", type=Path, action="append", required=True, metavar="FILE",
-        help="output file, .bvh (rotations) or .trc (Pose2Sim-named joint markers); may be given more than once",
+        "-o", "--out", "--output", dest="output", type=Path, action="append", required=True, metavar="FILE",
+        help="output file, the format from its extension: .bvh, .trc, .csv, .npz, .c3d, .ply (a .ply holds the "
+        "joints and bones of every frame in one file); may be given more than once",
     )  # fmt: skip
     p.add_argument("--fps", type=float, default=None, help="capture rate in Hz (default: the file's, else 10)")
     p.add_argument("--voxel-mm", type=float, default=None, help="voxel edge in mm for files that store none (.npy)")
-    p.add_argument("--channel-order", default="ZXY", help="BVH rotation channel order (default ZXY)")
     p.add_argument(
-        "--units", choices=["mm", "cm", "m"], default=None, help="length unit of the files (default: BVH mm, TRC m)"
-    )
+        "--channel-order", default="ZXY", metavar="ORDER",
+        help="Euler order of the BVH rotation channels and of the CSV joint angles, e.g. ZXY (default), XYZ",
+    )  # fmt: skip
+    p.add_argument(
+        "--units", choices=["mm", "cm", "m"], default=None,
+        help="length unit of the files (default: TRC m, every other format mm; the .npz is always mm)",
+    )  # fmt: skip
     p.add_argument(
         "--up", choices=["z", "y"], default="z",
-        help="up axis of the files' world (volumes are Z up); y: BVH (X, Z, -Y), TRC as Pose2Sim (Y, Z, X)",
+        help="up axis of the files' world (volumes are Z up); y: BVH and CSV (X, Z, -Y), TRC, C3D and PLY as "
+        "Pose2Sim (Y, Z, X); the .npz stays Z up",
     )  # fmt: skip
-    p.add_argument("--cutoff-hz", type=float, default=None, help="low-pass cutoff (default min(6, 0.3 fps); 0: off)")
-    p.add_argument("--figures", type=Path, default=None, help="also write the paper's figures and an animation here")
+    p.add_argument(
+        "--cutoff-hz", type=float, default=None, metavar="HZ",
+        help="low-pass cutoff of the joint angles and root (default min(6, 0.3 fps); 0: off)",
+    )  # fmt: skip
+    p.add_argument("--figures", type=Path, default=None, metavar="DIR",
+                   help="also write the paper's figures and an animation into DIR")  # fmt: skip
     p.add_argument(
         "--overlay", type=Path, default=None, metavar="DIR",
         help="draw the skeleton over each camera's frames (a PNG sheet and an MP4 per camera) into DIR; "
@@ -161,135 +165,61 @@ def _run_parser(sub) -> None:
         help="keep limbs no camera confirms (default: a sequence from `nssjax capture` drops ghost limbs of the hull)",
     )  # fmt: skip
     p.add_argument(
-        "--refine", nargs="?", const="lm", default=None, choices=["lm", "gauss_newton", "dogleg", "lbfgsb"],
-        help="polish every frame's pose by fitting the model to its voxels (solver; default lm)",
+        "--refine", default=None, choices=list(SOLVERS), metavar="SOLVER",
+        help=f"polish every frame's pose by fitting the model to its voxels with SOLVER: {', '.join(SOLVERS)} "
+        "(lm is Levenberg-Marquardt, the usual choice)",
+    )  # fmt: skip
+    p.add_argument(
+        "--report", type=Path, default=None, metavar="FILE",
+        help="write the run report (JSON) here (default: report.json in the first output's folder)",
     )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_main)
 
 
-def _check_outputs(outputs: list[Path]) -> list[Path]:
-    """Every output has a known extension, names a distinct file, and its folder is writable."""
-    from .io.atomic import check_output_path
+def _run_options(args):
+    """``nssjax run``'s arguments (and a ``--config`` settings file, command-line options over it)
+    as ``RunOptions``."""
+    import dataclasses
 
-    known = " or ".join(OUTPUT_FORMATS)
-    for out in outputs:
-        if out.suffix.lower() not in OUTPUT_FORMATS:
-            raise NssjaxError(f"--output {out}: unknown format {out.suffix or '(no extension)'!r}; name a {known} file")
-    resolved = [o.resolve() for o in outputs]
-    if len(set(resolved)) != len(resolved):
-        raise NssjaxError(f"--output names the same file twice: {[str(o) for o in outputs]}")
-    return [check_output_path(o) for o in outputs]
+    from .runner import RunOptions
 
+    config = sequence = refine = None
+    path = getattr(args, "config", None)
+    if path is not None:
+        from .settings_file import load_settings
 
-def _capture_record(path: Path):
-    """The capture record of a sequence file (``nssjax capture`` writes one), else None."""
-    from .io.volumes import load_capture
-
-    if path.is_dir() or path.suffix != ".npz" or not path.exists():
-        return None
-    return load_capture(path)
-
-
-def _check_run_options(args) -> None:
-    """What ``nssjax run`` would otherwise find wrong only after all the work: the BVH channel order,
-    a figures folder that is a file, output names the file system refuses."""
-    import os
-
-    from .kinematics.rotations import _order
-
-    if any(o.suffix.lower() == ".bvh" for o in args.output):
-        try:
-            _order(args.channel_order)
-        except NssjaxError as exc:
-            raise NssjaxError(f"--channel-order {args.channel_order!r}: {exc}") from exc
-    if args.figures is not None and args.figures.exists() and not args.figures.is_dir():
-        raise NssjaxError(f"--figures {args.figures} is a file; give a folder (it is created)")
-    if args.overlay is not None and args.overlay.exists() and not args.overlay.is_dir():
-        raise NssjaxError(f"--overlay {args.overlay} is a file; give a folder (it is created)")
-    for out in args.output:
-        limit = os.pathconf(out.parent if str(out.parent) else ".", "PC_NAME_MAX")
-        if len(os.fsencode(out.name)) + 24 > limit:  # the atomic write's temporary name is longer
-            raise NssjaxError(f"--output {out.name[:40]}...: the name is too long for the file system ({limit} bytes)")
-
-
-def _check_overlay(args, capture):
-    """The capture record (with its videos present) and the overlay folder, before any work."""
-    from .errors import InvalidInputError
-
-    if capture is None:
-        raise InvalidInputError(
-            f"--overlay: {args.input} has no capture record (the rig and videos it was carved from); "
-            "only sequences written by `nssjax capture` have one"
-        )
-    for v in [*capture.videos, *(capture.masks or ())]:
-        if not Path(v).exists():
-            raise InvalidInputError(f"--overlay: {v}, recorded in {args.input}, does not exist (moved?)")
-    if args.overlay.exists() and not args.overlay.is_dir():
-        raise InvalidInputError(f"--overlay {args.overlay} is a file; name a folder")
-    args.overlay.mkdir(parents=True, exist_ok=True)
-    return capture
+        settings = load_settings(path)
+        config, sequence, refine = settings.pipeline, settings.sequence, settings.refine
+    if args.refine is not None:
+        refine = args.refine if refine is None else dataclasses.replace(refine, solver=args.refine)
+    return RunOptions(
+        fps=args.fps, voxel_mm=args.voxel_mm, cutoff_hz=args.cutoff_hz, refine=refine, units=args.units,
+        up=args.up, channel_order=args.channel_order, ghosts=not args.no_ghosts, overlay=args.overlay,
+        figures=args.figures, report=args.report, config=config, sequence=sequence,
+    )  # fmt: skip
 
 
 def _run_main(args) -> int:
-    import warnings
+    from .runner import run_file
 
-    from .io.trc import write_trc
-    from .sequence import Fill, SequenceConfig, run_sequence
-
-    outputs = _check_outputs(args.output)
-    _check_run_options(args)
-    capture = _capture_record(args.input)
-    if args.overlay is not None:
-        _check_overlay(args, capture)
-    vols, stored_fps = _load_frames(args.input, args.voxel_mm)
-    fps = args.fps if args.fps is not None else (stored_fps or 10.0)
-    if args.fps is None and stored_fps is None:
-        print("nssjax run: the input stores no frame rate; using 10 Hz (pass --fps)", file=sys.stderr)
-    refine = None
-    if args.refine is not None:
-        from .refine import RefineConfig
-
-        refine = RefineConfig(solver=args.refine)
-    cameras = None
-    if capture is not None and not args.no_ghosts:
-        cameras = capture.rig
-        print(f"nssjax run: ghost limbs tested against the {len(cameras)} cameras of the capture record",
-              file=sys.stderr)  # fmt: skip
-    motion = run_sequence(
-        vols, fps=fps, sequence=SequenceConfig(cutoff_hz=args.cutoff_hz), progress=not args.quiet, refine=refine,
-        cameras=cameras,
+    options = _run_options(args)
+    report = run_file(
+        args.input, args.output, options, progress=not args.quiet,
+        say=lambda line: print(f"nssjax run: {line}", file=sys.stderr),
     )  # fmt: skip
-    written = []
-    for out in outputs:
-        if out.suffix.lower() == ".bvh":
-            units = args.units or "mm"
-            written.append(motion.to_bvh(out, channel_order=args.channel_order, units=units, up=args.up))
-        else:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                written.append(write_trc(out, motion, units=args.units or "m", up=args.up))
-            for w in caught:
-                print(f"nssjax run: warning: {w.message}", file=sys.stderr)
-    for t, (f, why) in enumerate(zip(motion.fill, motion.reasons, strict=True)):
-        if f is not Fill.MEASURED:
-            print(f"  frame {t:4d}: {f.name.lower():12s} {why}")
-    for w in motion.warnings:
-        print(f"nssjax run: warning: {w}", file=sys.stderr)
-    print(f"{args.input}: {motion.summary()}")
-    if "refine" in motion.timings:
-        print(f"refined with {args.refine} in {motion.timings['refine']:.1f} s")
-    print(f"wrote {', '.join(map(str, written))}")
-    if args.figures is not None:
-        from .demo import write_motion_figures
-
-        figs = write_motion_figures(motion, args.figures, outputs[0].stem)
-        print(f"wrote {len(figs)} figures to {args.figures}")
-    if args.overlay is not None:
-        from .viz.overlay import draw_overlays
-
-        files = draw_overlays(motion, capture, args.overlay)
-        print(f"wrote {len(files)} overlay files to {args.overlay}")
+    for frame in report["frames"]:
+        if frame["fill"] != "measured":
+            print(f"  frame {frame['index']:4d}: {frame['fill']:12s} {frame['reason']}")
+    print(f"{args.input}: {report['summary']}")
+    refine_s = report["timings"]["sequence_pass"].get("refine")
+    if refine_s is not None:
+        print(f"refined with {report['settings']['run']['refine_solver']} in {refine_s:.1f} s")
+    print(f"wrote {', '.join(map(str, args.output))} and the run report {options.report_path(args.output)}")
+    if options.figures is not None:
+        print(f"wrote {len(report['figures'])} figures to {options.figures}")
+    if options.overlay is not None:
+        print(f"wrote {len(report['overlays'])} overlay files to {options.overlay}")
     return 0
 
 
@@ -305,7 +235,7 @@ def _demo_parser(sub) -> None:
             "into --out, and print the accuracy against the ground truth the synthesis knows."
         ),
     )
-    p.add_argument("--out", type=Path, default=Path("nssjax-demo"), help="output folder (created)")
+    p.add_argument("-o", "--out", type=Path, default=Path("nssjax-demo"), help="output folder (created)")
     p.add_argument("--voxel-mm", type=float, default=25.0, help="voxel edge in mm (default 25; the paper used 50)")
     p.add_argument("--frames", type=int, default=60, help="frames per motion (at 10 Hz)")
     p.add_argument("--motions", nargs="+", default=list(DEMO_MOTIONS), help="procedural motions to run")
@@ -330,6 +260,50 @@ def _demo_main(args) -> int:
     return 0
 
 
+def _config_parser(sub) -> None:
+    p = sub.add_parser(
+        "config",
+        help="print the default settings as a TOML file, with a comment per setting",
+        description=(
+            "Print every setting of nssjax (the pipeline's, NSS's, the sequence pass's, the refinement's, "
+            "capture's and simulate's) with its default and a comment, as a TOML file that --config reads. "
+            "Keep the keys you change; the others keep their defaults."
+        ),
+    )
+    p.add_argument(
+        "-o", "--out", type=Path, default=None, metavar="FILE",
+        help="write the file here (never over an existing one) instead of printing it",
+    )  # fmt: skip
+    p.add_argument(
+        "--check", type=Path, default=None, metavar="FILE",
+        help="read a settings file and report whether it is valid (exit 1 with the problem if not)",
+    )  # fmt: skip
+    p.add_argument("--quiet", action="store_true", help="print nothing but the settings")
+    p.set_defaults(func=_config_main)
+
+
+def _config_main(args) -> int:
+    from .io.atomic import atomic_open, check_output_path
+    from .settings_file import dump_defaults, load_settings
+
+    if args.check is not None:
+        load_settings(args.check)
+        if not args.quiet:
+            print(f"{args.check}: valid nssjax settings")
+        return 0
+    text = dump_defaults()
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    if args.out.exists():
+        raise NssjaxError(f"--out {args.out} exists; settings files are never overwritten: remove it or pick a name")
+    with atomic_open(check_output_path(args.out), "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(text)
+    if not args.quiet:
+        print(f"wrote {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -338,6 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"nssjax {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    from .batch import add_parser as add_batch_parser
+    from .capture.calibrate_cli import add_parser as add_calibrate_parser
     from .capture.cli import add_parser as add_capture_parser
     from .sim.cli import add_parser as add_simulate_parser
 
@@ -346,14 +322,22 @@ def build_parser() -> argparse.ArgumentParser:
     _demo_parser(sub)
     add_capture_parser(sub)
     add_simulate_parser(sub)
+    add_batch_parser(sub)
+    add_calibrate_parser(sub)
+    _config_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status: 0 done, 1 a failure nssjax explains (on
+    stderr), 2 a usage error (argparse's message), 130 interrupted (Ctrl-C)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # usage errors (2), --help and --version (0)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     if getattr(args, "func", None) is None:
-        parser.print_help()
+        parser.print_help(sys.stderr)
         return 2
     from .cache import enable_compilation_cache
 
@@ -363,8 +347,11 @@ def main(argv: list[str] | None = None) -> int:
     except NssjaxError as exc:
         print(f"nssjax {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:  # a file the system refuses (permissions, a full disk): said, not a traceback
+        print(f"nssjax {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("nssjax: interrupted", file=sys.stderr)
+        print(f"nssjax {args.command}: interrupted", file=sys.stderr)
         return 130
 
 

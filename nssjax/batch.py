@@ -550,7 +550,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "inputs", type=Path, nargs="+", metavar="INPUT", help="volume file, frame folder or recording folder"
     )
-    p.add_argument("--out-dir", type=Path, required=True, metavar="DIR", help="output folder, one sub-folder per item")
+    p.add_argument(
+        "-o", "--out", "--out-dir", dest="out_dir", type=Path, required=True, metavar="DIR",
+        help="output folder, one sub-folder per item",
+    )  # fmt: skip
     p.add_argument(
         "--jobs", "-j", type=int, default=None, metavar="N", help="local worker processes (default: one per core)"
     )

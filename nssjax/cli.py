@@ -173,6 +173,11 @@ def _run_parser(sub) -> None:
         "--report", type=Path, default=None, metavar="FILE",
         help="write the run report (JSON) here (default: report.json in the first output's folder)",
     )  # fmt: skip
+    p.add_argument(
+        "--config", type=Path, default=None, metavar="FILE.toml",
+        help="settings file ([pipeline], [sequence], [refine] tables; `nssjax config` prints the defaults); "
+        "command-line options override it",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_main)
 
@@ -340,10 +345,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return 2
     from .cache import enable_compilation_cache
+    from .io.atomic import interrupt_guard
 
     enable_compilation_cache(enabled=not getattr(args, "no_cache", False))  # --no-cache, NSSJAX_CACHE=0: off
     try:
-        return int(args.func(args) or 0)
+        with interrupt_guard():  # a Ctrl-C that lands where Python ignores it still stops the run before any write
+            return int(args.func(args) or 0)
     except NssjaxError as exc:
         print(f"nssjax {args.command}: error: {exc}", file=sys.stderr)
         return 1

@@ -149,9 +149,7 @@ def test_capture_masks_must_fit_the_rig_and_videos(folders, capsys):
     assert "mask folder" in capsys.readouterr().err
     assert not out.exists()
     # masks and a background model are two ways to the silhouettes: a usage error (argparse, 2)
-    with pytest.raises(SystemExit) as exc:
-        _capture(rig_path, *videos, "--masks", *masks, "--background", *videos, *bounds, "-o", out)
-    assert exc.value.code == 2
+    assert _capture(rig_path, *videos, "--masks", *masks, "--background", *videos, *bounds, "-o", out) == 2
     assert "not allowed with" in capsys.readouterr().err
 
 
@@ -165,7 +163,7 @@ def test_capture_from_mask_folders_and_image_folders(folders, capsys):
                   "--voxel-mm", 100, "--frames", "1:3", "--quiet", "-o", out)  # fmt: skip
     captured = capsys.readouterr()
     assert rc == 0, captured.err
-    assert "frame rate is unknown" in captured.err and captured.out == ""
+    assert "frame rate is unknown" in captured.err and captured.out.startswith("wrote ")  # the result on stdout
     assert len(load_sequence(out)) == 2
     rec = load_capture(out)
     assert rec.videos == tuple(str(v.resolve()) for v in videos)

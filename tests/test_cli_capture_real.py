@@ -49,7 +49,7 @@ def captured(recording, tmp_path_factory):
     d = tmp_path_factory.mktemp("real_cli")
     out = d / "x.npz"
     rc, stdout, stderr = _main("capture", toml, *videos, "--masks", *masks, "--voxel-mm", 50, "--frames", FRAMES,
-                               "--quiet", "-o", out)  # fmt: skip
+                               "-o", out)  # fmt: skip (not --quiet: the found bounds are printed for reuse)
     return d, out, rc, stdout, stderr
 
 
@@ -60,7 +60,7 @@ def test_capture_with_masks_and_found_bounds(captured, recording):
     _, out, rc, stdout, stderr = captured
     _, videos, masks = recording
     assert rc == 0, stderr
-    assert stdout == ""  # diagnostics on stderr
+    assert stdout.startswith("wrote ") and stdout.count("\n") == 1  # the result on stdout, diagnostics on stderr
     # cam01/cam02 are 1080 wide, calibrated at 1088: accepted with a warning
     assert "warning: camera 'cam_01'" in stderr and "warning: camera 'cam_02'" in stderr
     assert "--bounds " in stderr and "frames 20, 40, 60" in stderr
@@ -151,9 +151,7 @@ def test_run_checks_outputs_and_overlay_before_any_work(tmp_path):
         assert message in stderr and stderr.startswith("nssjax run: error:")
         assert "nssjax run" not in stdout  # nothing ran
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain.npz"]
-    with pytest.raises(SystemExit) as exc:  # argparse usage errors stay 2
-        main(["run", str(src), "-o", str(tmp_path / "x.trc"), "--units", "inch"])
-    assert exc.value.code == 2
+    assert main(["run", str(src), "-o", str(tmp_path / "x.trc"), "--units", "inch"]) == 2  # argparse usage errors
 
 
 def test_capture_plate_free_default(captured, recording):
@@ -166,9 +164,9 @@ def test_capture_plate_free_default(captured, recording):
     toml, videos, _ = recording
     out = d / "plate_free.npz"
     rc, stdout, stderr = _main("capture", toml, *videos, "--voxel-mm", 50, "--frames", FRAMES,
-                               "--plate-free-frames", 0, "--quiet", "-o", out)  # fmt: skip
+                               "--plate-free-frames", 0, "-o", out)  # fmt: skip
     assert rc == 0, stderr
-    assert "plate-free silhouettes: 3 frames x 4 cameras" in stderr and stdout == ""
+    assert "plate-free silhouettes: 3 frames x 4 cameras" in stderr and stdout.startswith("wrote ")
     rec = load_capture(out)
     assert rec.masks is None
     np.testing.assert_array_equal(rec.frame_indices, [20, 40, 60])

@@ -42,9 +42,8 @@ def test_every_option_has_help_and_quiet(command):
 
 @pytest.mark.parametrize(
     "command",
-    [c if c != "batch" else pytest.param(c, marks=pytest.mark.xfail(reason="batch names its folder --out-dir"))
-     for c in COMMANDS],
-)  # fmt: skip
+    COMMANDS,
+)
 def test_every_command_takes_o_and_out(command):
     p = _subparsers()[command]
     action = next((a for a in p._actions if "-o" in a.option_strings), None)
@@ -53,9 +52,8 @@ def test_every_command_takes_o_and_out(command):
 
 @pytest.mark.parametrize(
     "command",
-    ["capture", "simulate", "batch",
-     pytest.param("run", marks=pytest.mark.xfail(reason="run's parser (nssjax/runner.py) has no --config yet"))],
-)  # fmt: skip
+    ["capture", "simulate", "batch", "run"],
+)
 def test_commands_with_settings_take_config(command):
     assert "--config" in {o for a in _subparsers()[command]._actions for o in a.option_strings}
 

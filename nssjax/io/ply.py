@@ -22,19 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InvalidInputError, NssjaxError
+from ..kinematics.model import JOINT_BONES
 from .atomic import atomic_open
 
 __all__ = ["JOINT_EDGES", "write_curve_ply", "write_joints_ply", "write_ply", "write_volume_ply"]
 
-JOINT_EDGES: tuple[tuple[str, str], ...] = (
-    ("pelvis", "chest"), ("chest", "head"),
-    ("chest", "arm1_root"), ("arm1_root", "arm1_bend"), ("arm1_bend", "arm1_wrist"), ("arm1_wrist", "arm1_tip"),
-    ("chest", "arm2_root"), ("arm2_root", "arm2_bend"), ("arm2_bend", "arm2_wrist"), ("arm2_wrist", "arm2_tip"),
-    ("pelvis", "leg1_root"), ("leg1_root", "leg1_bend"), ("leg1_bend", "leg1_tip"),
-    ("pelvis", "leg2_root"), ("leg2_root", "leg2_bend"), ("leg2_bend", "leg2_tip"),
-)  # fmt: skip
-"""The bones drawn between ``JOINT_NAMES`` joints (the shoulders hang from the chest, the hips
-from the pelvis)."""
+JOINT_EDGES = JOINT_BONES  # the bones written as PLY edges (kinematics.model)
 
 _PLY_TYPES = {"f8": "double", "i4": "int"}
 

@@ -25,6 +25,7 @@ from ..types import frozen
 from .body import BODIES, BODY_PARENTS, HEAD, TORSO, lower, upper
 
 __all__ = [
+    "JOINT_BONES",
     "JOINT_NAMES",
     "WRIST_FRACTION",
     "KinematicModel",
@@ -52,6 +53,16 @@ JOINT_NAMES: tuple[str, ...] = (
 )  # fmt: skip
 """Joints a pose gives: the keys of ``Posture.joints`` without the head limb's root/tip, plus
 the wrists (``WRIST_FRACTION``)."""
+
+JOINT_BONES: tuple[tuple[str, str], ...] = (
+    ("pelvis", "chest"), ("chest", "head"),
+    ("chest", "arm1_root"), ("arm1_root", "arm1_bend"), ("arm1_bend", "arm1_wrist"), ("arm1_wrist", "arm1_tip"),
+    ("chest", "arm2_root"), ("arm2_root", "arm2_bend"), ("arm2_bend", "arm2_wrist"), ("arm2_wrist", "arm2_tip"),
+    ("pelvis", "leg1_root"), ("leg1_root", "leg1_bend"), ("leg1_bend", "leg1_tip"),
+    ("pelvis", "leg2_root"), ("leg2_root", "leg2_bend"), ("leg2_bend", "leg2_tip"),
+)  # fmt: skip
+"""The bones drawn between ``JOINT_NAMES`` joints (the shoulders hang from the chest, the hips
+from the pelvis)."""
 
 # (body, fraction along it) of each joint in JOINT_NAMES: 0 = proximal, 1 = distal
 _JOINT_AT: tuple[tuple[int, float], ...] = (

@@ -28,17 +28,11 @@ import numpy as np
 
 from ..errors import InvalidInputError, NssjaxError
 from ..io.atomic import atomic_open, atomic_path
+from ..kinematics.model import JOINT_BONES
 
 __all__ = ["BONES", "draw_overlays", "overlay_frame"]
 
-BONES: tuple[tuple[str, str], ...] = (
-    ("pelvis", "chest"), ("chest", "head"),
-    ("chest", "arm1_root"), ("arm1_root", "arm1_bend"), ("arm1_bend", "arm1_wrist"), ("arm1_wrist", "arm1_tip"),
-    ("chest", "arm2_root"), ("arm2_root", "arm2_bend"), ("arm2_bend", "arm2_wrist"), ("arm2_wrist", "arm2_tip"),
-    ("pelvis", "leg1_root"), ("leg1_root", "leg1_bend"), ("leg1_bend", "leg1_tip"),
-    ("pelvis", "leg2_root"), ("leg2_root", "leg2_bend"), ("leg2_bend", "leg2_tip"),
-)  # fmt: skip
-"""Bones as pairs of ``JOINT_NAMES``."""
+BONES = JOINT_BONES  # bones as pairs of ``JOINT_NAMES`` (kinematics.model)
 
 _CENTRE = (255, 255, 255)
 _LEFT, _RIGHT = (255, 140, 0), (40, 40, 255)

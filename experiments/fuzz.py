@@ -820,14 +820,15 @@ def check_interrupt(spec: dict) -> None:
         proc.communicate()
         raise Finding("hang", f"nssjax run did not stop within 120 s of SIGINT ({spec})") from None
     text = stderr.decode(errors="replace")
-    if "Exception ignored" in text and "KeyboardInterrupt" in text:
+    swallowed = "Exception ignored" in text and "KeyboardInterrupt" in text
+    if swallowed and (proc.returncode == 0 or target.exists()):  # ignored by Python and not caught up by nssjax
         raise Finding(
             "swallowed SIGINT",
             f"SIGINT after {spec['delay']:.1f} s landed in a callback that Python ignores exceptions of: the run went "
             f"on (exit {proc.returncode}, {target.name} {'written' if target.exists() else 'not written'}):\n"
             + "\n".join(text.splitlines()[:8]),
         )
-    if "Traceback" in text:
+    if "Traceback" in text and not swallowed:  # (Python prints the ignored one's traceback itself)
         raise Finding("raw traceback", f"SIGINT after {spec['delay']:.1f} s:\n{text[-2000:]}")
     temps = [q.name for q in folder.iterdir() if q.name.startswith(".")]
     if temps:

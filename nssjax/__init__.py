@@ -3,6 +3,10 @@
 Chu, Jenkins and Mataric, "Towards Model-free Markerless Motion Capture" (ICRA 2003).
 """
 
+from ._startup import remember_interrupts_if_cli
+
+remember_interrupts_if_cli()  # the command line only: a Ctrl-C during the imports below is not lost
+
 from . import errors, io
 from .config import Config, NSSConfig
 from .errors import (

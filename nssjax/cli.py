@@ -344,12 +344,15 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return 2
+    from ._startup import interrupted_at_start
     from .cache import enable_compilation_cache
     from .io.atomic import interrupt_guard
 
     enable_compilation_cache(enabled=not getattr(args, "no_cache", False))  # --no-cache, NSSJAX_CACHE=0: off
     try:
         with interrupt_guard():  # a Ctrl-C that lands where Python ignores it still stops the run before any write
+            if interrupted_at_start():  # Ctrl-C while JAX was imported: nothing has been done yet
+                raise KeyboardInterrupt
             return int(args.func(args) or 0)
     except NssjaxError as exc:
         print(f"nssjax {args.command}: error: {exc}", file=sys.stderr)

@@ -263,3 +263,34 @@ def test_a_stored_origin_of_the_wrong_length_is_refused(tmp_path):
         load_sequence(tmp_path / "odd.npz")
     np.savez(tmp_path / "one.npz", occupancy=occ, voxel_size=np.full(3, 50.0), origin=np.array(7.0))
     assert [v.origin.tolist() for v in load_sequence(tmp_path / "one.npz")] == [[7.0] * 3] * 2
+
+
+def test_ctrl_c_while_the_command_starts_is_not_lost(tmp_path):
+    """A SIGINT while ``python -m nssjax`` imports JAX used to land in JAX's garbage-collector
+    callback (Python ignores it: the run went on and wrote its output, exit 0) or to end in a raw
+    traceback (experiments/fuzz.py). Now it is remembered and the command exits 130 before any
+    work; importing nssjax in a program installs no handler."""
+    import signal
+    import subprocess
+    import sys
+
+    import nssjax.synth as S
+    from nssjax.io import save_sequence
+
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # this process imported nssjax
+    src = save_sequence(tmp_path / "in.npz", [S.demo_volume(50.0)], fps=10.0)
+    out = tmp_path / "x.bvh"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "nssjax", "run", str(src), "-o", str(out), "--quiet"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        p.wait(timeout=0.5)  # still importing
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    text = err.decode()
+    if p.returncode == 0:  # a machine fast enough to finish in 0.5 s: nothing to test
+        pytest.skip("the run ended before the interrupt")
+    assert p.returncode == 130, text
+    assert "interrupted" in text and "Traceback" not in text and not out.exists()

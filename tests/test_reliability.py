@@ -39,6 +39,15 @@ def test_damaged_volume_files(tmp_path):
     bad.write_bytes(bytes(raw))
     with pytest.raises(InvalidInputError, match="bad.npz"):
         load_sequence(bad)
+    # a damaged compression-method field (found by experiments/fuzz.py: zipfile's NotImplementedError)
+    raw = bytearray(good.read_bytes())
+    for k in range(len(raw) - 4):  # every central directory entry says method 99, which zipfile does not support
+        if raw[k : k + 4] == b"PK\x01\x02":
+            raw[k + 10] = 0x63
+    method = tmp_path / "method.npz"
+    method.write_bytes(bytes(raw))
+    with pytest.raises(InvalidInputError, match="method.npz"):
+        load_sequence(method)
     # an .npy header that declares a huge shape
     huge = tmp_path / "huge.npy"
     header = "{'descr': '|b1', 'fortran_order': False, 'shape': (100000, 100000, 100000), }"

@@ -18,7 +18,7 @@ ROOT = Path(nssjax.__file__).parent
 # Low to high. A module may import its own layer (cycles are checked apart) and the layers below it.
 # Each entry is a module or a package prefix; the longest matching prefix gives a module's layer.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("nssjax.errors",),
+    ("nssjax.errors", "nssjax._startup"),  # _startup: standard library only (the CLI's Ctrl-C handler)
     ("nssjax.types", "nssjax.geometry", "nssjax._progress", "nssjax.frozenmap", "nssjax.cache", "nssjax.constraints"),
     ("nssjax.io.atomic",),
     ("nssjax.capture",),

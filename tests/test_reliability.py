@@ -292,8 +292,6 @@ def test_ctrl_c_while_the_command_starts_is_not_lost(tmp_path):
     p = subprocess.Popen(
         [sys.executable, "-m", "nssjax", "run", str(src), "-o", str(out), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        # as from a terminal: SIGINT at its default (a pytest-xdist worker may ignore it, and children inherit that)
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     try:
         p.wait(timeout=0.5)  # still importing

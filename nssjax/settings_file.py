@@ -38,6 +38,7 @@ from typing import Any, Literal
 
 from .capture.carving import CarveSettings
 from .capture.plate_free import PlateFreeSettings
+from .capture.rigfiles import _toml_str
 from .capture.silhouettes import SilhouetteSettings
 from .config import Config
 from .errors import DataNotFoundError, InvalidInputError
@@ -364,15 +365,7 @@ def _value(v) -> str:
             return "inf" if v > 0 else "-inf"
         return repr(v)
     if isinstance(v, str):
-        out = ['"']
-        for ch in v:
-            if ch in '"\\':
-                out.append("\\" + ch)
-            elif ord(ch) < 0x20 or ord(ch) == 0x7F:
-                out.append(f"\\u{ord(ch):04x}")
-            else:
-                out.append(ch)
-        return "".join(out) + '"'
+        return _toml_str(v)
     if isinstance(v, tuple | list):
         return "[" + ", ".join(_value(x) for x in v) + "]"
     raise InvalidInputError(f"a setting of type {type(v).__name__} ({v!r}) has no TOML form")

@@ -41,6 +41,14 @@ class Config:
             whose exclusivity (the share of their projection, in their best camera, that no other
             part of the hull covers; ``skeleton.ghosts``) is below this: ghosts of the visual
             hull. Chosen by leave-one-clip-out (``experiments/eval_ghosts.py``).
+        frame_batching: how ``run_sequence`` runs the JAX core of its frames (geodesics, MDS):
+            ``"loop"`` one frame at a time; ``"vmap"`` the frames of one size bucket stacked under
+            ``jax.vmap``, ``frame_batch_size`` at a time; ``"map"`` a bucket's frames in one call
+            of ``lax.map`` with ``batch_size=frame_batch_size``; ``"auto"`` (default) ``"vmap"``
+            on a GPU or TPU backend and ``"loop"`` on the CPU, where the loop measured faster
+            (``experiments/results/batching_cpu.md``). Results are those of the loop
+            (``nssjax.frames_batched``).
+        frame_batch_size: frames a batched call holds at most (``"vmap"``, ``"map"``).
     """
 
     connectivity: int = 26
@@ -54,6 +62,8 @@ class Config:
     posture: PostureConfig = field(default_factory=PostureConfig)
     retry_topology: bool = True
     ghost_threshold: float = 0.3
+    frame_batching: Literal["auto", "loop", "vmap", "map"] = "auto"
+    frame_batch_size: int = 8
 
     def __post_init__(self):
         if self.epsilon_mm is None and self.connectivity not in (6, 18, 26):
@@ -79,6 +89,13 @@ class Config:
             raise InvalidInputError(f"ghost_threshold must be a number in [0, 1], got {g!r}")
         if not isinstance(self.retry_topology, bool):
             raise InvalidInputError(f"retry_topology must be True or False, got {self.retry_topology!r}")
+        if not isinstance(self.frame_batching, str) or self.frame_batching not in ("auto", "loop", "vmap", "map"):
+            raise InvalidInputError(
+                f"frame_batching must be 'auto', 'loop', 'vmap' or 'map', got {self.frame_batching!r}"
+            )
+        b = self.frame_batch_size
+        if isinstance(b, bool) or not isinstance(b, int) or b < 1:
+            raise InvalidInputError(f"frame_batch_size must be a positive integer, got {b!r}")
 
     @property
     def jax_dtype(self):

@@ -144,10 +144,16 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
     if config is not None and not isinstance(config, Config):
         raise InvalidInputError(f"config must be an nssjax.Config, got {type(config).__name__} {config!r}")
     cfg = config or Config()
+    return _run_frame(volume, cfg, throw=throw, refine=refine, cameras=cameras)
+
+
+def _run_frame(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, prepared=None) -> Result:
+    """:func:`run` after its argument checks; ``prepared``: the ``(graph, embedding)`` of ``volume``
+    already computed (``nssjax.frames_batched``: frames batched on a GPU), else None."""
     if cameras is None:
-        return _run(volume, cfg, throw=throw, refine=refine)
+        return _run(volume, cfg, throw=throw, refine=refine, prepared=prepared)
     t0 = time.perf_counter()
-    first = _run(volume, dataclasses.replace(cfg, retry_topology=False), throw=throw, refine=None)
+    first = _run(volume, dataclasses.replace(cfg, retry_topology=False), throw=throw, refine=None, prepared=prepared)
     if first.skeleton is None or not first.skeleton.limbs:
         return first
     curve, emb = first.skeleton, first.embedding
@@ -172,7 +178,7 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
         )
         warnings = (note, *final.warnings)
     elif refine is not None or (cfg.retry_topology and first.posture is None and first.status is Status.OK):
-        final = _run(volume, cfg, throw=throw, refine=refine)
+        final = _run(volume, cfg, throw=throw, refine=refine, prepared=prepared)
         warnings = final.warnings
     else:
         final, warnings = first, first.warnings
@@ -182,7 +188,7 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
     return dataclasses.replace(final, ghosts=report, warnings=tuple(warnings), timings=FrozenMap(timings))
 
 
-def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
+def _run(volume: Volume, cfg: Config, *, throw: bool, refine, prepared=None) -> Result:
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
     warnings: list[str] = []
@@ -192,8 +198,8 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
             raise InvalidInputError(f"run needs an nssjax.Volume, got {type(volume).__name__}")
         volume.require_occupied(cfg.min_voxels, "nssjax.run")
         t = time.perf_counter()
-        graph = _graph(volume, cfg)
-        timings["graph"] = time.perf_counter() - t
+        graph = _graph(volume, cfg) if prepared is None else prepared[0]
+        timings["graph"] = time.perf_counter() - t if prepared is None else float(prepared[1].timings["graph"])
         if graph.dropped:
             warnings.append(
                 f"the volume has {len(graph.dropped) + 1} connected components; kept the largest "
@@ -204,7 +210,10 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine) -> Result:
                 f"the largest connected component has {graph.n} voxels; nssjax.run needs at least "
                 f"{cfg.min_voxels}. Check the carving or use a smaller voxel size"
             )
-        emb = isomap(graph, n_components=cfg.n_components, landmarks=cfg.landmarks, dtype=cfg.jax_dtype)
+        if prepared is None:
+            emb = isomap(graph, n_components=cfg.n_components, landmarks=cfg.landmarks, dtype=cfg.jax_dtype)
+        else:
+            emb = prepared[1]
         for k in ("geodesics", "mds", "landmarks", "residual"):
             if k in emb.timings:
                 timings[k] = float(emb.timings[k])

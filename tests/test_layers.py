@@ -31,6 +31,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.config",),  # the pipeline's settings, composed of the stages' settings
     ("nssjax.sequence",),
     ("nssjax.pipeline",),
+    ("nssjax.frames_batched",),  # the frames of a sequence batched by size bucket (Config.frame_batching)
     ("nssjax.sequence.run",),  # run_sequence: pipeline.run on every frame, then the sequence pass
     ("nssjax.io",),
     ("nssjax.synth",),

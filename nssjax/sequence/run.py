@@ -34,13 +34,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._progress import progress as _progress
 from ..config import Config
 from ..errors import InvalidInputError, NssjaxError, TopologyNotFoundError
+from ..frames_batched import run_frames
 from ..frozenmap import FrozenMap
 from ..kinematics.model import JOINT_NAMES, body_axes, globals_of, joint_positions, locals_of
 from ..kinematics.posture import posture
-from ..pipeline import run
 from ..types import Volume, frozen
 from .correspondence import arm1_side, track_labels
 from .fill import fill_gaps
@@ -158,10 +157,8 @@ def _why_filled(res) -> str | None:
 
 
 def _frames(volumes, cfg: Config, show: bool, cameras=None) -> list:
-    results = []
-    for v in _progress(volumes, label="nssjax run", enabled=show):
-        results.append(run(v, cfg, throw=False, cameras=cameras))
-    return results
+    # one at a time, or batched by size bucket on a GPU (Config.frame_batching; nssjax.frames_batched)
+    return run_frames(volumes, cfg, progress=show, cameras=cameras)
 
 
 def run_sequence(

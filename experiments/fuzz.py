@@ -894,6 +894,7 @@ class Family:
     check: Callable[[dict], None]
     weight: float  # share of --cases
     batch: int  # hypothesis examples a run (the time budget is checked between them)
+    isolate: bool = False  # run each case in the worker process (a hard crash becomes a finding)
 
 
 FAMILIES: dict[str, Family] = {  # run in this order: the costly ones last, so that time left passes on to them
@@ -904,9 +905,119 @@ FAMILIES: dict[str, Family] = {  # run in this order: the costly ones last, so t
     "cli": Family(cli_specs, check_cli, 0.07, 10),
     "interrupt": Family(interrupt_specs, check_interrupt, 0.0005, 1),
     "determinism": Family(determinism_specs, check_determinism, 0.0005, 1),
-    "volume": Family(volume_specs, check_volume, 0.30, 25),
-    "sequence": Family(sequence_specs, check_sequence, 0.04, 5),
+    "volume": Family(volume_specs, check_volume, 0.30, 25, isolate=True),
+    "sequence": Family(sequence_specs, check_sequence, 0.04, 5, isolate=True),
 }
+
+
+# --------------------------------------------------------------------------- the worker process
+
+CASE_TIMEOUT_S = 900.0  # a case that runs longer in the worker is a hang (the slowest seen: 97 s)
+
+
+def _check_selftest(spec: dict) -> None:
+    """The worker's own test (tests/test_fuzz_slice.py): ``crash`` kills the process as a segfault
+    would, ``finding`` raises one, anything else passes."""
+    if spec.get("crash"):
+        sys.stderr.write("selftest: about to crash\n")
+        sys.stderr.flush()
+        os.kill(os.getpid(), signal.SIGSEGV)
+    if spec.get("finding"):
+        raise Finding("invariant", "selftest finding")
+
+
+_CHECKS = {name: fam.check for name, fam in FAMILIES.items()} | {"selftest": _check_selftest}
+
+
+def _worker_loop(fd: int) -> None:
+    """The worker's side: run ``(family, spec, kwargs)`` requests until the parent closes the socket."""
+    from multiprocessing.connection import Connection
+
+    conn = Connection(fd)
+    while True:
+        try:
+            name, spec, kwargs = conn.recv()
+        except EOFError:
+            return
+        try:
+            _CHECKS[name](spec, **kwargs)
+            reply = ("ok", "", "")
+        except Finding as exc:
+            reply = ("finding", exc.kind, exc.message)
+        except BaseException as exc:  # the check's own bug: reported, the worker goes on
+            reply = ("finding", "campaign error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=-3)}")
+        finally:
+            _clean_cases()
+        conn.send(reply)
+
+
+class Worker:
+    """A child process (``fuzz.py --worker``) that runs cases of the isolated families, so that a
+    case which kills its process (a segfault, the kernel's OOM killer, an abort in XLA) is a
+    ``crash`` finding with its spec instead of the end of the campaign; the worker is restarted
+    after a crash or a hang. Its stderr goes to a file whose tail the finding quotes."""
+
+    def __init__(self, timeout_s: float = CASE_TIMEOUT_S):
+        self.timeout_s = timeout_s
+        self.proc: subprocess.Popen | None = None
+        self.conn = None
+        self.log = None
+
+    def _start(self) -> None:
+        import socket
+        from multiprocessing.connection import Connection
+
+        ours, theirs = socket.socketpair()
+        self.log = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), "--worker", str(theirs.fileno())],
+            pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=self.log,
+            env=_subprocess_env(),
+        )  # fmt: skip
+        theirs.close()
+        self.conn = Connection(ours.detach())
+
+    def _stderr_tail(self, n: int = 1500) -> str:
+        self.log.seek(0)
+        text = self.log.read().decode(errors="replace")
+        return text[-n:]
+
+    def _stop(self) -> None:
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.kill()
+            self.proc.wait()
+        if self.conn is not None:
+            self.conn.close()
+        if self.log is not None:
+            self.log.close()
+        self.proc = self.conn = self.log = None
+
+    def close(self) -> None:
+        self._stop()
+
+    def call(self, name: str, spec: dict, **kwargs) -> None:
+        """Run one case in the worker; raise its Finding here, or a ``crash`` / ``hang`` finding."""
+        if self.proc is None or self.proc.poll() is not None:
+            self._stop()
+            self._start()
+        self.log.seek(0)
+        self.log.truncate()
+        self.conn.send((name, spec, kwargs))
+        if not self.conn.poll(self.timeout_s):
+            tail = self._stderr_tail()
+            self._stop()
+            raise Finding("hang", f"the case ran over {self.timeout_s:.0f} s in the worker; its stderr:\n{tail}")
+        try:
+            status, kind, message = self.conn.recv()
+        except (EOFError, ConnectionError):
+            code = self.proc.wait()
+            tail = self._stderr_tail()
+            self._stop()
+            how = f"signal {signal.Signals(-code).name}" if code < 0 else f"exit {code}"
+            raise Finding("crash", f"the process running the case died ({how}); its stderr:\n{tail}") from None
+        if status == "finding":
+            raise Finding(kind, message)
 
 
 @dataclass
@@ -918,10 +1029,20 @@ class Stats:
 
 
 def run_family(
-    name: str, n_cases: int, seed_: int, deadline: float, stats: Stats | None = None, strategy=None
+    name: str,
+    n_cases: int,
+    seed_: int,
+    deadline: float,
+    stats: Stats | None = None,
+    strategy=None,
+    *,
+    journal=None,
+    worker: Worker | None = None,
 ) -> Stats:
     """Up to ``n_cases`` cases of one family (fewer when ``time.monotonic()`` passes ``deadline``);
-    ``strategy`` replaces the family's own (e.g. ``cli_specs(quick=True)``)."""
+    ``strategy`` replaces the family's own (e.g. ``cli_specs(quick=True)``). ``journal`` (a text
+    file) gets each case's spec *before* the case runs, flushed, and its outcome after, so that a
+    process that dies names its case; ``worker`` runs the cases in a child process (see Worker)."""
     fam = FAMILIES[name]
     stats = stats or Stats()
     k = 0
@@ -938,14 +1059,23 @@ def run_family(
         def prop(spec):
             if last_failing[0] is None:  # once a case fails, shrinking runs to its end (else: flaky)
                 assume(time.monotonic() < deadline)
+            kwargs = {"repeat": stats.cases % 4 == 0} if name == "volume" else {}
+            if journal is not None:
+                journal.write(f"{time.strftime('%H:%M:%S')} {name} #{stats.cases} {spec!r}\n")
+                journal.flush()
             t = time.perf_counter()
+            outcome = "ok"
             try:
-                if name == "volume":
-                    fam.check(spec, repeat=stats.cases % 4 == 0)
+                if worker is not None:
+                    worker.call(name, spec, **kwargs)
                 else:
-                    fam.check(spec)
-            except Finding:
+                    fam.check(spec, **kwargs)
+            except Finding as exc:
                 last_failing[0] = spec
+                outcome = exc.kind
+                raise
+            except BaseException as exc:
+                outcome = type(exc).__name__
                 raise
             finally:
                 _clean_cases()
@@ -954,6 +1084,9 @@ def run_family(
                 stats.seconds += dt
                 if dt > stats.slowest[0]:
                     stats.slowest = (dt, repr(spec))
+                if journal is not None:
+                    journal.write(f"    {outcome} {dt:.2f} s\n")
+                    journal.flush()
 
         try:
             prop()
@@ -973,24 +1106,33 @@ def run_family(
     return stats
 
 
-def campaign(n_cases: int, seed_: int, budget_s: float, families=None) -> dict[str, Stats]:
-    """Run every family (``families``: a subset) for ``n_cases`` cases in all, within ``budget_s``."""
+def campaign(
+    n_cases: int, seed_: int, budget_s: float, families=None, *, journal=None, isolate: bool = True
+) -> dict[str, Stats]:
+    """Run every family (``families``: a subset) for ``n_cases`` cases in all, within ``budget_s``;
+    the isolated families' cases run in one worker process (``isolate=False``: in this one)."""
     names = list(families or FAMILIES)
     total = sum(FAMILIES[n].weight for n in names)
     start = time.monotonic()
     out: dict[str, Stats] = {}
-    for i, name in enumerate(names):
-        share = FAMILIES[name].weight / total
-        n = max(1, round(n_cases * share))
-        # each family gets its share of what is left of the budget (unused time passes on), at least
-        # an even share's half (the subprocess families have few cases of many seconds each)
-        left = budget_s - (time.monotonic() - start)
-        rest = sum(FAMILIES[m].weight for m in names[i:])
-        part = max(FAMILIES[name].weight / rest, 0.5 / (len(names) - i))
-        deadline = time.monotonic() + max(left * part, 1.0)
-        out[name] = run_family(name, n, seed_, deadline)
-        s = out[name]
-        print(f"{name:12s} {s.cases:6d} cases {s.seconds:8.1f} s {len(s.findings)} finding(s)", flush=True)
+    worker = Worker() if isolate and any(FAMILIES[n].isolate for n in names) else None
+    try:
+        for i, name in enumerate(names):
+            share = FAMILIES[name].weight / total
+            n = max(1, round(n_cases * share))
+            # each family gets its share of what is left of the budget (unused time passes on), at least
+            # an even share's half (the subprocess families have few cases of many seconds each)
+            left = budget_s - (time.monotonic() - start)
+            rest = sum(FAMILIES[m].weight for m in names[i:])
+            part = max(FAMILIES[name].weight / rest, 0.5 / (len(names) - i))
+            deadline = time.monotonic() + max(left * part, 1.0)
+            w = worker if FAMILIES[name].isolate else None
+            out[name] = run_family(name, n, seed_, deadline, journal=journal, worker=w)
+            s = out[name]
+            print(f"{name:12s} {s.cases:6d} cases {s.seconds:8.1f} s {len(s.findings)} finding(s)", flush=True)
+    finally:
+        if worker is not None:
+            worker.close()
     return out
 
 
@@ -1026,6 +1168,10 @@ def report(stats: dict[str, Stats], *, n_cases: int, seed_: int, budget_s: float
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["--worker"]:  # the child process of Worker
+        _worker_loop(int(argv[1]))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=10_000, help="cases over all families (weighted by cost)")
     ap.add_argument("--seed", type=int, default=0)
@@ -1033,9 +1179,20 @@ def main(argv=None) -> int:
     ap.add_argument("--families", nargs="*", default=None, choices=sorted(FAMILIES))
     ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--append", action="store_true", help="add this run's report below the file's (a second run)")
+    ap.add_argument("--journal", type=Path, default=None,
+                    help="each case's spec, written before the case runs, and its outcome (default: "
+                         "fuzz-journal-seed<SEED>.txt beside --out; removed after a campaign that ends normally "
+                         "unless --keep-journal)")  # fmt: skip
+    ap.add_argument("--keep-journal", action="store_true")
+    ap.add_argument("--in-process", action="store_true",
+                    help="run the volume and sequence families in this process, not in a worker process")  # fmt: skip
     args = ap.parse_args(argv)
+    journal_path = args.journal or args.out.with_name(f"fuzz-journal-seed{args.seed}.txt")
     t0 = time.monotonic()
-    stats = campaign(args.cases, args.seed, args.time_budget, args.families)
+    with open(journal_path, "w", encoding="utf-8") as journal:
+        print(f"journal: {journal_path}", flush=True)
+        stats = campaign(args.cases, args.seed, args.time_budget, args.families, journal=journal,
+                         isolate=not args.in_process)  # fmt: skip
     text = report(stats, n_cases=args.cases, seed_=args.seed, budget_s=args.time_budget, wall_s=time.monotonic() - t0)
     from nssjax.io.atomic import atomic_open
 
@@ -1043,6 +1200,8 @@ def main(argv=None) -> int:
         text = args.out.read_text(encoding="utf-8") + "\n" + text.replace("# Fuzz campaign", "## A further run", 1)
     with atomic_open(args.out, "w", encoding="utf-8") as f:
         f.write(text)
+    if not args.keep_journal:
+        journal_path.unlink(missing_ok=True)
     print(text)
     return 1 if any(s.findings for s in stats.values()) else 0
 

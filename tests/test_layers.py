@@ -20,6 +20,7 @@ ROOT = Path(nssjax.__file__).parent
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.errors", "nssjax._startup"),  # _startup: standard library only (the CLI's Ctrl-C handler)
     ("nssjax.types", "nssjax.geometry", "nssjax._progress", "nssjax.frozenmap", "nssjax.cache", "nssjax.constraints"),
+    ("nssjax.compiled",),  # JAX's compiled programs against the kernel's limit on mappings (jax only)
     ("nssjax.io.atomic",),
     ("nssjax.capture",),
     ("nssjax.manifold",),

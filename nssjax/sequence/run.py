@@ -52,6 +52,7 @@ from .prior import proportional_model, standing_pose
 
 if TYPE_CHECKING:
     from ..refine import RefineConfig
+    from .subjects import Subjects
 
 __all__ = ["SequenceConfig", "SequenceFailure", "run_sequence"]
 
@@ -172,8 +173,12 @@ def run_sequence(
     refine=None,
     cameras=None,
     throw: bool = True,
-) -> Motion | SequenceFailure:
+    subjects: int | str = 1,
+) -> Motion | SequenceFailure | Subjects:
     """One kinematic motion for a sequence of voxel volumes captured at ``fps`` Hz.
+
+    ``subjects``: 1 (the default) poses the largest body of each frame; ``"all"`` or N tracks every
+    body (the N largest) and returns a ``Subjects``, one motion each (``nssjax.sequence.subjects``).
 
     Every frame gets a pose: its own posture where NSS found the five limbs, else the
     sequence's model fitted into its voxels from its neighbours' poses (or, with
@@ -203,6 +208,11 @@ def run_sequence(
         >>> motion.n_frames, motion.joints.shape
         (12, (12, 15, 3))
     """
+    if not (type(subjects) is int and subjects == 1):  # several subjects: nssjax.sequence.subjects
+        from .subjects import run_subjects
+
+        return run_subjects(run_sequence, volumes, subjects, config, fps=fps, throw=throw, sequence=sequence,
+                            keep_results=keep_results, progress=progress, refine=refine, cameras=cameras)  # fmt: skip
     fps = _check_fps(fps)
     if config is not None and not isinstance(config, Config):
         raise InvalidInputError(f"config must be an nssjax.Config, got {type(config).__name__} {config!r}")

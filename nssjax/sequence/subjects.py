@@ -1,0 +1,424 @@
+"""Several subjects in one capture: split each frame into bodies, track them, one motion each.
+
+``nssjax.run_sequence(volumes, fps=..., subjects="all" | N)`` comes here (``run_subjects``):
+
+1. **Bodies.** Every 26-connected component of a frame with at least ``TrackConfig.min_body_mm3``
+   of voxels is a body (a person's is 0.06-0.1 m^3; the capsule body 0.085 m^3); smaller pieces
+   (carving noise, a ghost, a hand reaching in from outside the box) are left out and counted.
+2. **Tracking.** Each subject (track) predicts its centroid with a constant-velocity model
+   (extrapolated at most ``max_extrapolate`` frames; a lost subject is also looked for where it
+   was last seen) and its voxels as its last voxels moved by that prediction. A component is a
+   candidate for a subject when its centroid lies within the gate (``gate_mm`` plus
+   ``gate_growth_mm`` per frame the subject was missing) or when it holds at least
+   ``join_overlap`` of the predicted voxels. Candidates are assigned one to one (Hungarian, on
+   the centroid distance); a component left over starts a new subject. A subject missing from
+   some frames keeps its identity when it comes back inside the gate.
+3. **Joined bodies.** A component holding ``join_overlap`` of the predicted voxels of two or more
+   subjects seen in the frame before is their bodies touching: it is split between them by
+   geodesic distance in the voxels' 26-neighbour graph from each subject's seeds (the voxels that
+   lie on its predicted voxels and clearly not on another's), and the frame is flagged joined for
+   each of them.
+4. **Motions.** Every kept subject's voxels, frame by frame (only the frames it is present in,
+   ``Subjects.frames``), run through ``run_sequence`` on their own: own model, motion and fill.
+
+Not done here: ghost voxels of the visual hull between two people (voxels that both people's
+silhouettes project into) are not told apart from either body.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from jaxtyping import Bool, Float, Int
+from scipy import ndimage
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from ..errors import EmptyVolumeError, InvalidInputError, TopologyNotFoundError
+from ..types import Volume, frozen
+
+__all__ = ["MIN_BODY_MM3", "Subjects", "TrackConfig", "Tracking", "run_subjects", "split_joined", "track_subjects"]
+
+MIN_BODY_MM3 = 1.5e7
+"""The smallest component (mm^3, 0.015 m^3) taken for a body: a fifth of the capsule body (0.085 m^3,
+678 voxels at 50 mm), about a 15 kg child's volume. Stated, not fitted: set by the volumes of whole
+bodies, not chosen on the evaluation clips."""
+
+_BOX_26 = np.ones((3, 3, 3), dtype=bool)
+_HALF_26 = np.array([o for o in np.ndindex(3, 3, 3) if o > (1, 1, 1)]) - 1  # 13 of the 26 offsets
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    """Settings of ``track_subjects`` (the module docstring says what each does).
+
+    Args:
+        min_body_mm3: smallest component taken for a body (mm^3).
+        gate_mm: largest distance between a subject's predicted centroid and a component's.
+        gate_growth_mm: the gate grows by this much for each frame a subject was missing.
+        max_extrapolate: frames a subject's velocity is extrapolated for, at most.
+        join_overlap: share of a subject's predicted voxels a component must hold to be its
+            (whatever its centroid; two subjects' shares in one component make it a join).
+        seed_margin_voxels: a voxel seeds a subject's part of a joined component when its predicted
+            voxels are within one voxel and every other subject's at least this many voxels further.
+    """
+
+    min_body_mm3: float = MIN_BODY_MM3
+    gate_mm: float = 500.0
+    gate_growth_mm: float = 250.0
+    max_extrapolate: int = 2
+    join_overlap: float = 0.5
+    seed_margin_voxels: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("min_body_mm3", "gate_mm"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not v > 0:
+                raise InvalidInputError(f"TrackConfig.{name} must be a positive number, got {v!r}")
+        for name in ("gate_growth_mm", "seed_margin_voxels"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not v >= 0:
+                raise InvalidInputError(f"TrackConfig.{name} must be a number >= 0, got {v!r}")
+        m = self.max_extrapolate
+        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 0:
+            raise InvalidInputError(f"TrackConfig.max_extrapolate must be an integer >= 0, got {m!r}")
+        if not 0.0 < self.join_overlap <= 1.0:
+            raise InvalidInputError(f"TrackConfig.join_overlap must be a fraction in (0, 1], got {self.join_overlap!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class Tracking:
+    """Which subject every voxel of every frame belongs to.
+
+    ``assignment[t]``: per occupied voxel of frame t (``Volume.indices()`` order) the subject's index
+    (into ``present``'s rows, in order of first appearance), or -1 (a piece too small for a body);
+    ``present[s, t]``: subject s has voxels in frame t; ``joined[s, t]``: its voxels were split from a
+    component it shared with another subject; ``centroids[s, t]``: its voxels' centroid (NaN where
+    absent); ``returns[s]``: how often it came back after missing frames; ``small_voxels[t]``: voxels
+    of frame t in pieces below the minimum; ``events``: what happened, one line each."""
+
+    assignment: tuple[Int[np.ndarray, " N"], ...]
+    present: Bool[np.ndarray, "S T"]
+    joined: Bool[np.ndarray, "S T"]
+    centroids: Float[np.ndarray, "S T 3"]
+    returns: Int[np.ndarray, " S"]
+    small_voxels: Int[np.ndarray, " T"]
+    events: tuple[str, ...]
+
+    @property
+    def n_subjects(self) -> int:
+        return int(self.present.shape[0])
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.assignment)
+
+    def voxel_frames(self) -> Int[np.ndarray, " S"]:
+        """Every subject's voxels summed over the frames (how much of the capture it is)."""
+        return np.array([sum(int(np.count_nonzero(a == s)) for a in self.assignment) for s in range(self.n_subjects)])
+
+    def volume(self, volumes: Sequence[Volume], s: int, t: int) -> Volume:
+        """Subject ``s``'s voxels of frame ``t`` (``volumes`` as tracked), on a grid cropped around them."""
+        v = volumes[t]
+        idx = v.indices()[self.assignment[t] == s]
+        if len(idx) == 0:
+            raise InvalidInputError(f"subject {s} has no voxels in frame {t} (see Tracking.present)")
+        occ = np.zeros(v.shape, dtype=bool)
+        occ[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+        return Volume(occ, v.voxel_size, v.origin).cropped(pad=1)
+
+
+@dataclass
+class _Track:
+    centroid: np.ndarray
+    velocity: np.ndarray
+    points: np.ndarray
+    last: int
+    missed: int = 0
+
+
+def _components(vol: Volume, min_voxels: int) -> tuple[np.ndarray, int, int]:
+    """Per occupied voxel its body component (0..n-1) or -1; the count; voxels left out."""
+    lab, n = ndimage.label(vol.occupancy, structure=_BOX_26)
+    idx = vol.indices()
+    comp = lab[idx[:, 0], idx[:, 1], idx[:, 2]] - 1
+    sizes = np.bincount(comp, minlength=n) if n else np.zeros(0, dtype=np.int64)
+    keep = np.flatnonzero(sizes >= min_voxels)
+    remap = np.full(n, -1, dtype=np.int64)
+    remap[keep] = np.arange(len(keep))
+    out = remap[comp] if n else comp
+    return out, len(keep), int(np.count_nonzero(out < 0))
+
+
+def _neighbour_graph(idx: Int[np.ndarray, "N 3"], vs: np.ndarray):
+    """The 26-neighbour graph of voxels (grid indices), edges weighted by their length in mm."""
+    lo = idx.min(axis=0) - 1
+    dims = idx.max(axis=0) - lo + 2
+    key = np.ravel_multi_index((idx - lo).T, dims)
+    order = np.argsort(key)
+    skey = key[order]
+    rows, cols, w = [], [], []
+    for o in _HALF_26:
+        nk = np.ravel_multi_index((idx + o - lo).T, dims)
+        pos = np.clip(np.searchsorted(skey, nk), 0, len(skey) - 1)
+        hit = skey[pos] == nk
+        rows.append(np.flatnonzero(hit))
+        cols.append(order[pos[hit]])
+        w.append(np.full(int(hit.sum()), float(np.linalg.norm(o * vs))))
+    r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
+    n = len(idx)
+    return coo_matrix((np.r_[ww, ww], (np.r_[r, c], np.r_[c, r])), shape=(n, n)).tocsr()
+
+
+def split_joined(
+    idx: Int[np.ndarray, "N 3"], points: Float[np.ndarray, "N 3"], predicted: Sequence[np.ndarray],
+    voxel_mm: np.ndarray, margin_voxels: float = 1.0,
+) -> Int[np.ndarray, " N"]:  # fmt: skip
+    """Split one joined component between subjects: per voxel the index into ``predicted`` (each
+    subject's predicted voxel centres, mm) of the subject it goes to.
+
+    Seeds of a subject: voxels within one voxel of its predicted voxels and ``margin_voxels``
+    voxels nearer to them than to any other subject's (at least its one nearest voxel). The rest
+    go to the subject whose seeds are nearest along the component (geodesic distance, 26-neighbour
+    graph); voxels no seed reaches, to the subject whose predicted voxels are nearest."""
+    vs = np.asarray(voxel_mm, dtype=np.float64)
+    h = float(vs.max())
+    d = np.stack([cKDTree(p).query(points)[0] for p in predicted], axis=1)  # (N, K)
+    K = d.shape[1]
+    seed_of = np.full(len(points), -1, dtype=np.int64)
+    for k in range(K):
+        others = np.delete(d, k, axis=1).min(axis=1) if K > 1 else np.full(len(points), np.inf)
+        lead = others - d[:, k]
+        mine = (d[:, k] <= 1.01 * h) & (lead >= margin_voxels * h)
+        if not mine.any():
+            mine = np.zeros(len(points), dtype=bool)
+            mine[int(np.argmax(lead))] = True
+        seed_of[mine & (seed_of < 0)] = k
+    nearest = np.argmin(d, axis=1)
+    seeds = np.flatnonzero(seed_of >= 0)
+    graph = _neighbour_graph(np.asarray(idx), vs)
+    dist, _, src = dijkstra(graph, directed=False, indices=seeds, return_predecessors=True, min_only=True)
+    out = np.where(src >= 0, seed_of[np.clip(src, 0, None)], nearest)
+    return np.where(np.isfinite(dist), out, nearest).astype(np.int64)
+
+
+def _check_volumes(volumes) -> list[Volume]:
+    if isinstance(volumes, Volume):
+        raise InvalidInputError("subjects are tracked over a sequence of volumes; give a list of nssjax.Volume")
+    vols = list(volumes)
+    if not vols:
+        raise InvalidInputError("tracking subjects needs at least one volume")
+    for t, v in enumerate(vols):
+        if not isinstance(v, Volume):
+            raise InvalidInputError(f"frame {t} is a {type(v).__name__}, not an nssjax.Volume")
+    return vols
+
+
+def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None) -> Tracking:
+    """Bodies of every frame, tracked from frame to frame (steps 1-3 of the module docstring)."""
+    cfg = config or TrackConfig()
+    if not isinstance(cfg, TrackConfig):
+        raise InvalidInputError(f"config must be a TrackConfig, got {type(config).__name__}")
+    vols = _check_volumes(volumes)
+    tracks: list[_Track] = []
+    assignment, events, small = [], [], []
+    joined_at: list[tuple[int, int]] = []
+    for t, vol in enumerate(vols):
+        h = float(np.max(vol.voxel_size))
+        comp, n, n_small = _components(vol, int(np.ceil(cfg.min_body_mm3 / vol.voxel_volume_mm3)))
+        small.append(n_small)
+        idx, pts = vol.indices(), vol.points()
+        cent = np.array([pts[comp == j].mean(axis=0) for j in range(n)]).reshape(n, 3)
+        lab = np.full(len(pts), -1, dtype=np.int64)
+        pred_c, pred_p, overlap = [], [], np.zeros((len(tracks), n))
+        body = comp >= 0
+        tree = cKDTree(pts[body]) if body.any() else None
+        for k, tr in enumerate(tracks):
+            dt = t - tr.last
+            c = tr.centroid + tr.velocity * min(dt, cfg.max_extrapolate)
+            p = tr.points + (c - tr.centroid)
+            pred_c.append(c)
+            pred_p.append(p)
+            if tree is not None:
+                dd, ii = tree.query(p, distance_upper_bound=1.5 * h)
+                hit = np.isfinite(dd)
+                overlap[k] = np.bincount(comp[body][ii[hit]], minlength=n)[:n] / max(len(p), 1)
+        used_c: set[int] = set()
+        used_t: set[int] = set()
+        # joins: one component holding the predicted voxels of several subjects seen just before
+        for j in range(n):
+            ks = [k for k in range(len(tracks)) if tracks[k].last == t - 1 and overlap[k, j] >= cfg.join_overlap]
+            if len(ks) < 2:
+                continue
+            where = np.flatnonzero(comp == j)
+            part = split_joined(idx[where], pts[where], [pred_p[k] for k in ks], vol.voxel_size,
+                                cfg.seed_margin_voxels)  # fmt: skip
+            for i, k in enumerate(ks):
+                lab[where[part == i]] = k
+                joined_at.append((k, t))
+            used_c.add(j)
+            used_t.update(ks)
+            events.append(f"frame {t}: subjects {', '.join(map(str, ks))} joined in one volume; split between them")
+        # one to one: centroid distance within the gate, or the predicted voxels held
+        free_t = [k for k in range(len(tracks)) if k not in used_t]
+        free_c = [j for j in range(n) if j not in used_c]
+        big = 1e18
+        cost = np.full((len(free_t), len(free_c)), big)
+        for a, k in enumerate(free_t):
+            tr = tracks[k]
+            gate = cfg.gate_mm + cfg.gate_growth_mm * (t - tr.last - 1)
+            for b, j in enumerate(free_c):
+                dist = float(np.linalg.norm(cent[j] - pred_c[k]))
+                if t - tr.last > 1:
+                    dist = min(dist, float(np.linalg.norm(cent[j] - tr.centroid)))
+                if dist <= gate or overlap[k, j] >= cfg.join_overlap:
+                    cost[a, b] = dist
+        if cost.size:
+            ra, cb = linear_sum_assignment(cost)
+            for a, b in zip(ra, cb, strict=True):
+                if cost[a, b] < big:
+                    k, j = free_t[a], free_c[b]
+                    lab[comp == j] = k
+                    used_c.add(j)
+                    if t - tracks[k].last > 1:
+                        events.append(f"frame {t}: subject {k} back after {t - tracks[k].last - 1} missing frame(s)")
+        for j in range(n):
+            if j not in used_c:
+                k = len(tracks)
+                tracks.append(_Track(cent[j], np.zeros(3), pts[comp == j], t))
+                lab[comp == j] = k
+                if t > 0:
+                    events.append(f"frame {t}: a new subject {k} ({int(np.count_nonzero(comp == j))} voxels)")
+        for k, tr in enumerate(tracks):
+            mine = lab == k
+            if not mine.any():
+                if tr.last == t - 1:
+                    events.append(f"frame {t}: subject {k} not seen (left the volume, or too small)")
+                continue
+            c = pts[mine].mean(axis=0)
+            if tr.last < t:
+                dt = t - tr.last
+                tr.velocity = (c - tr.centroid) / dt if dt <= cfg.max_extrapolate + 1 else np.zeros(3)
+            tr.centroid, tr.points, tr.last = c, pts[mine], t
+        assignment.append(frozen(lab))
+    S, T = len(tracks), len(vols)
+    present = np.zeros((S, T), dtype=bool)
+    cents = np.full((S, T, 3), np.nan)
+    for t, (a, vol) in enumerate(zip(assignment, vols, strict=True)):
+        pts = vol.points()
+        for s in np.unique(a[a >= 0]):
+            present[s, t] = True
+            cents[s, t] = pts[a == s].mean(axis=0)
+    joined = np.zeros((S, T), dtype=bool)
+    for k, t in joined_at:
+        joined[k, t] = True
+    returns = np.array([int(np.count_nonzero(np.diff(present[s].astype(int)) == 1)) for s in range(S)], dtype=np.int64)
+    return Tracking(
+        assignment=tuple(assignment),
+        present=frozen(present),
+        joined=frozen(joined),
+        centroids=frozen(cents),
+        returns=frozen(returns),
+        small_voxels=frozen(np.array(small, dtype=np.int64)),
+        events=tuple(events),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class Subjects:
+    """What ``run_sequence(..., subjects="all" | N)`` returns: one motion per subject.
+
+    ``ids[i]``: subject i's index in ``tracking``; ``motions[i]``: its ``Motion`` (or a
+    ``SequenceFailure``, see ``run_sequence``'s ``throw``) over the frames ``frames[i]`` (indices into
+    the input, the frames it is present in, in order: ``motions[i]`` frame f is input frame
+    ``frames[i][f]``); ``joined[i][f]``: that frame's voxels were split from a volume it shared with
+    another subject; ``returns[i]``: times it came back after missing frames (same identity);
+    ``warnings``: for the whole capture; ``tracking``: every voxel's subject."""
+
+    ids: tuple[int, ...]
+    motions: tuple
+    frames: tuple[Int[np.ndarray, " F"], ...]
+    joined: tuple[Bool[np.ndarray, " F"], ...]
+    returns: tuple[int, ...]
+    tracking: Tracking
+    warnings: tuple[str, ...] = field(default=())
+
+    ok = True
+
+    def __len__(self) -> int:
+        return len(self.motions)
+
+    def __getitem__(self, i: int):
+        return self.motions[i]
+
+    @property
+    def n_frames(self) -> int:
+        return self.tracking.n_frames
+
+    def summary(self) -> str:
+        parts = []
+        for i, m in enumerate(self.motions):
+            j = int(np.count_nonzero(self.joined[i]))
+            parts.append(
+                f"subject {i}: {len(self.frames[i])} frames" + (f" ({j} joined)" if j else "")
+                + ("" if getattr(m, "ok", True) else " (no motion)")
+            )  # fmt: skip
+        return f"{len(self.motions)} subject(s) in {self.n_frames} frames: " + "; ".join(parts)
+
+
+def _check_subjects(subjects) -> int | None:
+    if subjects == "all" and isinstance(subjects, str):
+        return None
+    if isinstance(subjects, bool) or not isinstance(subjects, (int, np.integer)) or subjects < 1:
+        raise InvalidInputError(f"subjects must be 'all' or a positive number of subjects, got {subjects!r}")
+    return int(subjects)
+
+
+def run_subjects(
+    run_one: Callable, volumes: Sequence[Volume], subjects, config=None, *, fps: float, throw: bool = True,
+    track: TrackConfig | None = None, **kwargs,
+) -> Subjects:  # fmt: skip
+    """Track the subjects of ``volumes`` and run ``run_one`` (``nssjax.run_sequence``) on each one's
+    voxels. ``subjects``: ``"all"`` or the largest N (by voxels over the frames; fewer found: a
+    warning). ``throw``: each subject runs with ``throw=False``; with True, the call raises only when
+    no subject gives a motion (the first subject's error)."""
+    limit = _check_subjects(subjects)
+    if not isinstance(throw, (bool, np.bool_)):
+        raise InvalidInputError(f"throw must be True or False, got {throw!r}")
+    vols = _check_volumes(volumes)
+    tracking = track_subjects(vols, track)
+    if tracking.n_subjects == 0:
+        raise EmptyVolumeError(
+            f"no frame holds a body: no connected component of at least {(track or TrackConfig()).min_body_mm3:g} mm^3 "
+            "(TrackConfig.min_body_mm3); check the volumes and their voxel size"
+        )
+    order = np.argsort(-tracking.voxel_frames(), kind="stable")
+    keep = sorted(int(s) for s in (order if limit is None else order[:limit]))
+    warnings = []
+    if limit is not None and tracking.n_subjects < limit:
+        warnings.append(f"asked for {limit} subjects, found {tracking.n_subjects}")
+    if limit is not None and tracking.n_subjects > limit:
+        warnings.append(f"{tracking.n_subjects} subjects found; kept the {limit} largest (subjects={limit})")
+    motions, frames, joined = [], [], []
+    for s in keep:
+        f = np.flatnonzero(tracking.present[s])
+        sub = [tracking.volume(vols, s, int(t)) for t in f]
+        m = run_one(sub, config, fps=fps, throw=False, **kwargs)
+        motions.append(m)
+        frames.append(frozen(f))
+        joined.append(frozen(tracking.joined[s, f]))
+    if throw and not any(getattr(m, "ok", True) for m in motions):
+        raise TopologyNotFoundError(f"no subject gave a motion; subject 0: {motions[0].error}")
+    return Subjects(
+        ids=tuple(keep),
+        motions=tuple(motions),
+        frames=tuple(frames),
+        joined=tuple(joined),
+        returns=tuple(int(tracking.returns[s]) for s in keep),
+        tracking=tracking,
+        warnings=tuple(warnings),
+    )

@@ -13,6 +13,7 @@ from enum import Enum
 
 import numpy as np
 
+from .compiled import ensure_map_headroom
 from .config import Config
 from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError, TopologyNotFoundError
 from .frozenmap import FrozenMap, pickles_read_only
@@ -150,6 +151,12 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
 def _run_frame(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, prepared=None) -> Result:
     """:func:`run` after its argument checks; ``prepared``: the ``(graph, embedding)`` of ``volume``
     already computed (``nssjax.frames_batched``: frames batched on a GPU), else None."""
+    dropped = ensure_map_headroom()  # a process near the kernel's limit on mappings dies compiling (compiled.py)
+    result = _run_frame_on(volume, cfg, throw=throw, refine=refine, cameras=cameras, prepared=prepared)
+    return dataclasses.replace(result, warnings=(dropped, *result.warnings)) if dropped else result
+
+
+def _run_frame_on(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, prepared=None) -> Result:
     if cameras is None:
         return _run(volume, cfg, throw=throw, refine=refine, prepared=prepared)
     t0 = time.perf_counter()

@@ -81,3 +81,34 @@ def test_fuzz_checks_find_what_they_look_for(fuzz, monkeypatch):
     monkeypatch.setattr(nssjax, "run", drifting)
     with pytest.raises(fuzz.Finding, match="determinism"):
         fuzz.check_volume(spec, repeat=True)
+
+
+def test_journal_names_the_case_before_it_runs(fuzz, monkeypatch, tmp_path):
+    """The journal holds a case's spec while the case runs (a process that dies names it), and its outcome after."""
+    path = tmp_path / "journal.txt"
+    seen = []
+
+    def spy(spec):
+        seen.append(repr(spec) in path.read_text(encoding="utf-8").splitlines()[-1])
+
+    monkeypatch.setitem(fuzz.FAMILIES, "toml", dataclasses.replace(fuzz.FAMILIES["toml"], check=spy))
+    with open(path, "w", encoding="utf-8") as journal:
+        stats = fuzz.run_family("toml", 3, 0, time.monotonic() + 30.0, journal=journal)
+    assert stats.cases == 3 and seen == [True] * 3
+    lines = path.read_text(encoding="utf-8").splitlines()
+    assert len(lines) == 6 and " toml #0 {" in lines[0] and lines[1].split()[0] == "ok"
+
+
+def test_worker_turns_a_crash_into_a_finding(fuzz):
+    """A case that kills its process (here SIGSEGV, as XLA did at the map limit) is a ``crash``
+    finding with the worker's stderr, and the next case gets a fresh worker."""
+    worker = fuzz.Worker(timeout_s=120.0)
+    try:
+        worker.call("selftest", {})
+        with pytest.raises(fuzz.Finding, match="selftest finding"):
+            worker.call("selftest", {"finding": True})
+        with pytest.raises(fuzz.Finding, match=r"(?s)crash: .*died \(signal SIGSEGV\).*about to crash"):
+            worker.call("selftest", {"crash": True})
+        worker.call("selftest", {})
+    finally:
+        worker.close()

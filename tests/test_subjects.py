@@ -1,0 +1,177 @@
+"""Several subjects in one capture (issue 26): synth.scenes, sequence.subjects, run_sequence(subjects=...),
+``nssjax run --subjects``. Scenes at 50 mm and a few frames; ground truth from the scene's own voxel owners
+and joints."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import nssjax
+import nssjax.synth as S
+from nssjax.errors import EmptyVolumeError, InvalidInputError
+from nssjax.evaluation import TARGET_JOINTS, score_motion
+from nssjax.evaluation.subjects import score_subject_motions, score_tracking
+from nssjax.kinematics.model import JOINT_NAMES
+from nssjax.sequence.subjects import Subjects, TrackConfig, split_joined, track_subjects
+from nssjax.synth.scenes import SHARED, excursion, synthesize_scene
+
+VOX = 50.0
+COLS = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
+
+
+def _mpjpe(joints, gt) -> float:
+    return float(np.nanmean(score_motion(np.asarray(joints), gt).joint_error_mm[:, COLS]))
+
+
+def test_scene_ground_truth():
+    T = 6
+    a, b = S.waving(n_frames=T), S.jumping_jacks(n_frames=T)
+    sc = synthesize_scene([a, b], [np.zeros(3), [2000.0, 0, 0]], VOX)
+    alone, _ = S.voxelize_capsules(S.body_capsules(a.joints[0]), VOX)
+    assert sc.n_subjects == 2 and sc.n_frames == T
+    assert sc.voxels[0, 0] == alone.n_occupied  # the same body, on a lattice-aligned grid
+    assert not sc.touching.any() and sc.present.all()
+    np.testing.assert_allclose(sc.joints[1], b.joints + [2000.0, 0, 0])
+    own = sc.subject_owners(0)
+    assert len(own) == sc.volumes[0].n_occupied and set(np.unique(own)) == {0, 1}
+    with pytest.raises(InvalidInputError, match="one offset per motion"):
+        synthesize_scene([a, b], [np.zeros(3)], VOX)
+    with pytest.raises(InvalidInputError, match="offsets\\[1\\]"):
+        synthesize_scene([a, b], [np.zeros(3), np.zeros((T + 1, 3))], VOX)
+    with pytest.raises(InvalidInputError, match="does not fit"):
+        excursion(5, 0, 1, n_ramp=3, n_hold=1)
+
+
+def test_split_joined_two_boxes_by_geodesic_distance():
+    # two 5x5x5 blocks joined by a 1-voxel bridge of 6 voxels along x; each subject predicted on its block
+    occ = np.zeros((16, 5, 5), dtype=bool)
+    occ[0:5] = True
+    occ[11:16] = True
+    occ[5:11, 2, 2] = True
+    v = nssjax.Volume(occ, VOX)
+    idx, pts = v.indices(), v.points()
+    left, right = pts[idx[:, 0] < 5], pts[idx[:, 0] >= 11]
+    lab = split_joined(idx, pts, [left, right], v.voxel_size)
+    # analytic: a bridge voxel goes to the block it is nearer to along the bridge (the middle is x = 7.5)
+    np.testing.assert_array_equal(lab[idx[:, 0] <= 7], 0)
+    np.testing.assert_array_equal(lab[idx[:, 0] >= 8], 1)
+
+
+def test_track_three_bodies_apart():
+    T = 6
+    ms = [S.waving(n_frames=T), S.walking(n_frames=T), S.jumping_jacks(n_frames=T)]
+    sc = synthesize_scene(ms, [np.zeros(3), [2200.0, 1000, 0], [-2200.0, 0, 0]], VOX)
+    assert not sc.touching.any()
+    tr = track_subjects(sc.volumes)
+    score = score_tracking(tr, sc)
+    assert tr.n_subjects == 3 and tr.present.all() and not tr.joined.any()
+    assert score.identity_switches == 0 and score.merges == 0
+    np.testing.assert_array_equal(score.split_accuracy, 1.0)
+    assert sorted(score.owner_of) == [0, 1, 2]
+
+
+def test_track_touching_bodies_split_and_flagged():
+    T = 10
+    off = excursion(T, [1500.0, 0, 0], [650.0, 0, 0], n_ramp=3, n_hold=2)
+    sc = synthesize_scene([S.waving(n_frames=T), S.jumping_jacks(n_frames=T)], [np.zeros(3), off], VOX)
+    assert 2 <= sc.touching.sum() < T - 2  # the scene: apart, touching for a few frames, apart
+    tr = track_subjects(sc.volumes)
+    score = score_tracking(tr, sc)
+    assert tr.n_subjects == 2
+    np.testing.assert_array_equal(tr.joined[0], sc.touching)
+    np.testing.assert_array_equal(tr.joined[1], sc.touching)
+    assert score.identity_switches == 0 and score.merges == 0
+    assert np.nanmin(score.split_accuracy[sc.touching]) >= 0.95  # voxels inside both bodies are not scored
+    assert np.all(score.split_accuracy[~sc.touching] == 1.0)
+
+
+def test_track_subject_leaving_and_coming_back():
+    T = 16
+    box = np.array([[-700.0, -700, 0], [2500, 700, 2100]])
+    off = excursion(T, [1800.0, 0, 0], [1800.0, 1900, 0], n_ramp=6, n_hold=2)  # at 3.2 m/s
+    sc = synthesize_scene([S.waving(n_frames=T), S.jumping_jacks(n_frames=T)], [np.zeros(3), off], VOX, box=box)
+    assert not sc.present[1].all() and sc.present[1, 0] and sc.present[1, -1]  # it leaves the box and returns
+    tr = track_subjects(sc.volumes)
+    score = score_tracking(tr, sc)
+    assert tr.n_subjects == 2  # no new identity on its return
+    big = sc.voxels[1] * VOX**3 >= TrackConfig().min_body_mm3
+    np.testing.assert_array_equal(tr.present[score.owner_of[1]], big)
+    assert tr.returns[score.owner_of[1]] == 1 and score.identity_switches == 0
+    assert any("back after" in e for e in tr.events)
+
+
+def test_pieces_below_a_body_are_left_out_and_errors():
+    occ = np.zeros((30, 10, 10), dtype=bool)
+    occ[0:6, 0:6, 0:6] = True  # 216 voxels of 50 mm = 0.027 m^3: a body
+    occ[20:24, 0:4, 0:4] = True  # 64 voxels = 0.008 m^3: too small
+    vols = [nssjax.Volume(occ, VOX)] * 3
+    tr = track_subjects(vols)
+    assert tr.n_subjects == 1 and list(tr.small_voxels) == [64, 64, 64]
+    assert tr.volume(vols, 0, 1).n_occupied == 216
+    with pytest.raises(EmptyVolumeError, match="min_body_mm3"):
+        nssjax.run_sequence([nssjax.Volume(occ[18:], VOX)] * 2, fps=10.0, subjects="all")
+    for bad in (0, -1, True, "two", 1.5):
+        with pytest.raises(InvalidInputError, match="subjects"):
+            nssjax.run_sequence(vols, fps=10.0, subjects=bad)
+    with pytest.raises(InvalidInputError, match="gate_mm"):
+        TrackConfig(gate_mm=0)
+    with pytest.raises(InvalidInputError, match="join_overlap"):
+        TrackConfig(join_overlap=1.5)
+    with pytest.raises(InvalidInputError, match="list of nssjax.Volume"):
+        track_subjects(vols[0])
+
+
+@pytest.fixture(scope="module")
+def apart():
+    T = 8
+    a, b = S.waving(n_frames=T), S.walking(n_frames=T)
+    sc = synthesize_scene([a, b], [np.zeros(3), [2000.0, 500, 0]], VOX)
+    return a, b, sc
+
+
+def test_two_bodies_apart_each_as_good_as_alone(apart):
+    a, b, sc = apart
+    res = nssjax.run_sequence(sc.volumes, fps=sc.fps, subjects=2)
+    assert isinstance(res, Subjects) and len(res) == 2
+    assert all(len(f) == sc.n_frames for f in res.frames) and not any(j.any() for j in res.joined)
+    scores = score_subject_motions(res, sc)
+    for s, m in enumerate((a, b)):
+        i, score = scores[s]
+        assert i >= 0 and score is not None
+        alone = S.synthesize(m, VOX)
+        single = _mpjpe(nssjax.run_sequence(alone.volumes, fps=sc.fps).joints, alone.joints)
+        both = float(np.nanmean(score.joint_error_mm[:, COLS]))
+        # the same voxels, moved by a multiple of the voxel: the same motion within float32 noise
+        assert both == pytest.approx(single, abs=1.0), (s, both, single)
+
+
+def test_cli_subjects_writes_one_bvh_per_subject(apart, tmp_path):
+    from nssjax.cli import main
+    from nssjax.io import save_sequence
+    from nssjax.io.bvh import read_bvh
+
+    _, _, sc = apart
+    src = tmp_path / "two.npz"
+    save_sequence(src, list(sc.volumes[:5]), fps=sc.fps)
+    out = tmp_path / "out" / "motion.bvh"
+    out.parent.mkdir()
+    assert main(["run", str(src), "-o", str(out), "--subjects", "2", "--quiet"]) == 0
+    files = sorted(p.name for p in out.parent.glob("*.bvh"))
+    assert files == ["motion_s0.bvh", "motion_s1.bvh"]
+    for f in files:
+        assert read_bvh(out.parent / f).n_frames == 5
+    report = json.loads((out.parent / "report.json").read_text())
+    assert report["status"] == "ok" and [s["n_frames"] for s in report["subjects"]] == [5, 5]
+    assert len(report["outputs"]) == 2
+    with pytest.raises(SystemExit):
+        main(["run", str(src), "-o", str(out), "--subjects", "0"])
+
+
+def test_shared_voxels_marked():
+    T = 3
+    a = S.standing(n_frames=T)
+    sc = synthesize_scene([a, a], [np.zeros(3), [100.0, 0, 0]], VOX)  # two bodies nearly in one place
+    assert (sc.owners == SHARED).any() and sc.touching.all()

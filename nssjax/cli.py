@@ -178,8 +178,28 @@ def _run_parser(sub) -> None:
         help="settings file ([pipeline], [sequence], [refine] tables; `nssjax config` prints the defaults); "
         "command-line options override it",
     )  # fmt: skip
+    p.add_argument(
+        "--subjects", type=_subjects_arg, default=1, metavar="N",
+        help="several people: track every body of at least 0.015 m^3 (N largest, or 'all') and write each "
+        "subject's outputs as <stem>_s0.bvh, <stem>_s1.bvh, ...; the report lists them (default 1: the largest body)",
+    )  # fmt: skip
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_main)
+
+
+def _subjects_arg(text: str):
+    """``--subjects``: ``all`` or a positive number."""
+    import argparse
+
+    if text == "all":
+        return text
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be 'all' or a positive number of subjects, got {text!r}")
+    return n
 
 
 def _run_options(args):
@@ -202,6 +222,7 @@ def _run_options(args):
         fps=args.fps, voxel_mm=args.voxel_mm, cutoff_hz=args.cutoff_hz, refine=refine, units=args.units,
         up=args.up, channel_order=args.channel_order, ghosts=not args.no_ghosts, overlay=args.overlay,
         figures=args.figures, report=args.report, config=config, sequence=sequence,
+        subjects=getattr(args, "subjects", 1),
     )  # fmt: skip
 
 
@@ -216,11 +237,15 @@ def _run_main(args) -> int:
     for frame in report["frames"]:
         if frame["fill"] != "measured":
             print(f"  frame {frame['index']:4d}: {frame['fill']:12s} {frame['reason']}")
+    for sub in report.get("subjects", ()):
+        joined = f", joined in frames {sub['joined_frames']}" if sub["joined_frames"] else ""
+        print(f"  subject {sub['subject']}: {sub['summary']} ({sub['n_frames']} frames{joined})")
     print(f"{args.input}: {report['summary']}")
     refine_s = report["timings"]["sequence_pass"].get("refine")
     if refine_s is not None:
         print(f"refined with {report['settings']['run']['refine_solver']} in {refine_s:.1f} s")
-    print(f"wrote {', '.join(map(str, args.output))} and the run report {options.report_path(args.output)}")
+    written = [o["path"] for o in report["outputs"]] if "subjects" in report else list(map(str, args.output))
+    print(f"wrote {', '.join(written)} and the run report {options.report_path(args.output)}")
     if options.figures is not None:
         print(f"wrote {len(report['figures'])} figures to {options.figures}")
     if options.overlay is not None:

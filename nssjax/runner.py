@@ -36,7 +36,7 @@ if TYPE_CHECKING:
     from .config import Config
     from .sequence import SequenceConfig
 
-__all__ = ["DEFAULT_FPS", "RunOptions", "check_run", "load_frames", "run_file"]
+__all__ = ["DEFAULT_FPS", "RunOptions", "check_run", "load_frames", "run_file", "subject_outputs"]
 
 DEFAULT_FPS = 10.0
 """The frame rate of an input that stores none and is given none (the paper's 10 Hz)."""
@@ -89,6 +89,8 @@ class RunOptions:
         report: where the run report goes; None: ``report.json`` in the first output's folder.
         config: the per-frame pipeline's settings (``nssjax.Config``); None: defaults.
         sequence: the sequence pass's settings (``nssjax.SequenceConfig``); None: defaults.
+        subjects: 1 (the largest body of each frame), ``"all"`` or N: every body tracked
+            (``nssjax.sequence.subjects``), each subject's outputs named ``<stem>_s<i><ext>``.
     """
 
     fps: float | None = None
@@ -104,6 +106,7 @@ class RunOptions:
     report: Path | None = None
     config: Config | None = None
     sequence: SequenceConfig | None = None
+    subjects: int | str = 1
 
     def __post_init__(self) -> None:
         from .config import Config
@@ -151,6 +154,11 @@ class RunOptions:
             raise InvalidInputError(
                 f"RunOptions.sequence must be an nssjax.SequenceConfig or None, got {self.sequence!r}"
             )
+        n = self.subjects
+        counted = isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1
+        if not (counted or (isinstance(n, str) and n == "all")):
+            raise InvalidInputError(f"RunOptions.subjects (--subjects) must be 'all' or a positive number, got {n!r}")
+        set_(self, "subjects", n if isinstance(n, str) else int(n))
 
     def refine_config(self):
         """The ``RefineConfig`` of the refinement, or None."""
@@ -313,10 +321,13 @@ def run_file(
         t = time.perf_counter()
         motion = run_sequence(
             vols, options.config, fps=fps, sequence=options.sequence_config(), progress=progress,
-            refine=options.refine_config(), cameras=cameras,
+            refine=options.refine_config(), cameras=cameras, subjects=options.subjects,
         )  # fmt: skip
-        state["motion"] = motion
         timings["sequence"] = time.perf_counter() - t
+        if options.subjects != 1:  # a Subjects: every subject's outputs, then the report lists them
+            return _write_subjects(motion, input, outs, report_path, vols, options, fps, timings, messages, tell,
+                                   t_start)  # fmt: skip
+        state["motion"] = motion
         t = time.perf_counter()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -359,3 +370,42 @@ def run_file(
         except (NssjaxError, OSError):  # the report is a record; the run's own error is what to raise
             pass
         raise
+
+
+def subject_outputs(outputs: Sequence[Path], i: int) -> list[Path]:
+    """Subject ``i``'s output files: ``<stem>_s<i><ext>`` beside each of ``outputs``."""
+    return [Path(o).with_name(f"{Path(o).stem}_s{i}{Path(o).suffix}") for o in outputs]
+
+
+def _write_subjects(subjects, input, outs, report_path, vols, options, fps, timings, messages, tell, t_start) -> dict:
+    """``run_file``'s end for several subjects: each one's outputs, one report listing them."""
+    from .io.outputs import write_outputs
+    from .io.report import build_report, write_report
+
+    t = time.perf_counter()
+    written: list[Path] = []
+    per_subject: list[list[Path]] = []
+    for i, m in enumerate(subjects.motions):
+        paths: list[Path] = []
+        if getattr(m, "ok", True):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                paths = write_outputs(
+                    m, subject_outputs(outs, i), units=options.units, up=options.up, channel_order=options.channel_order
+                )
+        else:
+            tell(f"subject {i}: no motion: {m.error}")
+        per_subject.append(paths)
+        written += paths
+    timings["write"] = time.perf_counter() - t
+    for w in subjects.warnings:
+        tell(f"warning: {w}")
+    if options.figures is not None or options.overlay is not None:
+        tell("--figures and --overlay draw one subject's motion; with --subjects they are not written")
+    timings["total"] = time.perf_counter() - t_start
+    report = build_report(
+        None, input=input, outputs=written, volumes=vols, options=options, fps=fps, timings=timings,
+        messages=messages, subjects=subjects, subject_outputs=per_subject,
+    )  # fmt: skip
+    write_report(report_path, report)
+    return report

@@ -166,8 +166,7 @@ def test_cli_subjects_writes_one_bvh_per_subject(apart, tmp_path):
     report = json.loads((out.parent / "report.json").read_text())
     assert report["status"] == "ok" and [s["n_frames"] for s in report["subjects"]] == [5, 5]
     assert len(report["outputs"]) == 2
-    with pytest.raises(SystemExit):
-        main(["run", str(src), "-o", str(out), "--subjects", "0"])
+    assert main(["run", str(src), "-o", str(out), "--subjects", "0"]) == 2  # a usage error
 
 
 def test_shared_voxels_marked():

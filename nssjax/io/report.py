@@ -165,6 +165,27 @@ def _frames(motion, volumes) -> list[dict]:
     return rows
 
 
+def _subjects(subjects, outputs) -> list[dict]:
+    rows = []
+    for i, m in enumerate(subjects.motions):
+        f = [int(t) for t in subjects.frames[i]]
+        row = {
+            "subject": i, "track": int(subjects.ids[i]), "n_frames": len(f), "input_frames": f,
+            "joined_frames": [t for t, j in zip(f, subjects.joined[i], strict=True) if j],
+            "returns": int(subjects.returns[i]), "outputs": [str(p) for p in (outputs[i] if i < len(outputs) else ())],
+            "ok": bool(getattr(m, "ok", True)), "summary": m.summary(), "warnings": list(m.warnings),
+        }  # fmt: skip
+        if row["ok"]:
+            counts: dict[str, int] = {}
+            for fl in m.fill:
+                counts[fl.name.lower()] = counts.get(fl.name.lower(), 0) + 1
+            row.update(counts=counts, arm1_side=m.model.arm1_side, frames=_frames(m, None))
+        else:
+            row["error"] = m.error
+        rows.append(row)
+    return rows
+
+
 def _settings(options, fps) -> dict:
     from ..config import Config
 
@@ -199,15 +220,19 @@ def build_report(
     messages: Sequence[str] = (),
     error: BaseException | str | None = None,
     extra: Mapping | None = None,
+    subjects=None,
+    subject_outputs: Sequence[Sequence[Path]] = (),
 ) -> dict:
     """The report of one run (the module docstring) as a dict of plain JSON data.
 
     ``motion`` is the run's :class:`nssjax.Motion` (None when the run failed before it had one),
     ``volumes`` its frames, ``options`` its :class:`nssjax.runner.RunOptions`, ``timings`` seconds per
     stage of the run, ``messages`` its diagnostic lines, ``error`` what made it fail (None: it did
-    not), ``extra`` more keys (``figures``, ``overlays``: the files written).
+    not), ``extra`` more keys (``figures``, ``overlays``: the files written). ``subjects`` (a run with
+    several subjects: ``nssjax.sequence.subjects.Subjects``, with ``subject_outputs`` the files of each)
+    lists the subjects under ``"subjects"``, each with its frames and fill like a one-subject report.
     """
-    status = "ok" if error is None and motion is not None else "failed"
+    status = "ok" if error is None and (motion is not None or subjects is not None) else "failed"
     report: dict = {
         "format": REPORT_FORMAT,
         "status": status,
@@ -227,6 +252,9 @@ def build_report(
     else:
         report.update({"n_frames": None if volumes is None else len(volumes), "fps": jsonable(fps), "frames": [],
                        "warnings": []})  # fmt: skip
+    if subjects is not None:
+        report.update(summary=subjects.summary(), warnings=list(subjects.warnings),
+                      subjects=_subjects(subjects, subject_outputs))  # fmt: skip
     report["messages"] = list(messages)
     report["settings"] = _settings(options, fps)
     report["versions"] = _versions()

@@ -124,13 +124,18 @@ def _read(path: str | os.PathLike) -> tuple[Path, dict[str, np.ndarray]]:
         if p.suffix == ".npy":
             return p, {"occupancy": np.load(p, allow_pickle=False)}
         with np.load(p, allow_pickle=False) as z:
-            return p, {k: z[k] for k in z.files}
+            data = {k: z[k] for k in z.files}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError) as exc:
         # an empty file (an interrupted copy), a corrupt deflate stream, a damaged header, a damaged
         # compression-method field (zipfile: "That compression method is not supported")
         raise InvalidInputError(f"{p}: not a readable NumPy file ({type(exc).__name__}: {exc}); copy it again") from exc
     except MemoryError as exc:  # a header that declares an impossible shape
         raise InvalidInputError(f"{p}: its header declares an array too large to load; the file is damaged") from exc
+    odd = sorted(k for k, v in data.items() if not isinstance(v, np.ndarray))  # a member not named .npy: raw bytes
+    if odd:
+        raise InvalidInputError(f"{p}: member(s) {odd} are not NumPy arrays (a damaged file, or not one nssjax wrote); "
+                                "copy it again, or save the volumes with nssjax")  # fmt: skip
+    return p, data
 
 
 def _occupancy(p: Path, data: dict[str, np.ndarray]) -> np.ndarray:

@@ -324,3 +324,65 @@ def test_a_posture_without_a_human_s_proportions_is_refused(frames):
     legs = sorted(lp.n_points for lp in P.limbs if lp.label.startswith("leg"))
     thick_arm = tuple(dataclasses.replace(lp, n_points=legs[0]) if lp.label == "arm1" else lp for lp in P.limbs)
     assert "more voxels than either arm" in _human_proportions(dataclasses.replace(P, limbs=thick_arm))
+
+
+def _merged_thighs_frame(depth_mm: float):
+    """The standing body with the gap between its thighs filled from the crotch ``depth_mm``
+    down (what a few-camera visual hull does), and its joints."""
+    from nssjax.synth.skeleton import joint_index as ji
+
+    J = S.standing().joints[0]
+    caps = S.body_capsules(J)
+    hips = 0.5 * (J[ji("l_hip")] + J[ji("r_hip")])
+    knees = 0.5 * (J[ji("l_knee")] + J[ji("r_knee")])
+    down = (knees - hips) / np.linalg.norm(knees - hips)
+    fill = S.Capsules(
+        np.vstack([caps.a, hips]), np.vstack([caps.b, hips + depth_mm * down]), np.r_[caps.radius, 110.0],
+        np.r_[caps.label, caps.label[caps.part_names.index("l_thigh")]], caps.part_names,
+    )  # fmt: skip
+    return J, S.voxelize_capsules(fill, VOXEL)[0]
+
+
+def test_legs_that_part_below_the_hips_raise_the_pelvis():
+    """Thighs merged for 300 mm below the hips (a 4-camera hull of the shared recording merges
+    them for 150-250 mm): the legs part at mid-thigh, so the torso's curve runs on down and the
+    legs come out shorter than it. The posture is kept, not refused: the pelvis is raised up the
+    torso to a human's leg-to-torso ratio (Posture.hips_seen False), the chest, head and hands
+    are as measured, and the torso and leg lengths are not reported as measurements."""
+    from nssjax.kinematics.posture import frame_lengths
+    from nssjax.kinematics.proportions import human_proportions
+    from nssjax.synth.skeleton import joint_index as ji
+
+    J, vol = _merged_thighs_frame(300.0)
+    res = nssjax.run(vol)
+    P = res.posture
+    assert P is not None and not P.hips_seen, res.posture_error
+    low = posture(res.skeleton, res.embedding.points, PostureConfig(merged_thighs=False))
+    assert low.hips_seen and "not a human's" in human_proportions(low)  # what the rule refused before
+    # the raised pelvis is nearer the true one than the fork of the legs is (measured 125 mm against
+    # 290: the capsule body's curve has legs 1.96 x its torso, the prior is a 4-camera hull's 1.35)
+    assert np.linalg.norm(P.pelvis - J[ji("pelvis")]) < 0.5 * np.linalg.norm(low.pelvis - J[ji("pelvis")])
+    assert np.linalg.norm(P.pelvis - J[ji("pelvis")]) < 6 * VOXEL
+    assert np.linalg.norm(P.chest - low.chest) < 1e-9 and np.linalg.norm(P.chest - J[ji("neck")]) < 3 * VOXEL
+    L = frame_lengths(P)
+    assert np.isnan(L[0]) and np.all(np.isnan(L[4:])) and np.all(np.isfinite(L[1:4]))
+    tips, tips_low = _tip_errors(P, J), _tip_errors(low, J)
+    for label in ("arm1", "arm2"):
+        assert tips[label] < 2 * VOXEL, label
+    for label in ("leg1", "leg2"):  # 70-108 mm: the shorter leg curve's foot cut lands off the ankle, raised or not
+        assert tips[label] == pytest.approx(tips_low[label]) and tips[label] < 5 * VOXEL, label
+    # legs that part at the crotch: nothing raised
+    clean = nssjax.run(S.synthesize_frame(J, VOXEL).volume).posture
+    assert clean.hips_seen
+
+
+def test_arms_shorter_than_the_head_are_not_seen_from_the_shoulder(frames):
+    """An arm's curve shorter than the head is a forearm and hand (the upper arm against the
+    body): the posture is kept with Posture.arms_seen False instead of refused."""
+    res, _, P = frames[("standing", 0)]
+    assert P.arms_seen
+    tight = posture(res.skeleton, res.embedding.points, PostureConfig(min_arm_to_head=10.0))
+    assert not tight.arms_seen
+    from nssjax.kinematics.posture import frame_lengths
+
+    assert np.all(np.isnan(frame_lengths(tight)[2:4]))

@@ -7,8 +7,15 @@ Joint angles are each body's rotation relative to its parent (``local_rotations`
 
 The legs part at the crotch, below the hip joints, so (``PostureConfig.hip_from_crotch``) the
 pelvis is raised a thigh radius along the torso axis and each hip is where its thigh line meets
-that level. The torso cylinder, extended from the pelvis to the head sphere, takes back the
-limb-root voxels inside it (shoulders, tops of the thighs) before the radii are measured.
+that level. Where a few-camera hull fills the gap between the thighs, the legs part far below
+the hips (the shared 4-camera recording: legs of 460-730 mm beside a 660-790 mm torso, against
+720-950 beside 520-690 where they part): ``merged_thighs`` tells such legs (shorter than the
+torso, yet each thicker than either arm and longer than the head, so not arms taken for legs)
+and ``raise_merged_hips`` raises the pelvis up the torso until the legs have a human's
+leg-to-torso ratio (``Posture.hips_seen`` False: the sequence's model takes its torso and legs
+from the frames that see the hips, and poses such a frame from its chest). The torso cylinder,
+extended from the pelvis to the head sphere, takes back the limb-root voxels inside it
+(shoulders, tops of the thighs) before the radii are measured.
 
 Radii: a segment's voxels (each limb voxel goes to the nearer of its two segments) give the
 median distance ``d`` to the segment's axis; for a solid cylinder of radius ``r`` that median
@@ -25,11 +32,11 @@ import numpy as np
 from jaxtyping import Float, Int
 
 from ..geometry import line_distance, segment_distance, unit
-from .body import BODIES, BODY_PARENTS, HEAD, LEGS, THIGHS, TORSO, UPPER, lower, upper
+from .body import ARMS, BODIES, BODY_PARENTS, HEAD, LEG_TO_HEAD, LEGS, THIGHS, TORSO, UPPER, lower, upper
 from .limbs import LimbPosture
 from .rotations import frame_from_z_axis, local_rotations
 
-__all__ = ["Assembly", "assemble", "raise_hips"]
+__all__ = ["Assembly", "assemble", "merged_thighs", "raise_hips", "raise_merged_hips"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -117,3 +124,42 @@ def raise_hips(pelvis, chest, limbs4: tuple[LimbPosture, ...], radii) -> tuple[n
         if c < -0.5:  # the thigh points down the torso: meet the hip level
             out[i] = dataclasses.replace(lp, root=lp.root + float((pelvis - lp.root) @ z_t) / c * d)
     return pelvis, tuple(out)
+
+
+def _leg_length(lp: LimbPosture, root) -> float:
+    return float(np.linalg.norm(lp.bend - root) + np.linalg.norm(lp.tip - lp.bend))
+
+
+def merged_thighs(pelvis, chest, head_mm: float, limbs4: tuple[LimbPosture, ...], leg_to_torso: float) -> bool:
+    """Whether the legs part below the hips: the shorter leg under ``leg_to_torso`` x the torso,
+    yet each leg holds more voxels than either arm and is ``LEG_TO_HEAD`` x the head (``limbs4``
+    in body order)."""
+    torso = float(np.linalg.norm(chest - pelvis))
+    legs = [limbs4[i] for i in LEGS]
+    short = min(_leg_length(lp, lp.root) for lp in legs)
+    thick = min(lp.n_points for lp in legs) > max(limbs4[i].n_points for i in ARMS)
+    return bool(short < leg_to_torso * torso and thick and short >= LEG_TO_HEAD * head_mm)
+
+
+def raise_merged_hips(pelvis, chest, limbs4: tuple[LimbPosture, ...], leg_to_torso: float):
+    """The pelvis moved up the torso axis, and the hips with it, until the shorter leg (root,
+    bend, tip) is ``leg_to_torso`` x the torso (bisection; at most half the torso)."""
+    z = unit(chest - pelvis)
+    torso = float(np.linalg.norm(chest - pelvis))
+
+    def gap(d: float) -> float:
+        short = min(_leg_length(limbs4[i], limbs4[i].root + d * z) for i in LEGS)
+        return short - leg_to_torso * (torso - d)
+
+    lo, hi = 0.0, 0.5 * torso
+    if gap(hi) < 0.0:
+        lo = hi
+    else:
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if gap(mid) < 0.0 else (lo, mid)
+    d = hi if lo < hi else lo
+    out = list(limbs4)
+    for i in LEGS:
+        out[i] = dataclasses.replace(out[i], root=out[i].root + d * z)
+    return pelvis + d * z, tuple(out)

@@ -14,6 +14,8 @@ __all__ = [
     "BODY_PARENTS",
     "HEAD",
     "HUMAN_BRANCHING",
+    "LEG_TO_HEAD",
+    "LEG_TO_TORSO",
     "HUMAN_LIMBS",
     "LEGS",
     "LIMB_LABELS",
@@ -43,6 +45,14 @@ HUMAN_LIMBS = len(LIMB_LABELS)
 
 HUMAN_BRANCHING = 2
 """... at two branching nodes, the chest and the pelvis."""
+
+
+LEG_TO_HEAD = 1.5
+"""A posture's leg (hip to ankle) is at least this many times its head (chest to head centre):
+0.49 / 0.13 of the height standing, Drillis and Contini, about 3.8."""
+
+LEG_TO_TORSO = 1.0
+"""... and at least this many times its torso (pelvis to shoulders, 0.29 of the height: 1.7)."""
 
 
 def upper(i: int) -> int:

@@ -24,7 +24,7 @@ from jaxtyping import Float, Int
 from ..errors import InvalidInputError, TopologyNotFoundError
 from ..geometry import unit
 from ..types import frozen
-from .assembly import assemble, raise_hips
+from .assembly import assemble, merged_thighs, raise_hips, raise_merged_hips
 from .body import BODIES, BODY_PARENTS, LIMB_LABELS
 from .labelling import label_curve
 from .limbs import LimbPosture, split_limb
@@ -67,6 +67,7 @@ class Posture:
     arms_seen: bool = True  # False: the arms leave the torso far below the neck (upper arms against it)
     arm_drop_mm: float = 0.0  # how far below the chest (at the neck) the arms' branching node is
     torso_seen: bool = True  # False: the torso's curve collapsed into one branching node (``_one_node``)
+    hips_seen: bool = True  # False: the thighs merge in the hull, the pelvis raised to a human's leg-to-torso ratio
 
     def body(self, name: str) -> int:
         return self.bodies.index(name)
@@ -90,13 +91,16 @@ class Posture:
         return out
 
 
-def frame_lengths(P: Posture) -> np.ndarray:
+def frame_lengths(P: Posture, *, measured: bool = True) -> np.ndarray:
     """(6,): torso, head, and the four limbs' root-bend-tip lengths of one frame (mm); NaN for
-    arms the frame does not see from the shoulder (``Posture.arms_seen``)."""
-    out = [np.linalg.norm(P.chest - P.pelvis), np.linalg.norm(P.head_centre - P.chest)]
+    arms the frame does not see from the shoulder (``Posture.arms_seen``) and, with ``measured``,
+    for the torso and legs of a frame whose thighs merge (``Posture.hips_seen``: the pelvis there
+    is placed by a human's proportion, not measured)."""
+    hips = P.hips_seen or not measured
+    out = [np.linalg.norm(P.chest - P.pelvis) if hips else np.nan, np.linalg.norm(P.head_centre - P.chest)]
     for lab in LIMB_LABELS[1:]:
         lp = P.limb(lab)
-        seen = P.arms_seen or not lab.startswith("arm")
+        seen = P.arms_seen if lab.startswith("arm") else hips
         out.append(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend) if seen else np.nan)
     return np.asarray(out, dtype=np.float64)
 
@@ -155,6 +159,13 @@ def posture(
         if raised is not pelvis:
             pelvis = raised
             body = assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve, lab.swallowed)
+    head_mm = float(np.linalg.norm(head_centre - chest))
+    arms_seen = lab.arms_seen and min(_reach(a1), _reach(a2)) >= cfg.min_arm_to_head * head_mm
+    hips_seen = True
+    if cfg.merged_thighs and merged_thighs(pelvis, chest, head_mm, limbs4, cfg.merged_leg_to_torso):
+        pelvis, limbs4 = raise_merged_hips(pelvis, chest, limbs4, cfg.hip_leg_to_torso)
+        hips_seen = False
+        body = assemble(pelvis, chest, head_centre, head, limbs4, side, pts, pnode, curve, lab.swallowed)
     body.point_body.flags.writeable = False
     return Posture(
         bodies=BODIES,
@@ -168,10 +179,15 @@ def posture(
         chest=frozen(chest, np.float64),
         head_centre=frozen(head_centre, np.float64),
         point_body=body.point_body,
-        arms_seen=lab.arms_seen,
+        arms_seen=bool(arms_seen),
         torso_seen=not lab.one_node,
+        hips_seen=hips_seen,
         arm_drop_mm=lab.arm_drop_mm,
     )
+
+
+def _reach(lp: LimbPosture) -> float:
+    return float(np.linalg.norm(lp.bend - lp.root) + np.linalg.norm(lp.tip - lp.bend))
 
 
 def _freeze(lp: LimbPosture) -> LimbPosture:

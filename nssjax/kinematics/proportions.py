@@ -9,17 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .body import LIMBS4
+from .body import LEG_TO_HEAD, LEG_TO_TORSO, LIMBS4
 from .posture import Posture, frame_lengths
 
 __all__ = ["LEG_TO_HEAD", "LEG_TO_TORSO", "human_proportions"]
-
-LEG_TO_HEAD = 1.5
-"""A posture's leg (hip to ankle) is at least this many times its head (chest to head centre):
-0.49 / 0.13 of the height standing, Drillis and Contini, about 3.8."""
-
-LEG_TO_TORSO = 1.0
-"""... and at least this many times its torso (pelvis to shoulders, 0.29 of the height: 1.7)."""
 
 
 def human_proportions(
@@ -29,8 +22,9 @@ def human_proportions(
     shortest part, each leg at least ``leg_to_head`` times the head and ``leg_to_torso`` times
     the torso, and each leg must hold more voxels than either arm (a thigh's cross-section is
     about three times an upper arm's). Arms the frame does not see from the shoulder are left
-    out of the lengths."""
-    torso, head, *limbs = (float(x) for x in frame_lengths(body))
+    out of the lengths; the legs of a frame whose thighs merge (``Posture.hips_seen`` False) are
+    taken from the raised hips."""
+    torso, head, *limbs = (float(x) for x in frame_lengths(body, measured=False))
     length = {k: v for k, v in zip(LIMBS4, limbs, strict=True) if np.isfinite(v)}  # arms not seen: NaN
     legs = min(length["leg1"], length["leg2"])
     voxels = {lp.label: lp.n_points for lp in body.limbs if lp.label != "head"}

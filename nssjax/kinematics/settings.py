@@ -32,6 +32,15 @@ class PostureConfig:
             chest are not seen from the shoulder (``Posture.arms_seen`` False).
         head_width_ratio: a chest limb this many times wider than both others is the head,
             whatever its length; else the shortest is (the paper's rule).
+        merged_thighs: legs shorter than ``merged_leg_to_torso`` x the torso, but each thicker
+            than either arm and at least ``kinematics.proportions.LEG_TO_HEAD`` x the head, are
+            legs whose thighs merge in the hull (a few-camera visual hull fills the gap between
+            them), so the legs part below the hips: the pelvis is raised up the torso until the
+            legs are ``hip_leg_to_torso`` x the torso, and ``Posture.hips_seen`` is False.
+        merged_leg_to_torso, hip_leg_to_torso: see ``merged_thighs``.
+        min_arm_to_head: arms whose curve (root to tip) is shorter than this many times the head
+            (chest to head centre) are forearms and hands only, the upper arms against the body:
+            ``Posture.arms_seen`` is False.
     """
 
     bend_threshold_deg: float = 5.0
@@ -43,6 +52,10 @@ class PostureConfig:
     neck_chest: bool = True
     max_arm_drop: float = 0.25
     head_width_ratio: float = 1.4
+    merged_thighs: bool = True
+    merged_leg_to_torso: float = 1.0
+    hip_leg_to_torso: float = 1.35
+    min_arm_to_head: float = 1.0
 
     _constraints = {
         "bend_threshold_deg": Real(0.0, 180.0),
@@ -54,6 +67,10 @@ class PostureConfig:
         "neck_chest": Boolean(),
         "max_arm_drop": Real(0.0),
         "head_width_ratio": Real(1.0),
+        "merged_thighs": Boolean(),
+        "merged_leg_to_torso": Real(0.0, lo_open=True),
+        "hip_leg_to_torso": Real(0.0, lo_open=True),
+        "min_arm_to_head": Real(0.0),
     }
 
     def __post_init__(self):

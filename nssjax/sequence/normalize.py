@@ -24,7 +24,8 @@ moved the model's hips), unless no frame has a torso of its own.
 
 Frames whose torso, head or limb lengths are off the sequence's median by more than
 ``outlier_tolerance`` (relative) are outliers (a limb mistaken for another, a leg cut at the
-crotch): ``outliers`` names them so that the sequence pass fills them like fused frames.
+crotch): ``outliers`` names them so that the sequence pass fills them like fused frames. A
+collapsed torso's length is left out of that comparison (unless every frame's collapsed).
 """
 
 from __future__ import annotations
@@ -54,6 +55,9 @@ def outliers(postures: Sequence[Posture | None], *, tolerance: float = 0.35) -> 
     if len(idx) < 3:
         return []
     L = np.stack([frame_lengths(postures[t]) for t in idx])
+    collapsed = np.array([not postures[t].torso_seen for t in idx])
+    if not collapsed.all():  # a collapsed torso's length is no measurement (the model leaves it out too)
+        L[collapsed, 0] = np.nan
     seen = np.isfinite(L)
     med = np.array([np.median(L[seen[:, j], j]) if seen[:, j].any() else np.nan for j in range(L.shape[1])])
     with np.errstate(invalid="ignore"):
@@ -158,9 +162,11 @@ def normalized_model(
         )
     warnings: list[str] = []
     # the frames whose torso (its length, its frame, the hips on it) makes the model's: not those
-    # whose torso curve collapsed into one node (``Posture.torso_seen``), unless no other has one
-    torso_rows = np.array([P.torso_seen for P in good])
-    if not torso_rows.any():
+    # whose torso curve collapsed into one node (``Posture.torso_seen``) or whose thighs merge in
+    # the hull (``Posture.hips_seen``: the pelvis placed by a proportion), unless no other has one
+    torso_rows = np.array([P.torso_seen and P.hips_seen for P in good])
+    measured = bool(torso_rows.any())
+    if not measured:
         torso_rows[:] = True
     arm_rows = np.array([P.arms_seen for P in good]) & torso_rows  # the frames whose arms make the model's
     if not arm_rows.any():
@@ -169,7 +175,7 @@ def normalized_model(
             "no frame of the sequence sees the arms from the shoulders (they leave the torso far below the neck "
             "in every frame): the arms' lengths come from the parts seen and are short"
         )
-    L = np.stack([frame_lengths(P) for P in good])
+    L = np.stack([frame_lengths(P, measured=measured) for P in good])
     B = len(BODIES)
     lengths = np.zeros(B)
     lengths[TORSO] = float(np.median(L[torso_rows, 0]))

@@ -16,7 +16,9 @@ keep the model's lengths:
 
 Arms a frame does not see from the shoulder (``Posture.arms_seen`` False: the upper arms against
 the torso; the measured "bend" and "root" lie on the forearm) are posed by ``"ik"`` to the
-measured hand in either mode: the hand is what such a frame shows.
+measured hand in either mode: the hand is what such a frame shows. A frame whose thighs merge
+(``Posture.hips_seen`` False: its pelvis placed by a human's proportion) hangs the model's torso
+from its measured chest.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..kinematics.body import TORSO
 from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture
 from ..kinematics.rotations import frame_from_z_axis
@@ -65,6 +68,8 @@ def pose_model(model: KinematicModel, P: Posture, limb_pose: str = "aim") -> tup
         raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {limb_pose!r}")
     G = np.array(P.global_rotations, dtype=np.float64)
     root = np.asarray(P.pelvis, dtype=np.float64)
+    if not P.hips_seen:  # the thighs merge: the pelvis was placed by a proportion, the chest is measured
+        root = np.asarray(P.chest, dtype=np.float64) - model.lengths[TORSO] * G[TORSO][:, 2]
     for label, up in _LIMBS:
         lp = P.limb(label)
         r = root + G[0] @ model.offsets[up]

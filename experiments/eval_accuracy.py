@@ -36,6 +36,21 @@ clips in ``summary``):
 - ``sec_per_frame``: median seconds of ``nssjax.run`` per frame after a warm-up run of the
   first frame (``compile_s``: the warm-up's extra seconds, the first compilation).
 
+``--random-bodies N`` adds N sequences on bodies of randomized proportions
+(``synth.random_proportions(--body-seed + i)``: each segment length +-25%, radii +-30%,
+statures 1.1-2.0 m), body i performing the i-th of the requested clips (cycled), named
+``<clip>~body<seed>``; a body whose proportions are not a human's is skipped with the reason.
+
+``--cv`` (leave-one-clip-out): each clip's frames go through ``nssjax.run`` once, then the
+sequence pass (``nssjax.sequence.run.sequence_pass``) runs with every value of every choice in
+``CV_GRIDS[--cv-grid]`` (one choice varied at a time, the others at their defaults); per choice
+and held-out clip, the value with the lowest frame-weighted MPJPE on the other clips is picked
+and scored on the held-out clip (a value that gives no motion on a clip counts
+``NO_MOTION_MM``). The JSON's ``cv`` and the Markdown's cross-validation table give, per choice,
+the in-sample MPJPE of the default, the value best on all clips, the held-out MPJPE and the
+values picked. The posture stage's thresholds (``PostureConfig``) are not in the grid: they need
+NSS's curves reposed, which the harness does not do.
+
 A clip whose joint names cannot be mapped (or that fails otherwise before NSS) is listed in
 ``skipped`` with the reason. ``--collect A.json B.json ... --md OUT.md`` writes one table of
 the summaries of earlier runs.
@@ -44,6 +59,7 @@ the summaries of earlier runs.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import sys
@@ -58,7 +74,9 @@ from nssjax.capture import Carver, VoxelGrid
 from nssjax.errors import NssjaxError
 from nssjax.evaluation import BONES, TARGET_JOINTS, score_motion
 from nssjax.kinematics.model import JOINT_NAMES
+from nssjax.sequence import SequenceConfig
 from nssjax.sequence.motion import Fill
+from nssjax.sequence.run import sequence_pass
 from nssjax.synth.bvh_body import body_problem, bvh_motion
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -72,6 +90,19 @@ TARGETS = {
     "carved": {"topology_success_separable": 0.95, "mpjpe_mm": 60.0},
 }  # fmt: skip
 """The issue's targets at 25 mm: direct voxelization, and 8-camera carving."""
+
+CV_GRIDS = {
+    "tiny": {"collapsed_torso": ("auto", False)},
+    "default": {
+        "collapsed_torso": ("auto", True, False),
+        "outlier_tolerance": (0.25, 0.35, 0.5),
+        "min_bend_deg": (10.0, 15.0, 20.0),
+    },
+}
+"""The sequence pass's choices made from data that ``--cv`` cross-validates, and their values."""
+
+NO_MOTION_MM = 1000.0
+"""What a clip scores in ``--cv`` under a setting that gives it no motion at all."""
 
 
 # ---------------------------------------------------------------------------------------------
@@ -159,8 +190,20 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
     row: dict = {"bvh": name, "frames": T, "fps": fps_seq, "synth_s": t_synth}
     sep = seq.separable
     row["separable_fraction"] = float(sep.mean())
+    if getattr(args, "cv", False):
+        frame_results = [nssjax.run(v, cfg, throw=False) for v in vols]  # NSS once, every setting after
+
+        def sequence(sc):
+            return sequence_pass(vols, frame_results, cfg, fps=fps_seq, sequence=sc)
+    else:
+
+        def sequence(sc):
+            return nssjax.run_sequence(vols, cfg, fps=fps_seq, sequence=sc)
+
+    if getattr(motion, "proportions", None) is not None and "~body" in name:
+        row["stature_mm"] = S.stature_of(motion.proportions)
     try:
-        motion_out = nssjax.run_sequence(vols, cfg, fps=fps_seq)
+        motion_out = sequence(SequenceConfig())
     except NssjaxError as exc:  # no frame with a posture: nothing to score
         row.update(
             error=f"{type(exc).__name__}: {exc}", topology_success=0.0,
@@ -168,6 +211,8 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
             mpjpe_mm=None, mpjpe_all_mm=None, bone_dir_err_deg_median=None, bone_length_cv=None,
             jitter_ratio=None, sec_per_frame=None, compile_s=t_warm, frames_detail=[],
         )  # fmt: skip
+        if getattr(args, "cv", False):
+            row["cv"] = _cv_scores(sequence, seq.joints, CV_GRIDS[args.cv_grid], None, log)
         return row
     before = None
     if args.refine:
@@ -210,6 +255,8 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
         gt_bone_length_mm={b[0]: _f(v) for b, v in zip(BONES, score.gt_bone_length_mm, strict=True)},
         warm_up_status=warm.status.name,
     )  # fmt: skip
+    if getattr(args, "cv", False):
+        row["cv"] = _cv_scores(sequence, seq.joints, CV_GRIDS[args.cv_grid], row["mpjpe_mm"], log)
     row["frames_detail"] = [
         {
             "t": k,
@@ -230,6 +277,116 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
         for k, r in enumerate(motion_out.results)
     ]
     return row
+
+
+def _mpjpe(joints, truth) -> float | None:
+    J = np.array(joints)
+    posed = np.all(np.isfinite(J), axis=(1, 2))
+    if not posed.any():
+        return None
+    err = score_motion(J, truth).joint_error_mm
+    return _f(np.nanmean(err[posed][:, _TARGET_COLS]))
+
+
+def _key(v) -> str:
+    return v if isinstance(v, str) else json.dumps(v)
+
+
+def _cv_scores(sequence, truth, grid: dict, default_mpjpe, log) -> dict:
+    """``{choice: {value: MPJPE or None}}`` of one clip: the sequence pass with each value of each
+    choice (the default's from the main run)."""
+    defaults = SequenceConfig()
+    out: dict = {}
+    for choice, values in grid.items():
+        out[choice] = {}
+        for v in values:
+            if v == getattr(defaults, choice) and type(v) is type(getattr(defaults, choice)):
+                out[choice][_key(v)] = default_mpjpe
+                continue
+            try:
+                m = sequence(dataclasses.replace(defaults, **{choice: v}))
+                out[choice][_key(v)] = _mpjpe(m.joints, truth)
+            except NssjaxError as exc:
+                log(f"  cv {choice}={v!r}: no motion ({exc})")
+                out[choice][_key(v)] = None
+    return out
+
+
+def cross_validate(clips: list[dict], grid: dict) -> dict:
+    """Leave-one-clip-out over ``clips`` (rows with ``cv``): per choice, the in-sample MPJPE of
+    the default value and of the value best on all clips, and per held-out clip the value best
+    on the other clips (frame-weighted MPJPE) and its MPJPE there."""
+    rows = [c for c in clips if "cv" in c]
+    defaults = SequenceConfig()
+    out: dict = {}
+
+    def err(c, choice, key):
+        e = c["cv"][choice].get(key)
+        return NO_MOTION_MM if e is None else float(e)
+
+    def wmean(cs, choice, key):
+        w = sum(c["frames"] for c in cs)
+        return sum(err(c, choice, key) * c["frames"] for c in cs) / w if w else float("nan")
+
+    for choice, values in grid.items():
+        keys = [_key(v) for v in values]
+        dkey = _key(getattr(defaults, choice))
+        folds = []
+        for i, held in enumerate(rows):
+            rest = rows[:i] + rows[i + 1 :]
+            pick = min(keys, key=lambda k: wmean(rest, choice, k)) if rest else dkey
+            folds.append({"clip": held["bvh"], "picked": pick, "mpjpe_mm": err(held, choice, pick),
+                          "default_mpjpe_mm": err(held, choice, dkey)})  # fmt: skip
+        w = sum(c["frames"] for c in rows)
+        held_out = sum(f["mpjpe_mm"] * c["frames"] for f, c in zip(folds, rows, strict=True)) / w if w else None
+        best = min(keys, key=lambda k: wmean(rows, choice, k)) if rows else dkey
+        out[choice] = {
+            "values": keys, "default": dkey,
+            "in_sample_default_mpjpe_mm": wmean(rows, choice, dkey) if rows else None,
+            "best_on_all": best, "in_sample_best_mpjpe_mm": wmean(rows, choice, best) if rows else None,
+            "held_out_mpjpe_mm": held_out,
+            "held_out_max_clip_mpjpe_mm": max((f["mpjpe_mm"] for f in folds), default=None),
+            "per_value_mpjpe_mm": {k: wmean(rows, choice, k) for k in keys} if rows else {},
+            "folds": folds,
+        }  # fmt: skip
+    return out
+
+
+def cv_table(cv: dict) -> str:
+    lines = [
+        "| choice | default | in-sample MPJPE (default) | best on all clips (in-sample MPJPE) "
+        "| held-out MPJPE (leave-one-clip-out) | held-out worst clip | picked per fold | MPJPE per value (in-sample) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for choice, r in cv.items():
+        picks = {}
+        for f in r["folds"]:
+            picks[f["picked"]] = picks.get(f["picked"], 0) + 1
+        per = ", ".join(f"{k}: {_num(v)}" for k, v in r["per_value_mpjpe_mm"].items())
+        lines.append(
+            f"| {choice} | {r['default']} | {_num(r['in_sample_default_mpjpe_mm'])} | {r['best_on_all']} "
+            f"({_num(r['in_sample_best_mpjpe_mm'])}) | {_num(r['held_out_mpjpe_mm'])} "
+            f"| {_num(r['held_out_max_clip_mpjpe_mm'])} | {', '.join(f'{k} x{n}' for k, n in picks.items())} "
+            f"| {per} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def cv_clip_table(cv: dict) -> str:
+    """Per clip: the default's MPJPE and, per choice, the held-out MPJPE (the value picked on the
+    other clips)."""
+    choices = list(cv)
+    if not choices:
+        return ""
+    head = ["clip", "default (in-sample)", *(f"held-out: {c}" for c in choices)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for i, f in enumerate(cv[choices[0]]["folds"]):
+        cells = [f["clip"], _num(f["default_mpjpe_mm"])]
+        for c in choices:
+            g = cv[c]["folds"][i]
+            cells.append(f"{_num(g['mpjpe_mm'])} ({g['picked']})")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -390,7 +547,12 @@ def markdown(result: dict) -> str:
         f"({m['machine']}, jax {m['jax']}, {m['wall_seconds']:.0f} s)\n\n"
         "MPJPE target = mean over frames with a pose of the position error of head, elbows, wrists, "
         "knees and ankles; MPJPE all = over the model's 17 joints.\n\n" + clip_table(result)
-    )
+        + (
+            "\n## Cross-validated choices (leave one clip out)\n\n" + cv_table(result["cv"]) + "\n"
+            + cv_clip_table(result["cv"])
+            if result.get("cv") else ""
+        )
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
@@ -398,7 +560,22 @@ def markdown(result: dict) -> str:
 
 
 def clips(args):
-    """(name, JointMotion or None, skip reason) of each requested clip."""
+    """(name, JointMotion or None, skip reason) of each requested clip, then the random bodies."""
+    done = []
+    for name, m, reason in _clips(args):
+        if m is not None:
+            done.append(m)
+        yield name, m, reason
+    n = int(getattr(args, "random_bodies", 0) or 0)
+    if n and not done:
+        yield "random bodies", None, "--random-bodies needs clips (--motions or --bvh) for the bodies to perform"
+        return
+    for m in S.random_bodies(done, n, seed=int(getattr(args, "body_seed", 0))) if n else ():
+        problem = body_problem(m.joints)
+        yield m.name, (m if problem is None else None), (None if problem is None else f"not a human's: {problem}")
+
+
+def _clips(args):
     for name in args.motions or ():
         make = S.PROCEDURAL_MOTIONS.get(name)
         if make is None:
@@ -447,6 +624,11 @@ def parser() -> argparse.ArgumentParser:
         "--refine", nargs="?", const="lm", default=None, choices=["lm", "gauss_newton", "dogleg", "lbfgsb"],
         help="refine the motion (nssjax.refine, this solver; default lm); the JSON then also carries the errors before",
     )  # fmt: skip
+    ap.add_argument("--random-bodies", type=int, default=0, metavar="N",
+                    help="also N bodies of randomized proportions, each performing one of the clips")
+    ap.add_argument("--body-seed", type=int, default=0, help="the first random body's seed")
+    ap.add_argument("--cv", action="store_true", help="leave-one-clip-out numbers for the sequence pass's choices")
+    ap.add_argument("--cv-grid", choices=sorted(CV_GRIDS), default="default", help="the choices and values of --cv")
     ap.add_argument("--quiet", action="store_true")
     return ap
 
@@ -455,6 +637,20 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser().parse_args(argv)
     if args.collect:
         results = [json.loads(p.read_text()) for p in args.collect]
+        if args.cv:  # one leave-one-clip-out over the clips of all the files (runs split across processes)
+            rows = [c for r in results for c in r["clips"]]
+            cv = cross_validate(rows, CV_GRIDS[args.cv_grid])
+            merged = {"clips": rows, "skipped": [s for r in results for s in r.get("skipped", [])],
+                      "summary": summarize(rows) if rows else {}, "cv": cv}  # fmt: skip
+            text = (clip_table(merged) + "\n## Cross-validated choices (leave one clip out)\n\n" + cv_table(cv)
+                    + "\n" + cv_clip_table(cv))  # fmt: skip
+            if args.json:
+                args.json.write_text(json.dumps({**merged, "sources": [str(p) for p in args.collect]}, indent=1))
+            if args.md:
+                args.md.write_text(text)
+            else:
+                print(text)
+            return {"results": results, "cv": cv}
         text = "\n".join(joints_table(r) for r in results) if args.joints else config_table(results)
         if args.md:
             args.md.write_text(text)
@@ -463,8 +659,8 @@ def main(argv: list[str] | None = None) -> dict:
         return {"results": results}
     if args.json is None:
         parser().error("--json is required")
-    if args.cameras < 0 or args.every < 1 or args.max_frames < 1 or not args.fps > 0:
-        parser().error("--cameras >= 0, --every >= 1, --max-frames >= 1 and --fps > 0")
+    if args.cameras < 0 or args.every < 1 or args.max_frames < 1 or not args.fps > 0 or args.random_bodies < 0:
+        parser().error("--cameras >= 0, --every >= 1, --max-frames >= 1, --fps > 0 and --random-bodies >= 0")
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr, flush=True))
     mh_body = None
     if args.body == "makehuman":
@@ -490,7 +686,7 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = {
         k: getattr(args, k)
         for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts", "refine",
-                  "silhouette_coverage")
+                  "silhouette_coverage", "random_bodies", "body_seed", "cv", "cv_grid")
     }
     argv_s = " ".join(argv if argv is not None else sys.argv[1:])
     meta = {
@@ -501,6 +697,8 @@ def main(argv: list[str] | None = None) -> dict:
     }
     summary = summarize(rows) if rows else {}
     result = {"meta": meta, "config": cfg, "clips": rows, "skipped": skipped, "summary": summary}
+    if args.cv:
+        result["cv"] = cross_validate(rows, CV_GRIDS[args.cv_grid])
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1))
     (args.md or args.json.with_suffix(".md")).write_text(markdown(result))

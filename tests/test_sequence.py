@@ -586,8 +586,8 @@ def test_a_collapsed_torso_leaves_the_torso_and_leg_model_alone(walking):
 
 def test_collapsed_torso_postures_are_filled_unless_asked_for():
     """Standing frames with the arms hanging 3 degrees out (all five limbs at one branching
-    node, ``Posture.torso_seen`` False) between frames with the arms 30 degrees out: by default
-    the sequence pass fills them like frames without a posture; with
+    node, ``Posture.torso_seen`` False) between frames with the arms 30 degrees out: with
+    ``SequenceConfig(collapsed_torso=False)`` the sequence pass fills them like frames without a posture; with
     ``SequenceConfig(collapsed_torso=True)`` they keep their torso, head, legs and hands, and the
     model's torso still comes from the other frames."""
     from nssjax.synth.skeleton import joint_index as ji
@@ -595,7 +595,7 @@ def test_collapsed_torso_postures_are_filled_unless_asked_for():
     J = [S.standing(arm_abduction_deg=a).joints[0] for a in (30.0, 3.0, 3.0, 30.0)]
     vols = [S.synthesize_frame(j, 25.0).volume for j in J]
     plain = dict(fit_filled=False)  # no model fit: the test is about which postures are used
-    default = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(**plain))
+    default = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(collapsed_torso=False, **plain))
     assert [P is None for P in default.postures] == [False, True, True, False]
     assert all("collapsed into one branching node" in default.reasons[k] for k in (1, 2))
     used = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(collapsed_torso=True, **plain))

@@ -30,7 +30,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -44,7 +44,7 @@ from ..types import Volume, frozen
 from .correspondence import arm1_side, track_labels
 from .fill import fill_gaps
 from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
-from .fit import UNEXPLAINED_LIMIT, fit_filled
+from .fit import UNEXPLAINED_LIMIT, fit_filled, fit_score
 from .motion import Fill, FramePoses, Motion
 from .normalize import normalized_model, outliers
 from .pose import LIMB_POSES, pose_model
@@ -54,7 +54,7 @@ if TYPE_CHECKING:
     from ..refine import RefineConfig
     from .subjects import Subjects
 
-__all__ = ["SequenceConfig", "SequenceFailure", "run_sequence"]
+__all__ = ["SequenceConfig", "SequenceFailure", "run_sequence", "sequence_pass"]
 
 @dataclass(frozen=True)
 class SequenceConfig:
@@ -74,14 +74,21 @@ class SequenceConfig:
         track_window: earlier frames that each frame's labels are compared with.
         limb_pose: how the model's limbs are posed in a frame: ``"aim"`` (segments along the
             measured directions) or ``"ik"`` (two-link IK to the measured tip); see ``pose``.
-        collapsed_torso: use the postures of frames whose torso curve collapsed into one
-            branching node (``Posture.torso_seen`` False: the arms hanging straight down against
-            the torso); off, they are filled like frames without a posture. Off by measurement
-            (capsule body, 25 mm, directly voxelized, 30 frames; with the fill fits of
-            ``sequence.fit``): CMU 10_01, whose arms hang down from frame 1, goes 39.8 -> 39.2 mm
-            with them, but 131_01 (a styled walk that turns 60 degrees between its few postures)
-            81.2 -> 112.8 mm: their labels are told only by the hands and feet, and one frame's
-            (28) left and right came out swapped. (Before those fits: 46.3 -> 41.1 and 128.4 -> 188.8.)
+        collapsed_torso: what the frames whose torso curve collapsed into one branching node
+            (``Posture.torso_seen`` False: the arms hanging down against the torso, or five limbs
+            at one node) give. ``"auto"`` (the default), per frame: the frame is a measurement of
+            its head, arms and legs; its labels are those of the pose interpolated from the
+            frames with a torso of their own where there are such frames (the four label orders,
+            the nearest kept), else the tracked ones; it gives the model its head, arms and legs
+            but not its torso (unless no frame has one, ``normalize``); and its pose is the
+            model fitted into its voxels from its own posture or from its neighbour's fit,
+            whichever explains the voxels best (``fit.fit_score``; the frame's own pose where no
+            fit is kept; without ``fit_filled``, the better of its own and its interpolated
+            pose). True: used as measured postures; False: filled like frames without a posture
+            (the setting before issue 27: CMU 10_01 39.8 -> 39.2 mm with them, 131_01 81.2 ->
+            112.8 mm: one frame's left and right swapped; a clip whose every frame collapses,
+            jumping jacks with the arms down, then has nothing measured and gets the
+            proportional model). ``experiments/eval_accuracy.py --cv`` scores the three.
         fit_filled: fit the sequence's model into the voxels of frames without a posture
             (``Fill.FITTED``; from several starts, ``sequence.fit``), with this
             ``nssjax.refine.RefineConfig`` (True: its defaults); False or None leaves them
@@ -97,7 +104,7 @@ class SequenceConfig:
     outlier_tolerance: float = 0.35
     track_window: int = 3
     limb_pose: str = "aim"
-    collapsed_torso: bool = False
+    collapsed_torso: bool | Literal["auto"] = "auto"
     fit_filled: bool | RefineConfig | None = True
 
     def __post_init__(self) -> None:
@@ -112,8 +119,9 @@ class SequenceConfig:
             raise InvalidInputError(f"min_bent_share must be a fraction in [0, 1], got {self.min_bent_share!r}")
         if int(self.track_window) < 1:
             raise InvalidInputError(f"track_window must be at least 1, got {self.track_window}")
-        if not isinstance(self.collapsed_torso, (bool, np.bool_)):
-            raise InvalidInputError(f"collapsed_torso must be True or False, got {self.collapsed_torso!r}")
+        c = self.collapsed_torso
+        if not (isinstance(c, (bool, np.bool_)) or (isinstance(c, str) and c == "auto")):
+            raise InvalidInputError(f'collapsed_torso must be "auto", True or False, got {c!r}')
         if self.limb_pose not in LIMB_POSES:
             raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {self.limb_pose!r}")
         self.fill_fit_config()  # validates
@@ -253,6 +261,33 @@ def run_sequence(
         )
 
 
+def sequence_pass(
+    volumes: Iterable[Volume],
+    results,
+    config: Config | None = None,
+    *,
+    fps: float,
+    sequence: SequenceConfig | None = None,
+    keep_results: bool = True,
+) -> Motion:
+    """Steps 2-6 of ``run_sequence`` on frames already through ``nssjax.run`` (``results[t]``
+    the ``Result`` of ``volumes[t]``, with the same ``config``): the sequence pass again with other
+    ``SequenceConfig`` settings, without redoing NSS (``experiments/eval_accuracy.py --cv``).
+    Raises like ``run_sequence(throw=True)``."""
+    fps = _check_fps(fps)
+    cfg = config or Config()
+    seq_cfg = sequence or SequenceConfig()
+    if not isinstance(seq_cfg, SequenceConfig):
+        raise InvalidInputError(f"sequence must be a SequenceConfig, got {type(seq_cfg).__name__} {seq_cfg!r}")
+    vols, res = list(volumes), list(results)
+    if not vols or len(vols) != len(res):
+        raise InvalidInputError(
+            f"sequence_pass needs one result per volume, got {len(vols)} volumes, {len(res)} results"
+        )
+    t0 = time.perf_counter()
+    return _sequence_pass(vols, res, cfg, seq_cfg, fps, keep_results, None, {}, t0)
+
+
 @dataclass(frozen=True, eq=False)
 class SequenceFailure:
     """What ``run_sequence(..., throw=False)`` returns for a sequence that gives no motion.
@@ -287,13 +322,13 @@ class SequenceFailure:
 def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timings, t0) -> Motion:
     """Steps 2-6 of the module docstring on the frames' ``results``."""
     warnings: list[str] = _size_warnings(vols)
+    point_sets = [_points(r) for r in results]
+    centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])
     t = time.perf_counter()
-    postures, reasons, side = _correspond(results, cfg, seq_cfg)
+    postures, reasons, side = _correspond(results, cfg, seq_cfg, centroids)
     timings["correspondence"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    point_sets = [_points(r) for r in results]
-    centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])
     voxel = float(np.max(vols[0].voxel_size))
     fit_cfg = seq_cfg.fill_fit_config()
     model, poses, measured_joints, partial = _model_and_poses(
@@ -348,13 +383,14 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
 
 
-def _correspond(results, cfg: Config, seq_cfg: SequenceConfig) -> tuple[list, list, str | None]:
-    """Step 2: the frames' postures with outliers (and, unless asked for, collapsed torsos)
-    set aside, their labels tracked between frames and the postures rebuilt with them; the
-    reason each frame has none; the side of arm1."""
+def _correspond(results, cfg: Config, seq_cfg: SequenceConfig, centroids) -> tuple[list, list, str | None]:
+    """Step 2: the frames' postures with outliers (and, with ``collapsed_torso=False``, collapsed
+    torsos) set aside, their labels tracked between frames and the postures rebuilt with them
+    (with ``"auto"``, a collapsed frame's labels those of the frames with a torso around it,
+    ``_agreeing_orders``); the reason each frame has none; the side of arm1."""
     postures: list = [r.posture for r in results]
     reasons = [_why_filled(r) for r in results]
-    if not seq_cfg.collapsed_torso:
+    if seq_cfg.collapsed_torso is False or seq_cfg.collapsed_torso is np.False_:
         for k, P in enumerate(postures):
             if P is not None and not P.torso_seen:
                 postures[k] = None
@@ -366,13 +402,57 @@ def _correspond(results, cfg: Config, seq_cfg: SequenceConfig) -> tuple[list, li
         postures[k] = None
         reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"
     swaps = track_labels(postures, window=int(seq_cfg.track_window))
+    orders: dict[int, tuple] = {}
     for k, (P, sw) in enumerate(zip(list(postures), swaps, strict=True)):
         if P is None or sw == (False, False):
             continue
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
-        order = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
+        orders[k] = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
+    if _auto(seq_cfg):
+        orders.update(_agreeing_orders(postures, centroids))
+    for k, order in orders.items():
         postures[k] = posture(results[k].skeleton, results[k].embedding.points, cfg.posture, limb_order=order)
     return postures, reasons, arm1_side(postures, results)
+
+
+def _auto(seq_cfg: SequenceConfig) -> bool:
+    c = seq_cfg.collapsed_torso
+    return isinstance(c, str) and c == "auto"
+
+
+def _tips(P, centroid) -> np.ndarray:
+    """(4, 3): the tips of arm1, arm2, leg1, leg2 relative to the frame's voxel centroid."""
+    return np.stack([P.limb(lab).tip - centroid for lab in ("arm1", "arm2", "leg1", "leg2")])
+
+
+def _agreeing_orders(postures, centroids) -> dict[int, tuple]:
+    """For each frame whose torso collapsed (``Posture.torso_seen`` False), where some frames
+    have a torso of their own: the label order (arms and legs each kept or swapped) whose hands
+    and feet lie nearest those frames' (relative to the voxel centroid; linear in time between
+    the nearest such frames before and after, held beyond them). A collapsed frame's labels are
+    told only by its hands and feet (its shoulders and hips are one node), so tracking them from
+    its collapsed neighbours can swap left and right (131_01's frame 28); only frames whose
+    order changes are returned."""
+    seen = [t for t, P in enumerate(postures) if P is not None and P.torso_seen]
+    if not seen:
+        return {}
+    ref = {t: _tips(postures[t], centroids[t]) for t in seen}
+    out = {}
+    for k, P in enumerate(postures):
+        if P is None or P.torso_seen or not np.all(np.isfinite(centroids[k])):
+            continue
+        i = int(np.searchsorted(seen, k))
+        a, b = seen[max(i - 1, 0)], seen[min(i, len(seen) - 1)]
+        u = 0.0 if a == b else (k - a) / (b - a)
+        R = (1.0 - u) * ref[a] + u * ref[b]
+        F = _tips(P, centroids[k])
+        d = np.linalg.norm(F - R, axis=1), np.linalg.norm(F[[1, 0, 3, 2]] - R, axis=1)
+        swap_arms = bool(d[1][:2].sum() < d[0][:2].sum())
+        swap_legs = bool(d[1][2:].sum() < d[0][2:].sum())
+        if swap_arms or swap_legs:
+            a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
+            out[k] = ((a2, a1) if swap_arms else (a1, a2)) + ((l2, l1) if swap_legs else (l1, l2))
+    return out
 
 
 def _model_and_poses(postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings):
@@ -417,15 +497,39 @@ def _model_and_poses(postures, results, reasons, point_sets, centroids, voxel, f
             root[k], G[k] = pose_model(model, P, seq_cfg.limb_pose)
             measured_joints[k] = joint_positions(P.segments)
     poses = fill_gaps(root, G, measured, anchors=centroids)
+    collapsed = np.array([P is not None and not P.torso_seen for P in postures]) & _auto(seq_cfg)
     if fit_cfg is not None:  # arms against the torso: the model is fitted, from this pose, into the voxels
         partial[:] = [P is not None and not P.arms_seen for P in postures]
+        partial |= collapsed
         fill = [Fill.INTERPOLATED if p else f for p, f in zip(partial, poses.fill, strict=True)]
         poses = FramePoses(poses.root, poses.rotations, tuple(fill))
         for k in np.flatnonzero(partial):
             reasons[k] = (
                 f"arms against the torso (they leave it {postures[k].arm_drop_mm:.0f} mm below the neck): the "
                 "model fitted from the frame's torso, head, legs and hands"
-            )
+            ) if postures[k].torso_seen else (
+                "its torso's curve collapsed into one branching node: the model fitted into its voxels from its "
+                "own posture (head, arms, legs) or its neighbour's fit, whichever explains them best (its own "
+                "pose where no fit is kept)"
+            )  # fmt: skip
+    elif collapsed.any() and (measured & ~collapsed).any():
+        # no fits: a collapsed frame keeps its own pose where it explains the voxels at least as
+        # well as the pose interpolated from the frames with a torso of their own
+        other = fill_gaps(root, G, measured & ~collapsed, anchors=centroids)
+        r2, g2, fill = np.array(poses.root), np.array(poses.rotations), list(poses.fill)
+        for k in np.flatnonzero(collapsed):
+            if len(point_sets[k]) == 0:
+                continue
+            own = fit_score(model, poses.root[k], poses.rotations[k], point_sets[k], voxel)
+            theirs = fit_score(model, other.root[k], other.rotations[k], point_sets[k], voxel)
+            if theirs < own:
+                r2[k], g2[k], fill[k] = other.root[k], other.rotations[k], other.fill[k]
+                reasons[k] = (
+                    f"its torso's curve collapsed into one branching node and its own pose explains its voxels "
+                    f"worse ({own:.0f} mm) than the one interpolated from its neighbours ({theirs:.0f} mm): "
+                    "interpolated"
+                )
+        poses = FramePoses(r2, g2, tuple(fill))
     return model, poses, measured_joints, partial
 
 

@@ -14,6 +14,7 @@ from .groundtruth import (
     synthesize_frame,
 )
 from .motions import PROCEDURAL_MOTIONS, JointMotion, jumping_jacks, standing, walking, waving
+from .proportions import random_bodies, random_proportions, stature_of, with_proportions
 from .shapes import Capsules, segment_distance
 from .skeleton import JOINTS, LIMBS, PARTS, Proportions
 from .voxelize import Grid, grid_for_bounds, voxelize_capsules
@@ -22,7 +23,8 @@ __all__ = [
     "ArtifactModel", "bvh_motion", "render_capsules", "render_mesh", "render_silhouettes", "ring_rig",
     "three_sided_rig",
     "Capsules", "Grid", "JOINTS", "JointMotion", "LIMBS", "PARTS",
-    "PROCEDURAL_MOTIONS", "Proportions", "SynthFrame", "SynthSequence", "body_capsules",
+    "PROCEDURAL_MOTIONS", "Proportions", "random_bodies", "random_proportions", "stature_of",
+    "with_proportions", "SynthFrame", "SynthSequence", "body_capsules",
     "demo_volume", "grid_for_bounds", "jumping_jacks", "pose_joints", "rest_joints",
     "segment_distance", "separability", "standing", "synthesize",
     "synthesize_frame", "voxelize_capsules", "walking", "waving",

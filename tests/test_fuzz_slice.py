@@ -22,6 +22,9 @@ def fuzz():
     module = importlib.util.module_from_spec(spec)
     sys.modules["nssjax_fuzz"] = module  # dataclasses resolve annotations through sys.modules
     spec.loader.exec_module(module)
+    import nssjax.cli  # noqa: F401  (imported here, not inside the first case's time: 20 s on a busy machine)
+    import nssjax.io  # noqa: F401
+
     yield module
     sys.modules.pop("nssjax_fuzz", None)
 
@@ -36,7 +39,7 @@ SLICE = [("npz", 25), ("npy", 15), ("bvh", 30), ("toml", 15), ("cli", 8), ("volu
 @pytest.mark.parametrize(("family", "cases"), SLICE, ids=[f for f, _ in SLICE])
 def test_fuzz_slice(fuzz, family, cases):
     strategy = fuzz.cli_specs(quick=True) if family == "cli" else None
-    stats = fuzz.run_family(family, cases, 0, time.monotonic() + 10.0, strategy=strategy)
+    stats = fuzz.run_family(family, cases, 0, time.monotonic() + 60.0, strategy=strategy)  # (cases bound it)
     assert stats.cases >= min(cases, 3)
     assert not stats.findings, "\n\n".join(f"{k}: {m}\nspec: {s}" for k, m, s in stats.findings)
 

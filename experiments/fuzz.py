@@ -1136,14 +1136,18 @@ def campaign(
     return out
 
 
-def report(stats: dict[str, Stats], *, n_cases: int, seed_: int, budget_s: float, wall_s: float) -> str:
+def report(
+    stats: dict[str, Stats], *, n_cases: int, seed_: int, budget_s: float, wall_s: float, families=None
+) -> str:
     total = sum(s.cases for s in stats.values())
     n_find = sum(len(s.findings) for s in stats.values())
     raw = sum(k == "raw traceback" for s in stats.values() for k, _, _ in s.findings)
     lines = [
         "# Fuzz campaign (issue 28)",
         "",
-        f"`python experiments/fuzz.py --cases {n_cases} --seed {seed_} --time-budget {budget_s:g}`: "
+        f"`python experiments/fuzz.py --cases {n_cases} --seed {seed_} --time-budget {budget_s:g}"
+        + (f" --families {' '.join(families)}" if families else "")
+        + "`: "
         f"{total} cases in {wall_s:.0f} s wall ({total / max(wall_s, 1e-9):.1f} cases/s on this machine's "
         f"shared 2 cores), {n_find} finding(s), {raw} raw traceback(s). Cases count every call of a check, "
         "hypothesis's shrinking calls included.",
@@ -1181,19 +1185,20 @@ def main(argv=None) -> int:
     ap.add_argument("--append", action="store_true", help="add this run's report below the file's (a second run)")
     ap.add_argument("--journal", type=Path, default=None,
                     help="each case's spec, written before the case runs, and its outcome (default: "
-                         "fuzz-journal-seed<SEED>.txt beside --out; removed after a campaign that ends normally "
+                         "fuzz-journal-seed<SEED>-<PID>.txt beside --out; removed after a campaign that ends normally "
                          "unless --keep-journal)")  # fmt: skip
     ap.add_argument("--keep-journal", action="store_true")
     ap.add_argument("--in-process", action="store_true",
                     help="run the volume and sequence families in this process, not in a worker process")  # fmt: skip
     args = ap.parse_args(argv)
-    journal_path = args.journal or args.out.with_name(f"fuzz-journal-seed{args.seed}.txt")
+    journal_path = args.journal or args.out.with_name(f"fuzz-journal-seed{args.seed}-{os.getpid()}.txt")
     t0 = time.monotonic()
     with open(journal_path, "w", encoding="utf-8") as journal:
         print(f"journal: {journal_path}", flush=True)
         stats = campaign(args.cases, args.seed, args.time_budget, args.families, journal=journal,
                          isolate=not args.in_process)  # fmt: skip
-    text = report(stats, n_cases=args.cases, seed_=args.seed, budget_s=args.time_budget, wall_s=time.monotonic() - t0)
+    text = report(stats, n_cases=args.cases, seed_=args.seed, budget_s=args.time_budget, wall_s=time.monotonic() - t0,
+                  families=args.families)  # fmt: skip
     from nssjax.io.atomic import atomic_open
 
     if args.append and args.out.exists():

@@ -174,3 +174,20 @@ def test_shared_voxels_marked():
     a = S.standing(n_frames=T)
     sc = synthesize_scene([a, a], [np.zeros(3), [100.0, 0, 0]], VOX)  # two bodies nearly in one place
     assert (sc.owners == SHARED).any() and sc.touching.all()
+
+
+def test_auto_bounds_cover_two_people():
+    from nssjax.capture.bounds import auto_bounds
+
+    rig = S.three_sided_rig(6, bounds=((-2500.0, -2000, 0), (2500, 2000, 2300)))
+    people = [(S.waving(n_frames=1), [-1000.0, 0, 0]), (S.jumping_jacks(n_frames=1), [1000.0, 300, 0])]
+    masks = []
+    for cam in rig:
+        m = np.zeros((cam.height, cam.width), dtype=bool)
+        for motion, off in people:
+            m |= S.render_capsules(cam, S.body_capsules(motion.joints[0] + off, motion.proportions))
+        masks.append(m)
+    lo, hi = auto_bounds(rig, masks)
+    for motion, off in people:  # every joint of both people inside the bounds (the largest blob alone: one)
+        J = motion.joints[0] + off
+        assert np.all(J >= lo) and np.all(J <= hi), (lo, hi, J.min(axis=0), J.max(axis=0))

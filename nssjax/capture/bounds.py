@@ -9,8 +9,10 @@
 2. carves the silhouettes there on a coarse grid (``voxel_mm``, default 100 mm), each
    silhouette first dilated by a coarse voxel's projected half-diagonal so that a voxel
    touching a thin limb survives; a voxel is kept when ``min_views`` silhouettes contain it;
-3. keeps the largest 26-connected component of the union over the frames
-   (:func:`scipy.ndimage.label`) and returns its box grown by ``margin_mm`` on every side.
+3. keeps the 26-connected components of the union over the frames (:func:`scipy.ndimage.label`)
+   that have at least :data:`KEEP_SHARE` of the largest one's voxels (everyone in a capture of
+   several people; specks and small ghosts left out) and returns their box grown by ``margin_mm``
+   on every side.
 
 Bounds are ``(lower, upper)``, world mm, each ``(3,)``; :class:`~nssjax.capture.VoxelGrid`
 ``.from_bounds(lower, upper, voxel_mm)`` turns them into a grid.
@@ -32,6 +34,11 @@ from .carving import Carver, CarveSettings, VoxelGrid
 __all__ = ["auto_bounds", "search_region"]
 
 _MAX_SEARCH_VOXELS = 4_000_000
+
+KEEP_SHARE = 0.25
+"""A blob of the coarse carving counts (is inside the bounds) when it has at least this share of the
+largest blob's voxels: a second person does (a child's volume is about a quarter of an adult's), a
+speck of noise does not. Stated, not fitted on data (issue 26: before, only the largest blob counted)."""
 
 
 def _axis_meeting_point(rig: Rig) -> np.ndarray:
@@ -115,7 +122,8 @@ def auto_bounds(
     margin_mm: float = 300.0,
     min_views: int | None = None,
 ) -> tuple[Float[np.ndarray, " 3"], Float[np.ndarray, " 3"]]:
-    """``(lower, upper)`` world mm around the largest blob where the silhouette cones meet.
+    """``(lower, upper)`` world mm around the blobs where the silhouette cones meet (every blob
+    of at least :data:`KEEP_SHARE` of the largest one's size: everyone in the capture).
 
     Args:
         rig: the cameras, image sizes set.
@@ -165,7 +173,7 @@ def auto_bounds(
             "to these cameras in the rig's order, that they are not empty, and the calibration"
         )
     sizes = np.bincount(labels.ravel())[1:]
-    idx = np.argwhere(labels == 1 + int(np.argmax(sizes)))
+    idx = np.argwhere(np.isin(labels, 1 + np.flatnonzero(sizes >= KEEP_SHARE * sizes.max())))
     half = grid.voxel_size / 2
     lower = grid.origin + idx.min(axis=0) * grid.voxel_size - half - margin_mm
     upper = grid.origin + idx.max(axis=0) * grid.voxel_size + half + margin_mm

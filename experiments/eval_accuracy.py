@@ -93,6 +93,7 @@ TARGETS = {
 
 CV_GRIDS = {
     "tiny": {"collapsed_torso": ("auto", False)},
+    "torso": {"collapsed_torso": ("auto", True, False)},
     "default": {
         "collapsed_torso": ("auto", True, False),
         "outlier_tolerance": (0.25, 0.35, 0.5),

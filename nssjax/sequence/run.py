@@ -408,10 +408,11 @@ def _correspond(results, cfg: Config, seq_cfg: SequenceConfig, centroids) -> tup
             continue
         a1, a2, l1, l2 = (P.limb(lab).limb for lab in ("arm1", "arm2", "leg1", "leg2"))
         orders[k] = ((a2, a1) if sw[0] else (a1, a2)) + ((l2, l1) if sw[1] else (l1, l2))
-    if _auto(seq_cfg):
-        orders.update(_agreeing_orders(postures, centroids))
     for k, order in orders.items():
         postures[k] = posture(results[k].skeleton, results[k].embedding.points, cfg.posture, limb_order=order)
+    if _auto(seq_cfg):  # on the tracked labels: a collapsed frame takes those of the frames with a torso
+        for k, order in _agreeing_orders(postures, centroids).items():
+            postures[k] = posture(results[k].skeleton, results[k].embedding.points, cfg.posture, limb_order=order)
     return postures, reasons, arm1_side(postures, results)
 
 

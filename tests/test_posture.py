@@ -386,3 +386,53 @@ def test_arms_shorter_than_the_head_are_not_seen_from_the_shoulder(frames):
     from nssjax.kinematics.posture import frame_lengths
 
     assert np.all(np.isnan(frame_lengths(tight)[2:4]))
+
+
+def test_a_merged_thigh_frame_is_posed_from_its_chest_like_the_clean_frame():
+    """The sequence's model posed in a frame whose thighs merge (hips_seen False) hangs its torso
+    from the measured chest: its chest is the frame's, and its joints are those the same model
+    gets from the clean frame of the same pose (the pelvis placed by the prior is not used)."""
+    from nssjax.kinematics.model import body_axes, joint_positions
+    from nssjax.sequence.normalize import normalized_model
+    from nssjax.sequence.pose import pose_model
+
+    J, vol = _merged_thighs_frame(300.0)
+    merged = nssjax.run(vol).posture
+    clean = nssjax.run(S.synthesize_frame(J, VOXEL).volume).posture
+    model, _ = normalized_model([clean, merged])  # the torso and legs from the clean frame alone
+    assert model.lengths[0] == pytest.approx(np.linalg.norm(clean.chest - clean.pelvis))
+    joints = {}
+    for key, P in (("clean", clean), ("merged", merged)):
+        root, G = pose_model(model, P)
+        joints[key] = np.asarray(joint_positions(body_axes(model, root, G)))
+        if key == "merged":
+            chest = root + model.lengths[0] * G[0][:, 2]
+            assert np.linalg.norm(chest - P.chest) < 1e-6
+            assert np.linalg.norm(root - P.pelvis) > VOXEL  # not the prior's pelvis
+    err = np.linalg.norm(joints["merged"] - joints["clean"], axis=1)
+    assert np.median(err) < 2 * VOXEL and np.max(err) < 5 * VOXEL, err.round()
+
+
+def test_head_and_arm_lengths_that_follow_the_pose_are_not_outliers(frames):
+    """Arms held out move the chest node up (a shorter head) and show the whole arm (a longer
+    one) against frames with the arms down; a sequence mixing both is not outliers, while a head
+    merged with an arm (1.7 x) or a head stub (0.2 x) is, and so is a leg cut short (0.6 x)."""
+    from nssjax.sequence.normalize import outliers
+
+    P = frames[("standing", 0)][2]
+
+    def moved(P, head=1.0, arm=1.0, leg=1.0):
+        c = P.chest
+        limbs = []
+        for lp in P.limbs:
+            f = {"head": 1.0, "arm1": arm, "arm2": arm, "leg1": leg, "leg2": 1.0}[lp.label]
+            bend, tip = lp.root + f * (lp.bend - lp.root), lp.root + f * (lp.tip - lp.root)
+            limbs.append(dataclasses.replace(lp, bend=bend, tip=tip))
+        return dataclasses.replace(P, limbs=tuple(limbs), head_centre=c + head * (P.head_centre - c))
+
+    mixed = [moved(P)] * 4 + [moved(P, head=0.6, arm=1.5)] * 3
+    assert outliers(mixed) == []
+    assert outliers(mixed, reach_tolerance=0.35) == [4, 5, 6]  # the single tolerance refused them
+    assert outliers([*mixed, moved(P, head=1.7)]) == [7]
+    assert outliers([*mixed, moved(P, head=0.2)]) == [7]
+    assert outliers([*mixed, moved(P, leg=0.6)]) == [7]

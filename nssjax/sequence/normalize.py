@@ -39,7 +39,7 @@ from ..kinematics.body import BODIES, HEAD, LOWER, TORSO, UPPER, lower, upper
 from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture, frame_lengths
 
-__all__ = ["DEFAULT_UPPER_FRACTION", "frame_lengths", "normalized_model", "outliers"]
+__all__ = ["DEFAULT_UPPER_FRACTION", "REACH_TOLERANCE", "frame_lengths", "normalized_model", "outliers"]
 
 DEFAULT_UPPER_FRACTION = {"arm": 0.42, "leg": 0.5}
 """Upper arm / shoulder-to-hand-end and thigh / hip-to-ankle of Drillis and Contini's segment table
@@ -49,8 +49,19 @@ runs to the end of the hand, a leg's to the ankle (the foot is cut off as an end
 _LIMBS = ("arm1", "arm2", "leg1", "leg2")
 
 
-def outliers(postures: Sequence[Posture | None], *, tolerance: float = 0.35) -> list[int]:
-    """Frames whose body lengths are off the sequence's medians by more than ``tolerance``."""
+REACH_TOLERANCE = 0.6
+"""The head's and the arms' share of ``outliers``' tolerance: where the arms leave the torso sets
+where the chest node falls, and how much of each arm the torso's curve swallows, so these lengths
+follow the pose (the shared 4-camera recording: heads of 150-200 mm with the arms held out and
+220-300 with them down, arms of 320-730 mm, all right), while a limb taken for another is off by
+more (a head merged with an arm: 443 mm against the median 259; a head stub: 47 mm)."""
+
+
+def outliers(
+    postures: Sequence[Posture | None], *, tolerance: float = 0.35, reach_tolerance: float = REACH_TOLERANCE
+) -> list[int]:
+    """Frames whose body lengths are off the sequence's medians by more than ``tolerance`` (the
+    torso and the legs) or ``reach_tolerance`` (the head and the arms: ``REACH_TOLERANCE``)."""
     idx = [t for t, P in enumerate(postures) if P is not None]
     if len(idx) < 3:
         return []
@@ -61,7 +72,8 @@ def outliers(postures: Sequence[Posture | None], *, tolerance: float = 0.35) -> 
     seen = np.isfinite(L)
     med = np.array([np.median(L[seen[:, j], j]) if seen[:, j].any() else np.nan for j in range(L.shape[1])])
     with np.errstate(invalid="ignore"):
-        bad = np.any(np.abs(L - med) > tolerance * med, axis=1)  # NaN (arms not seen) never counts
+        tol = np.array([tolerance, reach_tolerance, reach_tolerance, reach_tolerance, tolerance, tolerance])
+        bad = np.any(np.abs(L - med) > tol * med, axis=1)  # NaN (arms not seen) never counts
     return [t for t, b in zip(idx, bad, strict=True) if b]
 
 

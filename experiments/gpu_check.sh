@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The GPU check of issue 24: the Isomap benchmark, the NSS benchmark and the batched-frames benchmark
-# on a GPU machine, each step under its own time limit, then experiments/results/gpu.md with the
-# device, the versions, each step's status and wall time, and the three tables.
+# (the landmark geodesic kernels, then the whole frame step of run_sequence: loop, vmap and lax.map,
+# Config.frame_batching) on a GPU machine, each step under its own time limit, then
+# experiments/results/gpu.md with the device, the versions, what frame_batching="auto" picks there,
+# each step's status and wall time, and the three tables.
 #
-#   bash experiments/gpu_check.sh            # at most 9 minutes (each step's limit); run with timeout_s 600
+#   bash experiments/gpu_check.sh            # at most 9.2 minutes (the steps' limits); run with timeout_s 600
 #   bash experiments/gpu_check.sh --quick    # 50 mm only, one repeat: about 2-3 minutes
 #
 # Runs with the machine's python3 (PYTHON=... to choose) and this checkout on PYTHONPATH (nssjax
@@ -36,7 +38,8 @@ if [[ "$backend" != "gpu" && "$DRY" != 1 ]]; then
     echo "gpu_check: JAX's backend is '$backend', not a GPU; no table written (NSSJAX_GPU_CHECK_DRY=1 to try the steps)" >&2
     exit 3
 fi
-"$PY" -c "import nssjax" || { echo "gpu_check: nssjax does not import with $PY (a missing package: carry its wheel)" >&2; exit 2; }
+auto=$("$PY" -c "import nssjax, nssjax.frames_batched as fb; print(fb.frame_batching(nssjax.Config()))") ||
+    { echo "gpu_check: nssjax does not import with $PY (a missing package: carry its wheel)" >&2; exit 2; }
 
 if [[ "$QUICK" == 1 ]]; then
     ISO_VOX="50"; SKEL_VOX="50"; BATCH_VOX="50"; REPEATS=1; EVERY=6
@@ -63,15 +66,17 @@ run_step() {  # name, time limit (s), command...
 #    one voxel size a step (--merge): a size that runs out of time leaves the others' rows
 rm -f "$OUT/isomap_gpu.json" "$OUT/isomap_gpu_kernels.json"
 for v in $ISO_VOX; do
-    run_step "isomap_${v}mm" 100 "$PY" experiments/bench_isomap.py --voxel-mm "$v" --methods nssjax_exact \
-        nssjax_landmark_256 --repeats "$REPEATS" --no-vector-flag --timeout 90 --merge --json "$OUT/isomap_gpu.json"
+    run_step "isomap_${v}mm" 80 "$PY" experiments/bench_isomap.py --voxel-mm "$v" --methods nssjax_exact \
+        nssjax_landmark_256 --repeats "$REPEATS" --no-vector-flag --timeout 70 --merge --json "$OUT/isomap_gpu.json"
 done
 # 2. NSS: skeleton curves of the procedural motions, seconds per stage after compilation
-run_step skeleton 150 "$PY" experiments/eval_skeleton.py --voxel-mm $SKEL_VOX --every "$EVERY" \
+run_step skeleton 140 "$PY" experiments/eval_skeleton.py --voxel-mm $SKEL_VOX --every "$EVERY" \
     --motions waving walking jumping_jacks --json "$OUT/skeleton_gpu.json"
-# 3. Batched frames: landmark geodesics frame by frame against jax.vmap over the frames
-run_step batching 100 "$PY" experiments/bench_batching.py --voxel-mm $BATCH_VOX --frames 8 --repeats "$REPEATS" \
-    --relax-at --json "$OUT/batching_gpu.json"
+# 3. Batched frames: landmark geodesics frame by frame against jax.vmap over the frames, then the whole
+#    frame step (run_frames) with frame_batching "loop", "vmap" and "map"; the tables are written after
+#    each voxel size and step, so a run stopped by the limit keeps what it measured
+run_step batching 170 "$PY" experiments/bench_batching.py --voxel-mm $BATCH_VOX --frames 8 --repeats "$REPEATS" \
+    --relax-at --steps kernels frames --json "$OUT/batching_gpu.json"
 
 [[ "$DRY" == 1 ]] && { echo "gpu_check: dry run, results in $OUT; gpu.md not written" >&2; exit 0; }
 
@@ -81,6 +86,7 @@ run_step batching 100 "$PY" experiments/bench_batching.py --voxel-mm $BATCH_VOX 
     echo "$(date -u '+%Y-%m-%d %H:%M UTC'); \`bash experiments/gpu_check.sh${1:+ $1}\`."
     echo "GPU: $(nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo unknown)."
     echo "JAX: $info."
+    echo "Config.frame_batching \"auto\" on this backend: \"$auto\" (nssjax.frames_batched)."
     echo
     echo "The tables below are the benchmarks' own: their headers name the host's CPUs; JAX ran on the GPU above."
     echo

@@ -75,11 +75,11 @@ def frame_batching(cfg: Config) -> str:
 
 @dataclass(frozen=True, eq=False)
 class _Frame:
-    """One frame's graph and padded kernel inputs (host arrays)."""
+    """One frame's graph and padded kernel inputs."""
 
     graph: Graph
     key: tuple
-    tables: tuple  # (nbr, w, W, near) in sweep order
+    tables: tuple  # (nbr, w, W, near) in sweep order, device arrays
     pos: np.ndarray  # (n_pad,) graph point -> sweep position
     k_pad: int
     lm_idx: np.ndarray | None  # landmark mode: MaxMin landmarks (graph points)
@@ -177,7 +177,7 @@ def _calls(frames: list[_Frame], mode: str, batch_size: int) -> list[tuple[list[
 def _stack(frames: list[_Frame], count: int, width: int):
     """``(count, ...)`` device stacks of the frames' tables, the last frame repeated as padding."""
     rows = frames + [frames[-1]] * (count - len(frames))
-    nbr, w, W = (jnp.asarray(np.stack([np.asarray(f.tables[i]) for f in rows])) for i in range(3))
+    nbr, w, W = (jnp.stack([f.tables[i] for f in rows]) for i in range(3))  # device arrays already
     near = jnp.asarray(np.stack([_pad_near(np.asarray(f.tables[3]), width) for f in rows]))
     return rows, (nbr, w, W, near)
 

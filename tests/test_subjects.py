@@ -73,9 +73,10 @@ def test_track_three_bodies_apart():
     assert sorted(score.owner_of) == [0, 1, 2]
 
 
-def test_track_touching_bodies_split_and_flagged():
+@pytest.mark.parametrize("start", [1500.0, 1600.0])  # 1600: B's old voxels hold under half of it as they join
+def test_track_touching_bodies_split_and_flagged(start):
     T = 10
-    off = excursion(T, [1500.0, 0, 0], [650.0, 0, 0], n_ramp=3, n_hold=2)
+    off = excursion(T, [start, 0, 0], [650.0, 0, 0], n_ramp=3, n_hold=2)
     sc = synthesize_scene([S.waving(n_frames=T), S.jumping_jacks(n_frames=T)], [np.zeros(3), off], VOX)
     assert 2 <= sc.touching.sum() < T - 2  # the scene: apart, touching for a few frames, apart
     tr = track_subjects(sc.volumes)

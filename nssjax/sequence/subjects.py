@@ -48,6 +48,13 @@ MIN_BODY_MM3 = 1.5e7
 678 voxels at 50 mm), about a 15 kg child's volume. Stated, not fitted: set by the volumes of whole
 bodies, not chosen on the evaluation clips."""
 
+JOIN_SIZE = 0.75
+"""A component nearest to several subjects' predicted centroids is their bodies joined when it has at
+least this share of their last voxels together (two bodies: about 1; one of them: about 0.5). Stated."""
+
+_REGISTER_STEPS = 6
+"""Translation-only registration steps of each subject's predicted voxels into a joined component."""
+
 _BOX_26 = np.ones((3, 3, 3), dtype=bool)
 _HALF_26 = np.array([o for o in np.ndindex(3, 3, 3) if o > (1, 1, 1)]) - 1  # 13 of the 26 offsets
 
@@ -174,6 +181,32 @@ def _neighbour_graph(idx: Int[np.ndarray, "N 3"], vs: np.ndarray):
     return coo_matrix((np.r_[ww, ww], (np.r_[r, c], np.r_[c, r])), shape=(n, n)).tocsr()
 
 
+def _register(points, predicted: list[np.ndarray], h: float) -> list[np.ndarray]:
+    """Each subject's predicted voxels moved (translation only) onto the joined component: in turn,
+    every voxel goes to the nearest subject's voxels, then each subject's voxels move by the median
+    offset to their nearest voxels among those given to it (pairs under 3 voxels apart)."""
+    P = [p.copy() for p in predicted]
+    for _ in range(_REGISTER_STEPS):
+        d = np.stack([cKDTree(p).query(points)[0] for p in P], axis=1)
+        a = np.argmin(d, axis=1)
+        moved = False
+        for k, p in enumerate(P):
+            mine = points[a == k]
+            if len(mine) < 4:
+                continue
+            dd, ii = cKDTree(mine).query(p)
+            ok = dd < 3.0 * h
+            if ok.sum() < 4:
+                continue
+            shift = np.median(mine[ii[ok]] - p[ok], axis=0)
+            if np.linalg.norm(shift) > 0.1 * h:
+                P[k] = p + shift
+                moved = True
+        if not moved:
+            break
+    return P
+
+
 def split_joined(
     idx: Int[np.ndarray, "N 3"], points: Float[np.ndarray, "N 3"], predicted: Sequence[np.ndarray],
     voxel_mm: np.ndarray, margin_voxels: float = 1.0,
@@ -181,12 +214,14 @@ def split_joined(
     """Split one joined component between subjects: per voxel the index into ``predicted`` (each
     subject's predicted voxel centres, mm) of the subject it goes to.
 
+    The predicted voxels are first registered onto the component (``_register``: translation only).
     Seeds of a subject: voxels within one voxel of its predicted voxels and ``margin_voxels``
     voxels nearer to them than to any other subject's (at least its one nearest voxel). The rest
     go to the subject whose seeds are nearest along the component (geodesic distance, 26-neighbour
     graph); voxels no seed reaches, to the subject whose predicted voxels are nearest."""
     vs = np.asarray(voxel_mm, dtype=np.float64)
     h = float(vs.max())
+    predicted = _register(points, [np.asarray(p, dtype=np.float64) for p in predicted], h)
     d = np.stack([cKDTree(p).query(points)[0] for p in predicted], axis=1)  # (N, K)
     K = d.shape[1]
     seed_of = np.full(len(points), -1, dtype=np.int64)
@@ -204,6 +239,15 @@ def split_joined(
     dist, _, src = dijkstra(graph, directed=False, indices=seeds, return_predecessors=True, min_only=True)
     out = np.where(src >= 0, seed_of[np.clip(src, 0, None)], nearest)
     return np.where(np.isfinite(dist), out, nearest).astype(np.int64)
+
+
+def _nearest_component(pts, comp, n: int, centres) -> list[int]:
+    """Per predicted centroid the body component with the voxel nearest to it (-1: none)."""
+    if n == 0 or not len(centres):
+        return [-1] * len(centres)
+    body = comp >= 0
+    _, i = cKDTree(pts[body]).query(np.asarray(centres))
+    return [int(c) for c in comp[body][np.atleast_1d(i)]]
 
 
 def _check_volumes(volumes) -> list[Volume]:
@@ -250,8 +294,15 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None)
         used_c: set[int] = set()
         used_t: set[int] = set()
         # joins: one component holding the predicted voxels of several subjects seen just before
+        near = _nearest_component(pts, comp, n, pred_c)
         for j in range(n):
             ks = [k for k in range(len(tracks)) if tracks[k].last == t - 1 and overlap[k, j] >= cfg.join_overlap]
+            # or: the component nearest to several subjects' predicted centroids, as large as most of
+            # their bodies together (one body whose neighbour left the box is not)
+            close = [k for k in range(len(tracks)) if tracks[k].last == t - 1 and near[k] == j]
+            size = int(np.count_nonzero(comp == j))
+            if len(close) >= 2 and size >= JOIN_SIZE * sum(len(tracks[k].points) for k in close):
+                ks = sorted(set(ks) | set(close))
             if len(ks) < 2:
                 continue
             where = np.flatnonzero(comp == j)

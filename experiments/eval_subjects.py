@@ -1,0 +1,265 @@
+"""Several subjects in one capture (issue 26): per-subject accuracy on two-body scenes against the
+same clips alone, identity switches, joined frames and how well their voxels are split.
+
+For every pair of clips (A, B), capsule bodies, directly voxelized:
+- *alone*: each clip by itself through ``nssjax.run_sequence`` (the single-body numbers);
+- *apart*: both in one capture, B moved by a constant offset (a multiple of the voxel, so each
+  body's voxels are exactly its voxels alone) ``--apart-mm`` to the side of A's mean pelvis;
+- *touching*: B starts ``--touch-from-mm`` to the side, walks up to ``--near-mm`` from A's mean pelvis
+  in ``--ramp`` frames (``synth.scenes.excursion``; 1600 -> 650 mm in 3 frames at 10 Hz is 3.2 m/s),
+  stays ``--hold`` frames and goes back, so the two volumes join for some frames;
+both scenes through ``run_sequence(..., subjects=2)``. MPJPE is the accuracy harness's (head,
+elbows, wrists, knees, ankles; ``experiments/eval_accuracy.py``), each subject scored over its
+own frames against its own joints; identity switches, merges and the split accuracy of joined
+frames come from ``nssjax.evaluation.subjects``.
+
+    python experiments/eval_subjects.py --json experiments/results/subjects.json
+
+writes the JSON and ``experiments/results/subjects.md``; ``--collect A.json B.json --json C.json`` merges
+runs (their pairs, each run's command kept) into one table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import nssjax
+import nssjax.synth as S
+from nssjax.evaluation import TARGET_JOINTS, score_motion
+from nssjax.evaluation.subjects import score_subject_motions, score_tracking
+from nssjax.io.atomic import atomic_open
+from nssjax.kinematics.model import JOINT_NAMES
+from nssjax.synth.bvh_body import bvh_motion
+from nssjax.synth.scenes import excursion, synthesize_scene
+
+SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
+COLS = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
+KEYS = ("voxel_mm", "frames", "fps", "apart_mm", "touch_from_mm", "near_mm", "ramp", "hold")
+PAIRS = (
+    ("waving", "jumping_jacks"),
+    ("walking", "waving"),
+    ("fair1_wave_hello", "fair1_jumping"),
+    ("fair1_zombie", "10_01"),
+    ("131_01", "fair1_wave_hello"),
+)
+
+
+def clip(name: str, frames: int, fps: float):
+    if name in S.PROCEDURAL_MOTIONS:
+        return S.PROCEDURAL_MOTIONS[name](n_frames=frames, fps=fps)
+    return bvh_motion(SHARED / "bvh" / f"{name}.bvh", fps=fps, max_frames=frames)
+
+
+def mpjpe(joints, gt, rows=None) -> float | None:
+    err = score_motion(np.asarray(joints), gt).joint_error_mm[:, COLS]
+    if rows is not None:
+        err = err[rows]
+    return float(np.nanmean(err)) if np.isfinite(err).any() else None
+
+
+def _mean_pelvis_xy(m) -> np.ndarray:
+    return np.r_[m.joints[:, S.JOINTS.index("pelvis"), :2].mean(axis=0), 0.0]
+
+
+def scene_row(kind, a, b, offset_b, args, alone) -> dict:
+    t = time.perf_counter()
+    sc = synthesize_scene([a, b], [np.zeros(3), offset_b], args.voxel_mm)
+    t_synth = time.perf_counter() - t
+    t = time.perf_counter()
+    res = nssjax.run_sequence(sc.volumes, fps=sc.fps, subjects=2)
+    wall = time.perf_counter() - t
+    ts = score_tracking(res.tracking, sc)
+    scores = score_subject_motions(res, sc)
+    row = {
+        "scene": kind, "frames": sc.n_frames, "touching_frames": int(sc.touching.sum()),
+        "subjects_found": res.tracking.n_subjects, "identity_switches": ts.identity_switches, "merges": ts.merges,
+        "synth_s": t_synth, "run_s": wall, "subjects": [],
+    }  # fmt: skip
+    touch = np.asarray(sc.touching)
+    acc = ts.split_accuracy[touch]
+    row["split_accuracy_joined_min"] = float(np.nanmin(acc)) if touch.any() else None
+    row["split_accuracy_joined_mean"] = float(np.nanmean(acc)) if touch.any() else None
+    for s, (i, score) in enumerate(scores):
+        sub: dict = {"clip": sc.names[s], "mpjpe_alone_mm": alone[s]["mpjpe_mm"]}
+        if i < 0 or score is None:
+            sub.update(mpjpe_mm=None, error="no motion" if i >= 0 else "not tracked")
+            row["subjects"].append(sub)
+            continue
+        frames = res.frames[i]
+        joined = res.joined[i]
+        flagged = np.zeros(sc.n_frames, dtype=bool)
+        flagged[frames] = joined
+        err = score.joint_error_mm[:, COLS]
+        sub.update(
+            mpjpe_mm=float(np.nanmean(err)), n_frames=len(frames), joined_flagged=int(joined.sum()),
+            flags_match_touching=bool(np.array_equal(flagged, touch)),
+            mpjpe_joined_mm=float(np.nanmean(err[joined])) if joined.any() else None,
+            mpjpe_alone_joined_mm=(
+                mpjpe(alone[s]["joints"], alone[s]["gt"], rows=frames[joined]) if joined.any() else None
+            ),
+            measured=int(sum(f.name == "MEASURED" for f in res.motions[i].fill)),
+        )  # fmt: skip
+        row["subjects"].append(sub)
+    return row
+
+
+def evaluate_pair(name_a, name_b, args, log) -> dict:
+    a, b = clip(name_a, args.frames, args.fps), clip(name_b, args.frames, args.fps)
+    T = min(a.n_frames, b.n_frames)
+    a, b = a.subset(range(T)), b.subset(range(T))
+    alone = []
+    for m in (a, b):
+        seq = S.synthesize(m, args.voxel_mm)
+        t = time.perf_counter()
+        mo = nssjax.run_sequence(seq.volumes, fps=seq.fps)
+        alone.append({"mpjpe_mm": mpjpe(mo.joints, seq.joints), "joints": np.asarray(mo.joints), "gt": seq.joints,
+                      "run_s": time.perf_counter() - t})  # fmt: skip
+    vs = args.voxel_mm
+    centre = _mean_pelvis_xy(a) - _mean_pelvis_xy(b)
+    apart = np.round((centre + [args.apart_mm, 0, 0]) / vs) * vs
+    out = {"pair": [name_a, name_b], "frames": T, "alone_run_s": [x["run_s"] for x in alone], "scenes": []}
+    out["scenes"].append(scene_row("apart", a, b, apart, args, alone))
+    log(f"  apart: {json.dumps(out['scenes'][-1]['subjects'], default=str)[:300]}")
+    path = excursion(
+        T, centre + [args.touch_from_mm, 0, 0], centre + [args.near_mm, 0, 0], n_ramp=args.ramp, n_hold=args.hold
+    )
+    out["scenes"].append(scene_row("touching", a, b, path, args, alone))
+    log(f"  touching: {json.dumps(out['scenes'][-1], default=str)[:400]}")
+    return out
+
+
+def _f(x, fmt=".1f") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def markdown(result: dict) -> str:
+    m = result["meta"]
+    lines = [
+        "# Several subjects in one capture (issue 26)",
+        "",
+        f"`{m['command']}` ({m['machine']}, jax {m['jax']}, {m['wall_seconds']:.0f} s). Capsule bodies, directly "
+        f"voxelized at {m['voxel_mm']:g} mm, {m['frames']} frames at {m['fps']:g} Hz per clip; B {m['apart_mm']:g} mm "
+        f"beside A (apart), or walking from {m['touch_from_mm']:g} to {m['near_mm']:g} mm in {m['ramp']} frames, "
+        f"{m['hold']} frames there and back (touching). MPJPE: head, elbows, "
+        "wrists, knees, ankles (mm), each subject over its own frames; alone: the same clip by itself.",
+        "",
+        "| pair | scene | touching frames | flagged (A, B) | flags = touching | split accuracy joined (min / mean) | "
+        "switches | merges | MPJPE A (alone) | MPJPE B (alone) | A joined frames (alone) | B joined frames (alone) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for p in result["pairs"]:
+        for sc in p["scenes"]:
+            sa, sb = sc["subjects"]
+            lines.append(
+                f"| {' + '.join(p['pair'])} | {sc['scene']} | {sc['touching_frames']} | "
+                f"{sa.get('joined_flagged', '-')}, {sb.get('joined_flagged', '-')} | "
+                f"{'yes' if sa.get('flags_match_touching') and sb.get('flags_match_touching') else 'no'} | "
+                f"{_f(sc['split_accuracy_joined_min'], '.3f')} / {_f(sc['split_accuracy_joined_mean'], '.3f')} | "
+                f"{sc['identity_switches']} | {sc['merges']} | "
+                f"{_f(sa.get('mpjpe_mm'))} ({_f(sa['mpjpe_alone_mm'])}) | {_f(sb.get('mpjpe_mm'))} "
+                f"({_f(sb['mpjpe_alone_mm'])}) | {_f(sa.get('mpjpe_joined_mm'))} "
+                f"({_f(sa.get('mpjpe_alone_joined_mm'))}) "
+                f"| {_f(sb.get('mpjpe_joined_mm'))} ({_f(sb.get('mpjpe_alone_joined_mm'))}) |"
+            )
+    s = result["summary"]
+    lines += [
+        "",
+        f"Identity switches over all scenes: {s['identity_switches']} (target 0); merges {s['merges']}. "
+        f"Mean MPJPE, apart: {_f(s['apart_mpjpe_mm'])} mm against {_f(s['alone_mpjpe_mm'])} mm alone; touching: "
+        f"{_f(s['touching_mpjpe_mm'])} mm (on the joined frames {_f(s['touching_joined_mpjpe_mm'])} mm against "
+        f"{_f(s['alone_joined_mpjpe_mm'])} mm alone on the same frames).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def summarize(pairs) -> dict:
+    def mean(xs):
+        xs = [x for x in xs if x is not None]
+        return float(np.mean(xs)) if xs else None
+
+    scenes = [(sc, sub) for p in pairs for sc in p["scenes"] for sub in sc["subjects"]]
+    return {
+        "identity_switches": int(sum(sc["identity_switches"] for p in pairs for sc in p["scenes"])),
+        "merges": int(sum(sc["merges"] for p in pairs for sc in p["scenes"])),
+        "alone_mpjpe_mm": mean([sub["mpjpe_alone_mm"] for sc, sub in scenes if sc["scene"] == "apart"]),
+        "apart_mpjpe_mm": mean([sub.get("mpjpe_mm") for sc, sub in scenes if sc["scene"] == "apart"]),
+        "touching_mpjpe_mm": mean([sub.get("mpjpe_mm") for sc, sub in scenes if sc["scene"] == "touching"]),
+        "touching_joined_mpjpe_mm": mean(
+            [sub.get("mpjpe_joined_mm") for sc, sub in scenes if sc["scene"] == "touching"]
+        ),
+        "alone_joined_mpjpe_mm": mean(
+            [sub.get("mpjpe_alone_joined_mm") for sc, sub in scenes if sc["scene"] == "touching"]
+        ),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", type=Path, required=True)
+    ap.add_argument("--collect", nargs="+", type=Path, help="merge these result files into --json (no runs)")
+    ap.add_argument("--md", type=Path, help="Markdown table (default: subjects.md beside --json)")
+    ap.add_argument("--voxel-mm", type=float, default=50.0)
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--fps", type=float, default=10.0)
+    ap.add_argument("--apart-mm", type=float, default=2000.0)
+    ap.add_argument("--touch-from-mm", type=float, default=1600.0)
+    ap.add_argument("--near-mm", type=float, default=650.0)
+    ap.add_argument("--ramp", type=int, default=3, help="frames B takes to walk up to A (and back)")
+    ap.add_argument("--hold", type=int, default=2, help="frames B stays near A")
+    ap.add_argument("--pairs", nargs="*", default=None, help="A+B names (default: the built-in pairs)")
+    args = ap.parse_args(argv)
+    if args.collect:
+        return _write(collect([json.loads(p.read_text()) for p in args.collect]), args)
+    pairs = PAIRS if args.pairs is None else tuple(tuple(p.split("+")) for p in args.pairs)
+    log = lambda *a: print(*a, file=sys.stderr, flush=True)  # noqa: E731
+    t0 = time.perf_counter()
+    out = []
+    for a, b in pairs:
+        log(f"{a} + {b} ...")
+        out.append(evaluate_pair(a, b, args, log))
+    argv_s = " ".join(argv if argv is not None else sys.argv[1:])
+    result = {
+        "meta": {
+            "command": f"python experiments/eval_subjects.py {argv_s}",
+            "machine": platform.machine(),
+            "jax": __import__("jax").__version__,
+            "wall_seconds": time.perf_counter() - t0,
+            **{k: getattr(args, k) for k in KEYS},
+        },  # fmt: skip
+        "pairs": out,
+        "summary": summarize(out),
+    }
+    return _write(result, args)
+
+
+def collect(results: list[dict]) -> dict:
+    """One result of several runs made with the same settings (their commands and times kept)."""
+    keys = KEYS
+    if len({tuple(r["meta"][k] for k in keys) for r in results}) != 1:
+        raise SystemExit("--collect: the runs were made with different settings")
+    pairs = [p for r in results for p in r["pairs"]]
+    meta = dict(results[0]["meta"])
+    meta["command"] = "`; `".join(r["meta"]["command"] for r in results)
+    meta["wall_seconds"] = sum(r["meta"]["wall_seconds"] for r in results)
+    return {"meta": meta, "pairs": pairs, "summary": summarize(pairs)}
+
+
+def _write(result: dict, args) -> dict:
+    with atomic_open(args.json) as f:
+        f.write(json.dumps(result, indent=2))
+    with atomic_open(args.md or args.json.with_name("subjects.md")) as f:
+        f.write(markdown(result))
+    print(markdown(result), file=sys.stderr)
+    return result
+
+
+if __name__ == "__main__":
+    main()

@@ -36,6 +36,7 @@ from nssjax.evaluation import TARGET_JOINTS, score_motion
 from nssjax.evaluation.subjects import score_subject_motions, score_tracking
 from nssjax.io.atomic import atomic_open
 from nssjax.kinematics.model import JOINT_NAMES
+from nssjax.sequence.subjects import track_subjects
 from nssjax.synth.bvh_body import bvh_motion
 from nssjax.synth.scenes import excursion, synthesize_scene
 
@@ -135,6 +136,47 @@ def evaluate_pair(name_a, name_b, args, log) -> dict:
     return out
 
 
+def tracking_rows(args) -> list[dict]:
+    """Tracking alone (no motions; cheap): every built-in pair touching, three bodies apart, a subject
+    leaving the box and coming back; identity switches, merges, joined flags and split accuracy."""
+    T = args.frames
+    scenes = []
+    for a_name, b_name in PAIRS:
+        a, b = clip(a_name, T, args.fps), clip(b_name, T, args.fps)
+        n = min(a.n_frames, b.n_frames)
+        a, b = a.subset(range(n)), b.subset(range(n))
+        c = _mean_pelvis_xy(a) - _mean_pelvis_xy(b)
+        path = excursion(n, c + [args.touch_from_mm, 0, 0], c + [args.near_mm, 0, 0], n_ramp=args.ramp,
+                         n_hold=args.hold)  # fmt: skip
+        scenes.append((f"{a_name} + {b_name} touching", synthesize_scene([a, b], [np.zeros(3), path], args.voxel_mm)))
+    ms = [clip(x, T, args.fps) for x in ("waving", "walking", "jumping_jacks")]
+    scenes.append(("three bodies apart", synthesize_scene(ms, [np.zeros(3), [2200.0, 1000, 0], [-2200.0, 0, 0]],
+                                                          args.voxel_mm)))  # fmt: skip
+    n = max(T, 16)
+    box = np.array([[-700.0, -700, 0], [2500, 700, 2100]])
+    off = excursion(n, [1800.0, 0, 0], [1800.0, 1900, 0], n_ramp=6, n_hold=2)
+    two = [S.waving(n_frames=n, fps=args.fps), S.jumping_jacks(n_frames=n, fps=args.fps)]
+    scenes.append(("waving + jumping_jacks, B leaves the box and returns",
+                   synthesize_scene(two, [np.zeros(3), off], args.voxel_mm, box=box)))  # fmt: skip
+    rows = []
+    for name, sc in scenes:
+        tr = track_subjects(sc.volumes)
+        ts = score_tracking(tr, sc)
+        touch = np.asarray(sc.touching)
+        flags = all(
+            np.array_equal(tr.joined[ts.owner_of[s]], touch) for s in range(sc.n_subjects) if ts.owner_of[s] >= 0
+        )
+        rows.append({
+            "scene": name, "frames": sc.n_frames, "subjects": sc.n_subjects, "tracked": tr.n_subjects,
+            "touching_frames": int(touch.sum()), "touching_at_start": bool(touch[0]),
+            "flags_match_touching": bool(flags),
+            "identity_switches": ts.identity_switches, "merges": ts.merges,
+            "returns": [int(tr.returns[ts.owner_of[s]]) if ts.owner_of[s] >= 0 else None for s in range(sc.n_subjects)],
+            "split_accuracy_joined_min": float(np.nanmin(ts.split_accuracy[touch])) if touch.any() else None,
+        })  # fmt: skip
+    return rows
+
+
 def _f(x, fmt=".1f") -> str:
     return "-" if x is None else format(x, fmt)
 
@@ -168,6 +210,20 @@ def markdown(result: dict) -> str:
                 f"({_f(sa.get('mpjpe_alone_joined_mm'))}) "
                 f"| {_f(sb.get('mpjpe_joined_mm'))} ({_f(sb.get('mpjpe_alone_joined_mm'))}) |"
             )
+    lines += [
+        "",
+        "Tracking alone (the same settings; every pair of clips touching, three bodies, a subject leaving the box):",
+        "",
+        "| scene | frames | subjects / tracked | touching frames | joined flags = touching "
+        "| split accuracy joined (min) | switches | merges | returns |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in result["tracking"]:
+        lines.append(
+            f"| {r['scene']} | {r['frames']} | {r['subjects']} / {r['tracked']} | {r['touching_frames']}"
+            f"{' (from frame 0)' if r['touching_at_start'] else ''} | {'yes' if r['flags_match_touching'] else 'no'} | "
+            f"{_f(r['split_accuracy_joined_min'], '.3f')} | {r['identity_switches']} | {r['merges']} | {r['returns']} |"
+        )
     s = result["summary"]
     lines += [
         "",
@@ -235,6 +291,7 @@ def main(argv: list[str] | None = None) -> dict:
             **{k: getattr(args, k) for k in KEYS},
         },  # fmt: skip
         "pairs": out,
+        "tracking": tracking_rows(args),
         "summary": summarize(out),
     }
     return _write(result, args)
@@ -249,7 +306,7 @@ def collect(results: list[dict]) -> dict:
     meta = dict(results[0]["meta"])
     meta["command"] = "`; `".join(r["meta"]["command"] for r in results)
     meta["wall_seconds"] = sum(r["meta"]["wall_seconds"] for r in results)
-    return {"meta": meta, "pairs": pairs, "summary": summarize(pairs)}
+    return {"meta": meta, "pairs": pairs, "tracking": results[0]["tracking"], "summary": summarize(pairs)}
 
 
 def _write(result: dict, args) -> dict:

@@ -306,7 +306,8 @@ def collect(results: list[dict]) -> dict:
     meta = dict(results[0]["meta"])
     meta["command"] = "`; `".join(r["meta"]["command"] for r in results)
     meta["wall_seconds"] = sum(r["meta"]["wall_seconds"] for r in results)
-    return {"meta": meta, "pairs": pairs, "tracking": results[0]["tracking"], "summary": summarize(pairs)}
+    tracking = results[0].get("tracking") or tracking_rows(argparse.Namespace(**{k: meta[k] for k in keys}))
+    return {"meta": meta, "pairs": pairs, "tracking": tracking, "summary": summarize(pairs)}
 
 
 def _write(result: dict, args) -> dict:

@@ -93,6 +93,22 @@ def test_batched_frames_give_the_loops_results(frames, landmarks, mode, which):
             assert b.embedding.method == ("exact" if landmarks is None else "landmark")
 
 
+def test_batched_frames_with_the_ghost_test_give_the_loops_results(frames):
+    """``cameras=`` (nssjax.run's ghost test on the first curve, then NSS again where it asks) on the
+    walk's two frames seen by a 4-camera ring: the same Results batched. (The frames are the body's own
+    voxels, not a carved hull: a hull's ghost limbs would also exercise the cleaned-volume rerun, but
+    rendering and carving them and compiling their larger buckets took 150 s here.)"""
+    walk = [frames[0], frames[3]]
+    v0 = walk[0]
+    rig = S.ring_rig(np.r_[v0.origin[:2] + (np.array(v0.shape[:2]) - 1) * v0.voxel_size[:2] / 2, 900.0], 4)
+    cfg = nssjax.Config(frame_batching="loop")
+    loop = fb.run_frames(walk, cfg, cameras=rig)
+    batched = fb.run_frames(walk, dataclasses.replace(cfg, frame_batching="vmap", frame_batch_size=2), cameras=rig)
+    assert all(r.ghosts is not None for r in loop)  # the ghost test ran on every frame
+    for t, (a, b) in enumerate(zip(loop, batched, strict=True)):
+        _same(a, b, f"frame {t}")
+
+
 def test_a_sequence_gives_the_same_bvh_batched(tmp_path):
     vols = S.synthesize(S.walking(n_frames=6), 50.0).volumes
     paths = []

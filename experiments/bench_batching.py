@@ -21,7 +21,7 @@ first calls compile only their batched kernels; the Results are checked equal to
 (statuses, embeddings, curves, postures).
 
     python experiments/bench_batching.py --voxel-mm 50 25 --frames 8 --relax-at 50
-    # writes experiments/results/batching_cpu.{json,md} (after each voxel size and step)
+    # writes experiments/results/batching_cpu.{json,md} (after each step and mode)
 """
 
 from __future__ import annotations
@@ -147,14 +147,15 @@ def _same_results(a, b) -> bool:
     return True
 
 
-def bench_frames(voxel_mm: float, n_frames: int, repeats: int, map_batch: int) -> list[dict]:
-    """The whole frame step (run_frames) on ``n_frames`` walking frames: loop, vmap, lax.map."""
+def bench_frames(voxel_mm: float, n_frames: int, repeats: int, map_batch: int):
+    """The whole frame step (run_frames) on ``n_frames`` walking frames: loop, vmap, lax.map; yields
+    each mode's row as soon as it is measured."""
     vols = synthesize(walking(n_frames=n_frames), voxel_mm=voxel_mm).volumes
     ns = [int(v.occupancy.sum()) for v in vols]
     settings = {"loop": nssjax.Config(frame_batching="loop"),
                 "vmap": nssjax.Config(frame_batching="vmap", frame_batch_size=n_frames),
                 "map": nssjax.Config(frame_batching="map", frame_batch_size=min(map_batch, n_frames))}
-    rows, loop = [], None
+    loop = None
     for mode, cfg in settings.items():
         t = time.perf_counter()
         out = run_frames(vols, cfg)
@@ -168,14 +169,13 @@ def bench_frames(voxel_mm: float, n_frames: int, repeats: int, map_batch: int) -
         med = statistics.median(times)
         loop = out if loop is None else loop
         emb = [r.embedding for r in out if r.embedding is not None]
-        rows.append(dict(kernel="frame_step", mode=mode, voxel_mm=voxel_mm, frames=len(vols), n_points=ns,
-                         isomap=emb[0].method if emb else None, batch_size=cfg.frame_batch_size,
-                         sec_per_frame=med / len(vols), geodesic_sec_per_frame=statistics.median(geo) / len(vols),
-                         compile_seconds=max(first - med, 0.0), first_call_seconds=first,
-                         equal=_same_results(loop, out), ok=sum(r.ok for r in out)))
-        print(json.dumps({k: rows[-1][k] for k in ("kernel", "mode", "voxel_mm", "sec_per_frame", "equal")}),
-              flush=True)
-    return rows
+        row = dict(kernel="frame_step", mode=mode, voxel_mm=voxel_mm, frames=len(vols), n_points=ns,
+                   isomap=emb[0].method if emb else None, batch_size=cfg.frame_batch_size,
+                   sec_per_frame=med / len(vols), geodesic_sec_per_frame=statistics.median(geo) / len(vols),
+                   compile_seconds=max(first - med, 0.0), first_call_seconds=first,
+                   equal=_same_results(loop, out), ok=sum(r.ok for r in out))
+        print(json.dumps({k: row[k] for k in ("kernel", "mode", "voxel_mm", "sec_per_frame", "equal")}), flush=True)
+        yield row
 
 
 def markdown(rows: list[dict], meta: dict) -> str:
@@ -289,8 +289,9 @@ def main(argv=None) -> int:
             rows += bench(v, a.frames, a.landmarks, a.repeats, v in a.relax_at)
             write()
         if "frames" in a.steps:
-            rows += bench_frames(v, a.frames, a.repeats, a.map_batch)
-            write()
+            for row in bench_frames(v, a.frames, a.repeats, a.map_batch):
+                rows.append(row)
+                write()
     print(write())
     return 0
 

@@ -41,13 +41,13 @@ class Config:
             whose exclusivity (the share of their projection, in their best camera, that no other
             part of the hull covers; ``skeleton.ghosts``) is below this: ghosts of the visual
             hull. Chosen by leave-one-clip-out (``experiments/eval_ghosts.py``).
-        frame_batching: how ``run_sequence`` runs the JAX core of its frames (geodesics, MDS):
-            ``"loop"`` one frame at a time; ``"vmap"`` the frames of one size bucket stacked under
-            ``jax.vmap``, ``frame_batch_size`` at a time; ``"map"`` a bucket's frames in one call
-            of ``lax.map`` with ``batch_size=frame_batch_size``; ``"auto"`` (default) ``"vmap"``
-            on a GPU or TPU backend and ``"loop"`` on the CPU, where the loop measured faster
-            (``experiments/results/batching_cpu.md``). Results are those of the loop
-            (``nssjax.frames_batched``).
+        frame_batching: how ``run_sequence`` runs the geodesics of its frames (the JAX stage that
+            dominates a frame): ``"loop"`` one frame at a time; ``"vmap"`` the frames of one size
+            bucket stacked under ``jax.vmap``, ``frame_batch_size`` at a time; ``"map"`` a bucket's
+            frames in one call of ``lax.map`` with ``batch_size=frame_batch_size``; ``"auto"``
+            (default) ``"vmap"`` on a GPU or TPU backend and ``"loop"`` on the CPU, where the loop
+            measured faster (``experiments/results/batching_cpu.md``). The other stages run per
+            frame; the Results are the loop's (``nssjax.frames_batched``).
         frame_batch_size: frames a batched call holds at most (``"vmap"``, ``"map"``).
     """
 

@@ -100,17 +100,19 @@ def principal_curve_tree(
         return out
 
     innermost = int(cshell.min())
+    indptr, indices, data = links.indptr, links.indices, links.data  # row c's entries, as links.getrow(c) has them
     for c in range(C):
         s = int(cshell[c])
-        row = links.getrow(c)
-        if row.nnz == 0:
+        lo, hi = int(indptr[c]), int(indptr[c + 1])
+        if hi == lo:
             continue
-        reps = np.array([find(int(j)) for j in row.indices])
+        reps = np.array([find(int(j)) for j in indices[lo:hi]])
         keep = cshell[reps] < s
         if not keep.any():
             continue
-        nb, w = np.unique(reps[keep], return_inverse=False), None
-        w = np.array([row.data[keep][reps[keep] == j].sum() for j in nb])
+        nb = np.unique(reps[keep])
+        row_data = data[lo:hi][keep]
+        w = np.array([row_data[reps[keep] == j].sum() for j in nb])
         best_shell = int(cshell[nb].max())
         if s - best_shell > max_gap and s > innermost:
             warnings.append(f"cluster {c} (shell {s}) links inward only {s - best_shell} shells in")

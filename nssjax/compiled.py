@@ -20,14 +20,22 @@ from __future__ import annotations
 
 import functools
 import gc
+import time
 
-__all__ = ["MAP_FRACTION", "ensure_map_headroom", "map_count", "map_limit"]
+__all__ = ["MAP_FRACTION", "RECHECK_S_PER_1000", "ensure_map_headroom", "map_count", "map_limit"]
 
 MAP_FRACTION = 0.75
 """Share of ``vm.max_map_count`` above which the compiled programs are dropped. Not tuned on data:
 at the default limit it leaves 16,382 mappings, some 300 programs (a first ``nssjax.run`` of a new
 size compiles about 30), and a process below it never pays for recompiling."""
 
+RECHECK_S_PER_1000 = 0.1
+"""After a count of N mappings the next count waits N / 1000 x this many seconds: reading ``/proc/self/maps``
+costs about 2.6 ms per 1,000 mappings on a loaded 2-core machine (33 ms at 12,700), so the check takes under 3 %
+of a process that calls it without pause, and the count cannot grow by much meanwhile (compiling a program
+takes 0.2-0.9 s and adds 25-50 mappings)."""
+
+_next_check = 0.0  # time.monotonic() before which ensure_map_headroom does not count again
 _MAPS = "/proc/self/maps"
 _LIMIT = "/proc/sys/vm/max_map_count"
 
@@ -54,17 +62,22 @@ def map_count() -> int | None:
 def ensure_map_headroom(fraction: float = MAP_FRACTION) -> str | None:
     """Drop JAX's compiled programs when this process holds more than ``fraction`` of the kernel's
     limit on memory mappings; return a note saying so, else None (also where nothing is known)."""
+    global _next_check
     limit = map_limit()
-    if limit is None:
+    if limit is None or time.monotonic() < _next_check:
         return None
     count = map_count()
-    if count is None or count <= fraction * limit:
+    if count is None:
+        return None
+    _next_check = time.monotonic() + RECHECK_S_PER_1000 * count / 1000
+    if count <= fraction * limit:
         return None
     import jax
 
     jax.clear_caches()
     gc.collect()
     after = map_count()
+    _next_check = 0.0
     now = f"{after:,}" if after is not None else "an unknown number of"
     return (
         f"this process held {count:,} memory mappings, {count / limit:.0%} of the kernel's limit of {limit:,} "

@@ -31,13 +31,16 @@ def test_compiled_programs_dropped_only_near_the_limit(monkeypatch):
     f = jax.jit(lambda x: x * 2 + 1)
     f(jnp.ones(3)).block_until_ready()
     assert f._cache_size() == 1
-    monkeypatch.setattr(compiled, "map_limit", lambda: 1000)
-    monkeypatch.setattr(compiled, "map_count", lambda: 700)
+    monkeypatch.setattr(compiled, "map_limit", lambda: 100_000)
+    monkeypatch.setattr(compiled, "map_count", lambda: 70_000)
+    monkeypatch.setattr(compiled, "_next_check", 0.0)
     assert compiled.ensure_map_headroom() is None
     assert f._cache_size() == 1  # below 75 %: kept
-    monkeypatch.setattr(compiled, "map_count", lambda: 900)
+    monkeypatch.setattr(compiled, "map_count", lambda: 90_000)
+    assert compiled.ensure_map_headroom() is None  # counted just now: not again for 7 s
+    monkeypatch.setattr(compiled, "_next_check", 0.0)
     note = compiled.ensure_map_headroom()
-    assert note is not None and "900 memory mappings, 90% of the kernel's limit of 1,000" in note
+    assert note is not None and "90,000 memory mappings, 90% of the kernel's limit of 100,000" in note
     assert f._cache_size() == 0  # dropped: the next call compiles again
     assert float(f(jnp.ones(3))[0]) == 3.0
     monkeypatch.setattr(compiled, "map_limit", lambda: None)  # not Linux: nothing known, nothing done
@@ -50,13 +53,13 @@ CHILD = textwrap.dedent(
     import nssjax, nssjax.synth as S
     from nssjax.compiled import map_count, map_limit
 
-    for mm in (150.0, 125.0, 100.0):  # JAX's compiled programs of three sizes
+    for mm in (150.0, 125.0, 100.0):  # JAX's compiled programs of three sizes: ~220 mappings, dropped later
         nssjax.run(S.demo_volume(mm), throw=False)
     libc = ctypes.CDLL(None, use_errno=True)
     libc.mmap.restype = ctypes.c_void_p
     libc.mmap.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_long]
     k = 0
-    while map_count() < map_limit() - 150:  # the rest of a long-lived process: all but 150 mappings taken
+    while map_count() < map_limit() - 150:  # a long-lived process: all but 150 mappings taken (a new size needs ~220)
         for _ in range(min(1000, max(1, (map_limit() - 150 - map_count()) // 2))):
             prot = 1 if k % 2 else 3  # alternating protections: the kernel cannot merge them
             assert libc.mmap(None, 4096, prot, 0x22, -1, 0) not in (None, 2**64 - 1)

@@ -5,6 +5,7 @@ and joints."""
 from __future__ import annotations
 
 import json
+import pickle
 
 import numpy as np
 import pytest
@@ -112,6 +113,9 @@ def test_pieces_below_a_body_are_left_out_and_errors():
     tr = track_subjects(vols)
     assert tr.n_subjects == 1 and list(tr.small_voxels) == [64, 64, 64]
     assert tr.volume(vols, 0, 1).n_occupied == 216
+    back = pickle.loads(pickle.dumps(tr))  # results come back from process pools
+    np.testing.assert_array_equal(back.assignment[2], tr.assignment[2])
+    assert not back.assignment[2].flags.writeable
     with pytest.raises(EmptyVolumeError, match="min_body_mm3"):
         nssjax.run_sequence([nssjax.Volume(occ[18:], VOX)] * 2, fps=10.0, subjects="all")
     for bad in (0, -1, True, "two", 1.5):

@@ -39,6 +39,7 @@ from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from ..errors import EmptyVolumeError, InvalidInputError, TopologyNotFoundError
+from ..frozenmap import pickles_read_only
 from ..types import Volume, frozen
 
 __all__ = ["MIN_BODY_MM3", "Subjects", "TrackConfig", "Tracking", "run_subjects", "split_joined", "track_subjects"]
@@ -97,6 +98,7 @@ class TrackConfig:
             raise InvalidInputError(f"TrackConfig.join_overlap must be a fraction in (0, 1], got {self.join_overlap!r}")
 
 
+@pickles_read_only
 @dataclass(frozen=True, eq=False)
 class Tracking:
     """Which subject every voxel of every frame belongs to.
@@ -379,6 +381,7 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None)
     )
 
 
+@pickles_read_only
 @dataclass(frozen=True, eq=False)
 class Subjects:
     """What ``run_sequence(..., subjects="all" | N)`` returns: one motion per subject.

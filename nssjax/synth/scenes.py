@@ -23,6 +23,7 @@ from jaxtyping import Bool, Float, Int
 from scipy import ndimage
 
 from ..errors import InvalidInputError
+from ..frozenmap import pickles_read_only
 from ..types import Volume, frozen
 from .body import body_capsules
 from .motions import JointMotion
@@ -37,6 +38,7 @@ SHARED = -2
 _BOX_26 = np.ones((3, 3, 3), dtype=bool)
 
 
+@pickles_read_only
 @dataclass(frozen=True, eq=False)
 class Scene:
     """Frames holding several synthetic bodies, and each subject's ground truth.

@@ -34,7 +34,8 @@ CHANGED = {
                     max_branching=2, shepard_power=3.0, shepard_k=8, extend_tips=False, tip_direction_nodes=4),
     PostureConfig: dict(bend_threshold_deg=8.0, min_bend_fraction=0.25, effector_fraction=0.35, effector_turn_deg=45.0,
                         effector_window_mm=120.0, hip_from_crotch=False, neck_chest=False, max_arm_drop=0.3,
-                        head_width_ratio=1.6),
+                        head_width_ratio=1.6, merged_thighs=False, merged_leg_to_torso=0.9,
+                        hip_leg_to_torso=1.5, min_arm_to_head=0.8),
     SequenceConfig: dict(cutoff_hz=4.5, order=3, symmetric=False, min_bend_deg=20.0, min_bent_frames=4,
                          min_bent_share=0.2, outlier_tolerance=0.5, track_window=5, limb_pose="ik",
                          collapsed_torso=True),  # fit_filled: a table, below

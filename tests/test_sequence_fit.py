@@ -166,3 +166,79 @@ def test_a_refused_posture_is_one_more_start_kept_only_where_it_explains_better(
     r_c, g_c, _ = fill({1: (root + np.array([0.0, 0.0, 400.0]), G)})
     np.testing.assert_allclose(r_c, r_a, atol=1e-9)
     np.testing.assert_allclose(g_c, g_a, atol=1e-9)
+
+
+def test_outside_distances_match_the_per_body_reference(frames):
+    # fit_score and misfit judge every fit: their all-bodies-at-once distances against
+    # refine.body_distances_reference's loop over bodies, on poses of the fixture and random points
+    from nssjax.refine import body_distances_reference
+    from nssjax.sequence.fit import _outside, misfit
+
+    model, root, G, Gr, V = frames
+    rng = np.random.default_rng(3)
+    P = np.concatenate([V, V.mean(0) + rng.normal(scale=400.0, size=(200, 3))])
+    for g in (G, Gr):
+        seg = np.asarray(forward_kinematics(model, root, g), dtype=np.float64)
+        want = body_distances_reference(seg, model.radii, P).min(axis=1)
+        np.testing.assert_allclose(_outside(model, seg, P), want, rtol=1e-12, atol=1e-9)
+    # misfit by its definition, brute force: voxels > 2 voxels outside, axis points > 2 voxels from every voxel
+    seg = np.asarray(forward_kinematics(model, root, G), dtype=np.float64)
+    s = np.linspace(0, 1, 11)[:, None, None]
+    axis = (seg[None, :, 0] + s * (seg[None, :, 1] - seg[None, :, 0])).reshape(-1, 3)
+    far = np.mean(body_distances_reference(seg, model.radii, V).min(1) > 2 * VOXEL)
+    unsupported = np.mean(np.linalg.norm(axis[:, None] - V[None], axis=-1).min(1) > 2 * VOXEL)
+    assert misfit(model, root, G, V, VOXEL) == pytest.approx(max(far, unsupported), abs=1e-12)
+    assert max(far, unsupported) > 0.03  # the hanging arm misses the raised arm's voxels (4%)
+
+
+def test_early_stop_fits_once_where_the_tracked_fit_explains_and_matches_the_full_schedule(frames):
+    # a frame between two postures whose voxels the tracked pose already explains (the arm where it
+    # was): one fit instead of the interpolated, tracked, backward and re-aimed ones, and the same pose
+    # within the fits' tolerance; where it does not (the arm raised), every start is still tried
+    model, root, G, Gr, V = frames
+    V0 = _voxels(model, root, G, VOXEL)
+    cfg = RefineConfig(max_steps=100)
+    M, I = Fill.MEASURED, Fill.INTERPOLATED
+
+    def fill(pts, early_stop):
+        poses = FramePoses(np.tile(root, (3, 1)), np.stack([G, G, G]), (M, I, M))
+        return fit_filled(model, poses, pts, np.array([p.mean(0) for p in pts]), cfg, VOXEL, early_stop=early_stop)
+
+    fast, rep_fast = fill([V0, V0, V0], True)
+    full, rep_full = fill([V0, V0, V0], False)
+    assert rep_fast.runs == 1 and rep_full.runs >= 3
+    assert rep_fast.fitted == rep_full.fitted == 1
+    a = np.asarray(forward_kinematics(model, fast.root[1], fast.rotations[1]))
+    b = np.asarray(forward_kinematics(model, full.root[1], full.rotations[1]))
+    assert _angles_deg(a, b).max() < 3.0 and np.linalg.norm(a - b, axis=-1).max() < 0.25 * VOXEL
+    assert fit_score(model, fast.root[1], fast.rotations[1], V0, VOXEL) < 0.9 * VOXEL
+    raised, rep = fill([V0, V, V0], True)  # the tracked fit leaves the raised arm's voxels: more starts
+    assert rep.runs >= 3
+    true = np.asarray(forward_kinematics(model, root, Gr))
+    assert _angles_deg(np.asarray(forward_kinematics(model, raised.root[1], raised.rotations[1])), true).max() < 10.0
+
+
+def test_weights_are_traced_one_compilation_for_both_passes_and_the_constant_program_agrees(frames):
+    # the proportional model's plain least-squares pass (robust_mm = prior_mm = trunk_prior_mm = 0)
+    # and its robust pass differ only in residuals.WEIGHTS: one compiled fit; each pass's result is
+    # that of the program with the weights as constants (``fit_frames.jitted(..., weights=None)``)
+    import dataclasses
+
+    from nssjax.refine import make_frames
+    from nssjax.refine.solve import fit_frames
+
+    model, root, G, Gr, V = frames
+    cfg = RefineConfig(max_steps=100)
+    coarse = dataclasses.replace(cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+    L = np.asarray(locals_from_globals(G[None], model.parents))
+    prepared = make_frames(root[None], L, [V], cfg, "test")
+    fit_frames(model, prepared, cfg)
+    n = fit_frames.jitted._cache_size()
+    traced = fit_frames(model, prepared, coarse)
+    assert fit_frames.jitted._cache_size() == n
+    # the constant program of the coarse pass only (each constant program is one more ~20 s compilation)
+    constant = fit_frames.jitted(model, prepared, coarse, None, weights=None)
+    np.testing.assert_allclose(np.asarray(traced[0]), np.asarray(constant[0]), atol=2e-3)  # rad, 100 mm
+    np.testing.assert_allclose(float(traced[4][0]), float(constant[4][0]), rtol=1e-3)
+    robust = np.asarray(fit_frames(model, prepared, cfg)[0])
+    assert np.abs(np.asarray(traced[0]) - robust).max() > 1e-2  # and the weights do reach the fit

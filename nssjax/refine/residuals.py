@@ -36,7 +36,7 @@ from .model import HEAD, cap_samples, free_ends, model_distance, pose_from_incre
 from .sdf import sample_sdf
 from .shape import apply_shape
 
-__all__ = ["Frame", "frame_residuals", "sequence_residuals", "shape_residuals"]
+__all__ = ["WEIGHTS", "Frame", "config_weights", "frame_residuals", "sequence_residuals", "shape_residuals"]
 
 
 def _hinge(d, h):
@@ -64,10 +64,27 @@ class Frame(NamedTuple):
     sdf_spacing: Float[Array, ""]  # the field's voxel size (mm)
 
 
+WEIGHTS = ("robust_mm", "prior_mm", "trunk_prior_mm")
+"""The settings ``frame_residuals`` can take as traced values (``weights``) instead of from ``cfg``."""
+
+
+def config_weights(cfg: RefineConfig) -> tuple[float, ...]:
+    """``cfg``'s ``WEIGHTS``, in that order."""
+    return tuple(float(getattr(cfg, n)) for n in WEIGHTS)
+
+
+def _cauchy(r, c):
+    return c * jnp.sqrt(jnp.log1p((r / c) ** 2) + 1e-12)
+
+
 def frame_residuals(
-    y: Float[Array, " P"], model: KinematicModel, frame: Frame, cfg: RefineConfig
+    y: Float[Array, " P"], model: KinematicModel, frame: Frame, cfg: RefineConfig, weights=None
 ) -> Float[Array, " R"]:
-    """All residuals of one frame (``R = N + S + P``, ``S`` the model samples when ``volume_weight > 0``)."""
+    """All residuals of one frame (``R = N + S + P``, ``S`` the model samples when ``volume_weight > 0``).
+
+    ``weights``: the ``WEIGHTS`` as an array (traced), used instead of ``cfg``'s: one compiled fit
+    serves settings that differ only in them (the proportional model's plain least-squares pass
+    and its robust pass, ``sequence.fit``); None reads them from ``cfg`` (constants)."""
     _, G, seg = pose_from_increment(model, frame.root0, frame.local0, y)
     radii = jnp.asarray(model.radii, dtype=y.dtype)
     mask = frame.mask
@@ -75,9 +92,13 @@ def frame_residuals(
     slack = cfg.slack_voxels * frame.sdf_spacing  # where, within a voxel, the surface is is unknown
     d = model_distance(seg, radii, frame.points, cfg.tau_mm)
     r = _hinge(d - slack, cfg.hinge_mm)
-    if cfg.robust_mm > 0:
-        c = cfg.robust_mm
-        r = c * jnp.sqrt(jnp.log1p((r / c) ** 2) + 1e-12)
+    if weights is None:
+        robust, prior, trunk_prior = config_weights(cfg)
+        if robust > 0:
+            r = _cauchy(r, robust)
+    else:
+        robust, prior, trunk_prior = weights[0], weights[1], weights[2]
+        r = jnp.where(robust > 0, _cauchy(r, jnp.where(robust > 0, robust, 1.0)), r)
     r_data = jnp.where(mask > 0, r, 0.0) / jnp.sqrt(n)
     parts = [r_data]
     if cfg.volume_weight > 0:
@@ -89,7 +110,7 @@ def frame_residuals(
         w = jnp.sqrt(cfg.volume_weight / s.shape[0])
         parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(v - slack, cfg.hinge_mm), 0.0))
     trunk = jnp.arange(y.shape[0]) < 6  # the root's shift and the torso's rotation
-    parts.append(jnp.where(trunk, cfg.trunk_prior_mm, cfg.prior_mm) * y)
+    parts.append(jnp.where(trunk, trunk_prior, prior) * y)
     return jnp.concatenate(parts)
 
 

@@ -19,7 +19,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from ..kinematics.model import KinematicModel
 from .config import RefineConfig
-from .residuals import Frame, frame_residuals, sequence_residuals, shape_residuals
+from .residuals import WEIGHTS, Frame, config_weights, frame_residuals, sequence_residuals, shape_residuals
 from .shape import N_SHAPE
 
 __all__ = ["fit_frame", "fit_frames", "fit_sequence", "fit_shape", "n_params", "solve_frame"]
@@ -53,6 +53,24 @@ def _jit_per_setting(fn):
         return jitted(model, *args, **kwargs)
 
     call.jitted = jitted  # for ``lower`` / compilation counts
+    return call
+
+
+def _jit_traced_weights(fn):
+    """``_jit_per_setting`` with the ``residuals.WEIGHTS`` of ``cfg`` passed as a traced array: settings
+    that differ only in those weights share one compilation (the ``cfg`` in the jit key has them at
+    their defaults). ``.jitted(..., weights=None)`` is the program with the weights as constants."""
+    jitted = jax.jit(fn, static_argnames=("cfg",))
+    canonical = dict(zip(WEIGHTS, config_weights(RefineConfig()), strict=True))
+
+    @functools.wraps(fn)
+    def call(model: KinematicModel, frames, cfg: RefineConfig, *args, **kwargs):
+        if model.arm1_side is not None:
+            model = dataclasses.replace(model, arm1_side=None)
+        w = jnp.asarray(config_weights(cfg), dtype=frames.points.dtype)
+        return jitted(model, frames, dataclasses.replace(cfg, **canonical), *args, weights=w, **kwargs)
+
+    call.jitted = jitted
     return call
 
 
@@ -91,9 +109,9 @@ def _minimize(fn, y0, args, cfg: RefineConfig, bounds, max_steps: int | None = N
     return sol.value, sol.stats["num_steps"], sol.result == optx.RESULTS.successful
 
 
-def _frame_fn(y, args):
+def _frame_fn(y, args, weights=None):
     model, frame, cfg = args
-    return frame_residuals(y, model, frame, cfg)
+    return frame_residuals(y, model, frame, cfg, weights)
 
 
 def _cost(r):
@@ -109,10 +127,11 @@ def solve_frame(model: KinematicModel, frame: Frame, cfg: RefineConfig) -> Float
     return y
 
 
-def _fit_one(model, frame, cfg, y0):
-    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg))  # noqa: E731
-    y, steps, ok = _minimize(fn, y0, (model, frame), cfg, _bounds(y0, cfg))
-    return y, steps, ok, _cost(fn(y0, (model, frame))), _cost(fn(y, (model, frame)))
+def _fit_one(model, frame, cfg, y0, weights=None):
+    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg), a[2])  # noqa: E731
+    args = (model, frame, weights)
+    y, steps, ok = _minimize(fn, y0, args, cfg, _bounds(y0, cfg))
+    return y, steps, ok, _cost(fn(y0, args)), _cost(fn(y, args))
 
 
 def _zeros(model: KinematicModel, frames: Frame, batched: bool) -> Array:
@@ -121,20 +140,23 @@ def _zeros(model: KinematicModel, frames: Frame, batched: bool) -> Array:
     return jnp.zeros(shape, dtype=frames.points.dtype)
 
 
-@_jit_per_setting
+@_jit_traced_weights
 def fit_frame(
-    model: KinematicModel, frame: Frame, cfg: RefineConfig, y0: Float[Array, " P"] | None = None
+    model: KinematicModel, frame: Frame, cfg: RefineConfig, y0: Float[Array, " P"] | None = None, *, weights=None
 ) -> tuple[Float[Array, " P"], Int[Array, ""], Bool[Array, ""], Float[Array, ""], Float[Array, ""]]:
     """One frame: (increment, steps, converged, cost at ``y0``, cost after); ``y0`` (default 0,
-    the model-free pose) is where the solve starts."""
-    return _fit_one(model, frame, cfg, _zeros(model, frame, False) if y0 is None else y0)
+    the model-free pose) is where the solve starts. The weights ``residuals.WEIGHTS`` are traced
+    (``_jit_traced_weights``): settings differing only in them share a compilation."""
+    return _fit_one(model, frame, cfg, _zeros(model, frame, False) if y0 is None else y0, weights)
 
 
-@_jit_per_setting
-def fit_frames(model: KinematicModel, frames: Frame, cfg: RefineConfig, Y0: Float[Array, "T P"] | None = None):
+@_jit_traced_weights
+def fit_frames(
+    model: KinematicModel, frames: Frame, cfg: RefineConfig, Y0: Float[Array, "T P"] | None = None, *, weights=None
+):
     """``fit_frame`` batched over the leading axis of ``frames`` (each frame on its own)."""
     Y0 = _zeros(model, frames, True) if Y0 is None else Y0
-    return jax.vmap(_fit_one, in_axes=(None, 0, None, 0))(model, frames, cfg, Y0)
+    return jax.vmap(_fit_one, in_axes=(None, 0, None, 0, None))(model, frames, cfg, Y0, weights)
 
 
 @_jit_per_setting

@@ -20,10 +20,16 @@ the best of several starts:
   kept where it lowers the score by ``RESEED_GAIN`` or more (smaller gains are within the
   score's noise: accepting any gain moved the joints away as often as nearer, CMU 131_01).
 
+The tracked start is fitted first: where its fit already explains the frame (under
+``RESEED_FRACTION`` of the voxels two voxels or further outside the model and of the model's
+axis points that far from the voxels: nothing left for a re-aimed limb), no other start is
+tried (issue 23).
+
 A fit that still does not match its voxels (``UNEXPLAINED_LIMIT``) is not kept: the frame keeps
 its interpolated pose (a volume that is no body pose, a blob where the segmentation failed), and
 a run of frames tracked outwards ends there. All fits of a sequence run on one field shape, one
-frame a call: one compilation per sequence.
+frame a call: one compilation per sequence (the proportional model's plain least-squares pass
+too: the weights it changes are traced, ``refine.solve``).
 """
 
 from __future__ import annotations
@@ -82,19 +88,56 @@ def _axis_points(seg: np.ndarray, n: int = 11) -> np.ndarray:
 
 
 def _outside(model: KinematicModel, seg: np.ndarray, points: np.ndarray) -> np.ndarray:
-    from ..refine import body_distances_reference
+    """Each point's distance outside the nearest body (negative inside): ``body_distances_reference``'s
+    minimum over bodies, all bodies at once (its per-body loop is the test reference)."""
+    from ..kinematics.body import HEAD
 
-    return body_distances_reference(seg, model.radii, points).min(axis=1)
+    P = np.asarray(points, dtype=np.float64)
+    a, d = seg[:, 0], seg[:, 1] - seg[:, 0]
+    rel = P[:, None, :] - a[None]  # (N, B, 3)
+    t = np.clip(np.einsum("nbk,bk->nb", rel, d) / np.maximum(np.einsum("bk,bk->b", d, d), 1e-12), 0.0, 1.0)
+    dist = np.linalg.norm(rel - t[..., None] * d[None], axis=-1) - np.asarray(model.radii, dtype=np.float64)
+    dist[:, HEAD] = np.linalg.norm(P - seg[HEAD, 1], axis=1) - float(model.radii[HEAD])  # a sphere
+    return dist.min(axis=1)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Judgement:
+    """How a pose explains a frame's voxels: ``fit_score`` (mm), the fraction of voxels more than
+    two voxels outside the model (``far``) and of the model's axis points more than two voxels from
+    every voxel (``unsupported``); ``misfit`` is the larger fraction."""
+
+    score: float
+    far: float
+    unsupported: float
+
+    @property
+    def misfit(self) -> float:
+        return max(self.far, self.unsupported)
+
+
+class _Judge:
+    """Judges poses against one frame's voxels (their k-d tree built once)."""
+
+    def __init__(self, points, voxel: float):
+        self.points = np.asarray(points, dtype=np.float64)
+        self.voxel = voxel
+        self.tree = cKDTree(self.points)
+
+    def __call__(self, model: KinematicModel, root, G) -> _Judgement:
+        cap = SCORE_CAP_VOXELS * self.voxel
+        seg = _segments(model, root, G)
+        out = _outside(model, seg, self.points)
+        near = self.tree.query(_axis_points(seg))[0]
+        score = float(np.clip(out, 0.0, cap).mean() + np.minimum(near, cap).mean())
+        return _Judgement(score, float(np.mean(out > 2.0 * self.voxel)), float(np.mean(near > 2.0 * self.voxel)))
 
 
 def misfit(model: KinematicModel, root, G, points, voxel: float) -> float:
     """The larger of: the fraction of ``points`` more than two voxels outside the model posed
     at (root, G), and the fraction of the model's axis points (11 a body) more than two voxels
     from every point."""
-    seg = _segments(model, root, G)
-    outside = float(np.mean(_outside(model, seg, points) > 2.0 * voxel))
-    unsupported = float(np.mean(cKDTree(points).query(_axis_points(seg))[0] > 2.0 * voxel))
-    return max(outside, unsupported)
+    return _Judge(points, voxel)(model, root, G).misfit
 
 
 def fit_score(model: KinematicModel, root, G, points: Float[np.ndarray, "N 3"], voxel: float) -> float:
@@ -102,11 +145,7 @@ def fit_score(model: KinematicModel, root, G, points: Float[np.ndarray, "N 3"], 
     the voxels' mean distance outside the model plus the mean distance of the model's axis
     points from the nearest voxel, each distance counted up to ``SCORE_CAP_VOXELS`` voxels. The
     fit's own cost is no judge between starts: its priors pull towards each start's own pose."""
-    cap = SCORE_CAP_VOXELS * voxel
-    seg = _segments(model, root, G)
-    out = np.clip(_outside(model, seg, points), 0.0, cap)
-    unsupported = np.minimum(cKDTree(points).query(_axis_points(seg))[0], cap)
-    return float(out.mean() + unsupported.mean())
+    return _Judge(points, voxel)(model, root, G).score
 
 
 def _unexplained_cluster(model: KinematicModel, seg: np.ndarray, points: np.ndarray, voxel: float):
@@ -153,7 +192,18 @@ class _Fit:
     root: np.ndarray
     G: np.ndarray
     converged: bool
-    score: float
+    judged: _Judgement
+
+    @property
+    def score(self) -> float:
+        return self.judged.score
+
+    @property
+    def explains(self) -> bool:
+        """Under ``RESEED_FRACTION`` of the voxels far outside the model and of its axis points far
+        from the voxels: nothing for another start or a re-aimed limb to find (``fit_filled``'s
+        ``early_stop``)."""
+        return self.judged.far < RESEED_FRACTION and self.judged.unsupported < RESEED_FRACTION
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,15 +218,27 @@ class FitReport:
 
 
 def fit_filled(
-    model, poses: FramePoses, point_sets, centroids, cfg, voxel: float, extra: dict | None = None
+    model,
+    poses: FramePoses,
+    point_sets,
+    centroids,
+    cfg,
+    voxel: float,
+    extra: dict | None = None,
+    *,
+    early_stop: bool = True,
 ) -> tuple[FramePoses, FitReport]:
     """The model fitted into the voxels of the filled frames of ``poses`` (the module docstring
     says from where); fitted frames become ``Fill.FITTED``. ``extra`` maps a frame to one more
     start ``(root, G)``: the model posed from a posture the proportion rule refused, which may
     still be the frame's pose (merged thighs lengthen the torso), and is kept only where it
     explains the voxels best. In the proportional-model case (no frame measured) the first frame
-    with voxels is fitted from the given pose and every fit is kept."""
-    return _Filler(model, poses, point_sets, centroids, cfg, voxel, extra or {}).run()
+    with voxels is fitted from the given pose and every fit is kept. ``early_stop`` (the default):
+    a frame whose first fit already explains its voxels (under ``RESEED_FRACTION`` of them more than
+    two voxels outside the model, and of the model's axis points more than two voxels from them)
+    tries no further start;
+    False tries every start (the schedule before issue 23, the reference its tests compare with)."""
+    return _Filler(model, poses, point_sets, centroids, cfg, voxel, extra or {}, early_stop).run()
 
 
 _POSED = (Fill.MEASURED, Fill.FITTED)  # poses a neighbour may track from
@@ -186,11 +248,11 @@ class _Filler:
     """The state of one :func:`fit_filled` call: the poses being filled, each frame's field
     (built once for all its starts), and the counts."""
 
-    def __init__(self, model, poses: FramePoses, point_sets, centroids, cfg, voxel: float, extra: dict):
+    def __init__(self, model, poses: FramePoses, point_sets, centroids, cfg, voxel: float, extra: dict, early_stop):
         from ..refine.sdf import grid_shape, lattice_spacing
 
         self.model, self.point_sets, self.centroids, self.cfg, self.voxel = model, point_sets, centroids, cfg, voxel
-        self.extra = extra
+        self.extra, self.early_stop = extra, bool(early_stop)
         self.root = np.array(poses.root, dtype=np.float64)
         self.G = np.array(poses.rotations, dtype=np.float64)
         self.fill = list(poses.fill)
@@ -200,6 +262,7 @@ class _Filler:
         shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in self.todo]
         self.shape = tuple(int(max(d)) for d in zip(*shapes, strict=True)) if shapes else ()  # one field shape
         self.fields: dict = {}
+        self.judges: dict = {}
         self.runs = self.stopped = self.dropped = 0
         self.seed: int | None = None
 
@@ -224,7 +287,12 @@ class _Filler:
             )
         pts = [self.point_sets[k]]
         r, g, _, ok = fit_poses(self.model, np.asarray(r0)[None], L0, pts, c, prepared=self.fields[key])
-        return _Fit(r[0], g[0], bool(ok[0]), fit_score(self.model, r[0], g[0], self.point_sets[k], self.voxel))
+        return _Fit(r[0], g[0], bool(ok[0]), self._judge(k)(self.model, r[0], g[0]))
+
+    def _judge(self, k) -> _Judge:
+        if k not in self.judges:
+            self.judges[k] = _Judge(self.point_sets[k], self.voxel)
+        return self.judges[k]
 
     def _reaim(self, k, best: _Fit) -> _Fit:
         """Re-aimed limbs while they gain."""
@@ -244,7 +312,7 @@ class _Filler:
     def _keep(self, k, f: _Fit) -> bool:
         """Take fit ``f`` for frame ``k`` unless it leaves too much unexplained (the seed's fits
         are all kept)."""
-        explained = misfit(self.model, f.root, f.G, self.point_sets[k], self.voxel) <= UNEXPLAINED_LIMIT
+        explained = f.judged.misfit <= UNEXPLAINED_LIMIT
         if self.seed is not None or explained:
             self.root[k], self.G[k], self.fill[k] = f.root, f.G, Fill.FITTED
             self.stopped += int(not f.converged)
@@ -262,13 +330,21 @@ class _Filler:
         def posed(j) -> bool:
             return 0 <= j < self.T and self.enough[j] and (self.fill[j] is Fill.MEASURED or j in best)
 
+        explained: set[int] = set()  # frames whose first fit explained their voxels: no more starts
         for k in gap:
-            fits = [self._once(k, *start[k])] + ([self._once(k, *self._tracked(k - 1, k))] if posed(k - 1) else [])
-            fits += [self._once(k, *self.extra[k])] if k in self.extra else []
-            best[k] = self._reaim(k, min(fits, key=lambda f: f.score))
-            self.root[k], self.G[k] = best[k].root, best[k].G  # the next frame tracks from it
+            fits = [self._once(k, *self._tracked(k - 1, k))] if posed(k - 1) else []  # the tracked neighbour first
+            if not (self.early_stop and fits and fits[0].explains):
+                fits.append(self._once(k, *start[k]))
+                fits += [self._once(k, *self.extra[k])] if k in self.extra else []
+            f = min(fits, key=lambda f: f.score)
+            if self.early_stop and f.explains:
+                explained.add(int(k))  # (nothing for a re-aimed limb to find either)
+            else:
+                f = self._reaim(k, f)
+            best[k] = f
+            self.root[k], self.G[k] = f.root, f.G  # the next frame tracks from it
         for k in gap[::-1]:
-            if posed(k + 1):
+            if posed(k + 1) and int(k) not in explained:
                 f = self._once(k, *self._tracked(k + 1, k))
                 if f.score < best[k].score:
                     best[k] = f
@@ -299,6 +375,8 @@ class _Filler:
                 if self.fill[k] is not Fill.HELD or not self.enough[k] or self.fill[src] not in _POSED:
                     break  # a held frame without voxels ends the propagation: the rest stay held
                 fits = [self._once(k, *self._tracked(src, k))]
-                fits += [self._once(k, *self.extra[k])] if k in self.extra else []
-                if not self._keep(k, self._reaim(k, min(fits, key=lambda f: f.score))):
+                if not (self.early_stop and fits[0].explains):
+                    fits += [self._once(k, *self.extra[k])] if k in self.extra else []
+                f = min(fits, key=lambda f: f.score)
+                if not self._keep(k, f if self.early_stop and f.explains else self._reaim(k, f)):
                     break

@@ -232,6 +232,14 @@ def markdown(result: dict) -> str:
         f"{_f(s['touching_mpjpe_mm'])} mm (on the joined frames {_f(s['touching_joined_mpjpe_mm'])} mm against "
         f"{_f(s['alone_joined_mpjpe_mm'])} mm alone on the same frames).",
         "",
+        "Reading it: apart, every subject's voxels are exactly its voxels alone (the offset is a multiple of the "
+        "voxel), so the same motion comes out. Touching, the joined frames are split by geodesic distance from each "
+        "subject's registered previous voxels (split accuracy above); voxels of limbs in contact still go to the "
+        "wrong body, and the limbs that touch make the frame's posture fail, so those frames are filled and fitted. "
+        "B also moves sideways at 3.2 m/s in the touching scene, which the sequence pass's 3 Hz low-pass filter "
+        "smooths: part of B's extra error is that, not the split (A stands still). A capture whose subjects are "
+        "joined from its first frame is one body to the tracker (nothing to tell them apart by): not in these scenes.",
+        "",
     ]
     return "\n".join(lines)
 

@@ -193,8 +193,9 @@ def markdown(result: dict) -> str:
         "wrists, knees, ankles (mm), each subject over its own frames; alone: the same clip by itself.",
         "",
         "| pair | scene | touching frames | flagged (A, B) | flags = touching | split accuracy joined (min / mean) | "
-        "switches | merges | MPJPE A (alone) | MPJPE B (alone) | A joined frames (alone) | B joined frames (alone) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "switches | merges | measured frames (A, B) | MPJPE A (alone) | MPJPE B (alone) | A joined frames (alone) | "
+        "B joined frames (alone) | run s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in result["pairs"]:
         for sc in p["scenes"]:
@@ -204,11 +205,11 @@ def markdown(result: dict) -> str:
                 f"{sa.get('joined_flagged', '-')}, {sb.get('joined_flagged', '-')} | "
                 f"{'yes' if sa.get('flags_match_touching') and sb.get('flags_match_touching') else 'no'} | "
                 f"{_f(sc['split_accuracy_joined_min'], '.3f')} / {_f(sc['split_accuracy_joined_mean'], '.3f')} | "
-                f"{sc['identity_switches']} | {sc['merges']} | "
+                f"{sc['identity_switches']} | {sc['merges']} | {sa.get('measured', '-')}, {sb.get('measured', '-')} | "
                 f"{_f(sa.get('mpjpe_mm'))} ({_f(sa['mpjpe_alone_mm'])}) | {_f(sb.get('mpjpe_mm'))} "
                 f"({_f(sb['mpjpe_alone_mm'])}) | {_f(sa.get('mpjpe_joined_mm'))} "
                 f"({_f(sa.get('mpjpe_alone_joined_mm'))}) "
-                f"| {_f(sb.get('mpjpe_joined_mm'))} ({_f(sb.get('mpjpe_alone_joined_mm'))}) |"
+                f"| {_f(sb.get('mpjpe_joined_mm'))} ({_f(sb.get('mpjpe_alone_joined_mm'))}) | {sc['run_s']:.0f} |"
             )
     lines += [
         "",
@@ -235,7 +236,8 @@ def markdown(result: dict) -> str:
         "Reading it: apart, every subject's voxels are exactly its voxels alone (the offset is a multiple of the "
         "voxel), so the same motion comes out. Touching, the joined frames are split by geodesic distance from each "
         "subject's registered previous voxels (split accuracy above); voxels of limbs in contact still go to the "
-        "wrong body, and the limbs that touch make the frame's posture fail, so those frames are filled and fitted. "
+        "wrong body, most joined frames keep a posture of their own but a worse one, and a few have none and are "
+        "filled and fitted (measured frames). The touching runs are slow because those fits compile new shapes. "
         "B also moves sideways at 3.2 m/s in the touching scene, which the sequence pass's 3 Hz low-pass filter "
         "smooths: part of B's extra error is that, not the split (A stands still). A capture whose subjects are "
         "joined from its first frame is one body to the tracker (nothing to tell them apart by): not in these scenes.",

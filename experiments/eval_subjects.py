@@ -237,9 +237,10 @@ def markdown(result: dict) -> str:
         "voxel), so the same motion comes out. Touching, the joined frames are split by geodesic distance from each "
         "subject's registered previous voxels (split accuracy above); voxels of limbs in contact still go to the "
         "wrong body, most joined frames keep a posture of their own but a worse one, and a few have none and are "
-        "filled and fitted (measured frames). The touching runs are slow because those fits compile new shapes. "
+        "filled and fitted (measured frames). Run s: wall seconds on 2 cores shared by six engineers' jobs (not "
+        "timings); the touching runs are slow because those fits compile new shapes. "
         "B also moves sideways at 3.2 m/s in the touching scene, which the sequence pass's 3 Hz low-pass filter "
-        "smooths: part of B's extra error is that, not the split (A stands still). A capture whose subjects are "
+        "smooths: part of B's extra error is that, not the split (A is not moved). A capture whose subjects are "
         "joined from its first frame is one body to the tracker (nothing to tell them apart by): not in these scenes.",
         "",
     ]

@@ -73,6 +73,7 @@ import nssjax.synth as S
 from nssjax.capture import Carver, VoxelGrid
 from nssjax.errors import NssjaxError
 from nssjax.evaluation import BONES, TARGET_JOINTS, score_motion
+from nssjax.io.atomic import atomic_open
 from nssjax.kinematics.model import JOINT_NAMES
 from nssjax.sequence import SequenceConfig
 from nssjax.sequence.motion import Fill
@@ -684,6 +685,9 @@ def main(argv: list[str] | None = None) -> dict:
             continue
         rows.append(row)
         log(f"| {name} | " + _cells(row) + f"  [{time.perf_counter() - t0:.0f} s]")
+        if args.cv:  # the clips so far, so that a long run cut short still gives its clips to --collect --cv
+            with atomic_open(args.json.with_suffix(".partial.json")) as fh:
+                json.dump({"clips": rows, "skipped": skipped}, fh)
     cfg = {
         k: getattr(args, k)
         for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts", "refine",

@@ -16,7 +16,9 @@ both legs) share their lengths, radii and mirrored offsets, as a human's do.
 
 A frame whose arms leave the torso far below the neck (``Posture.arms_seen`` False: the upper
 arms against the torso) gives its torso, head and legs but not its arms: arm lengths, roots and
-radii come from the frames that see the arms (all frames, with a warning, when none does).
+radii come from the frames that see the arms; when none does, the arms' lengths and shoulders
+are a human's proportions of the measured torso, head and legs (``prior.PROPORTIONS``; the
+parts seen, forearms and hands, made arms half their length rooted 400 mm off), with a warning.
 A frame whose torso curve collapsed into one branching node (``Posture.torso_seen`` False:
 chest and pelvis are that node's ends, the hips less sure) gives its head but not the torso's
 length, the hips or the legs' lengths (capsule 131_01 at 25 mm: its leg roots, 100-300 mm off,
@@ -38,6 +40,7 @@ from ..errors import TopologyNotFoundError
 from ..kinematics.body import BODIES, HEAD, LOWER, TORSO, UPPER, lower, upper
 from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture, frame_lengths
+from .prior import PROPORTIONS
 
 __all__ = ["DEFAULT_UPPER_FRACTION", "REACH_TOLERANCE", "frame_lengths", "normalized_model", "outliers"]
 
@@ -138,6 +141,18 @@ def _shoulder_guess(p: np.ndarray, d: np.ndarray, radius: np.ndarray, chest_z: f
     return out
 
 
+def _proportional_arms(lengths: np.ndarray, offsets: np.ndarray) -> None:
+    """The arms' lengths and roots (in place) from a human's proportions (``prior.PROPORTIONS``) of
+    the stature that the measured torso, head and legs give: shoulders at the chest's level, half
+    the biacromial width out, arm1's on the torso's -Y side."""
+    p = PROPORTIONS
+    measured = lengths[TORSO] + lengths[HEAD] + 0.5 * sum(lengths[upper(i)] + lengths[lower(i)] for i in (2, 3))
+    H = float(measured / (p["torso"] + p["head"] + p["thigh"] + p["shin"]))
+    for i, side in ((0, -1.0), (1, 1.0)):
+        lengths[upper(i)], lengths[lower(i)] = p["upper_arm"] * H, p["lower_arm"] * H
+        offsets[upper(i)] = (0.0, side * p["shoulder_half_width"] * H, lengths[TORSO])
+
+
 def normalized_model(
     postures: Sequence[Posture | None],
     *,
@@ -181,11 +196,13 @@ def normalized_model(
     if not measured:
         torso_rows[:] = True
     arm_rows = np.array([P.arms_seen for P in good]) & torso_rows  # the frames whose arms make the model's
-    if not arm_rows.any():
+    no_arms = not arm_rows.any()
+    if no_arms:
         arm_rows[:] = torso_rows
         warnings.append(
             "no frame of the sequence sees the arms from the shoulders (they leave the torso far below the neck "
-            "in every frame): the arms' lengths come from the parts seen and are short"
+            "in every frame): the arms' lengths and shoulders are a human's proportions (Drillis and Contini) of "
+            "the measured torso, head and legs"
         )
     L = np.stack([frame_lengths(P, measured=measured) for P in good])
     B = len(BODIES)
@@ -279,6 +296,8 @@ def normalized_model(
         radii[missing] = 0.15 * lengths[missing]
         warnings.append(f"no voxels to measure the radius of {[BODIES[b] for b in np.flatnonzero(missing)]}")
 
+    if no_arms:  # the parts seen (forearms, hands) would make short arms rooted down the arm
+        _proportional_arms(lengths, offsets)
     for u, lo in zip(UPPER, LOWER, strict=True):
         offsets[lo] = (0.0, 0.0, lengths[u])
     return KinematicModel(lengths=lengths, radii=radii, offsets=offsets, arm1_side=arm1_side), tuple(warnings)

@@ -79,8 +79,8 @@ class SequenceConfig:
             at one node) give. ``"auto"`` (the default), per frame: the frame is a measurement of
             its head, arms and legs; its labels are those of the pose interpolated from the
             frames with a torso of their own where there are such frames (the four label orders,
-            the nearest kept), else the tracked ones; it gives the model its head, arms and legs
-            but not its torso (unless no frame has one, ``normalize``); and its pose is the
+            the nearest kept), else the tracked ones; it gives the model its head (all it
+            measures where no frame has a torso of its own, ``normalize``); and its pose is the
             model fitted into its voxels from its own posture or from its neighbour's fit,
             whichever explains the voxels best (``fit.fit_score``; the frame's own pose where no
             fit is kept; without ``fit_filled``, the better of its own and its interpolated

@@ -184,7 +184,7 @@ def test_shared_voxels_marked():
 def test_auto_bounds_cover_two_people():
     from nssjax.capture.bounds import auto_bounds
 
-    rig = S.three_sided_rig(6, bounds=((-2500.0, -2000, 0), (2500, 2000, 2300)))
+    rig = S.three_sided_rig(4, bounds=((-2500.0, -2000, 0), (2500, 2000, 2300)))
     people = [(S.waving(n_frames=1), [-1000.0, 0, 0]), (S.jumping_jacks(n_frames=1), [1000.0, 300, 0])]
     masks = []
     for cam in rig:

@@ -45,7 +45,7 @@ statures 1.1-2.0 m), body i performing the i-th of the requested clips (cycled),
 sequence pass (``nssjax.sequence.run.sequence_pass``) runs with every value of every choice in
 ``CV_GRIDS[--cv-grid]`` (one choice varied at a time, the others at their defaults); per choice
 and held-out clip, the value with the lowest frame-weighted MPJPE on the other clips is picked
-and scored on the held-out clip (a value that gives no motion on a clip counts
+(the default on a tie) and scored on the held-out clip (a value that gives no motion on a clip counts
 ``NO_MOTION_MM``). The JSON's ``cv`` and the Markdown's cross-validation table give, per choice,
 the in-sample MPJPE of the default, the value best on all clips, the held-out MPJPE and the
 values picked. The posture stage's thresholds (``PostureConfig``) are not in the grid: they need
@@ -336,12 +336,12 @@ def cross_validate(clips: list[dict], grid: dict) -> dict:
         folds = []
         for i, held in enumerate(rows):
             rest = rows[:i] + rows[i + 1 :]
-            pick = min(keys, key=lambda k: wmean(rest, choice, k)) if rest else dkey
+            pick = min(keys, key=lambda k: (wmean(rest, choice, k), k != dkey)) if rest else dkey  # ties: the default
             folds.append({"clip": held["bvh"], "picked": pick, "mpjpe_mm": err(held, choice, pick),
                           "default_mpjpe_mm": err(held, choice, dkey)})  # fmt: skip
         w = sum(c["frames"] for c in rows)
         held_out = sum(f["mpjpe_mm"] * c["frames"] for f, c in zip(folds, rows, strict=True)) / w if w else None
-        best = min(keys, key=lambda k: wmean(rows, choice, k)) if rows else dkey
+        best = min(keys, key=lambda k: (wmean(rows, choice, k), k != dkey)) if rows else dkey
         out[choice] = {
             "values": keys, "default": dkey,
             "in_sample_default_mpjpe_mm": wmean(rows, choice, dkey) if rows else None,

@@ -43,7 +43,7 @@ def test_cv_on_a_tiny_grid(harness, tmp_path):
     held = []
     for fold in cv["folds"]:  # each held-out clip: the value best on the other two, scored on it
         rest = [n for n in names if n != fold["clip"]]
-        pick = min(cv["values"], key=lambda k: mean(rest, k))
+        pick = min(cv["values"], key=lambda k: (mean(rest, k), k != "auto"))  # a tie goes to the default
         assert fold["picked"] == pick
         assert fold["mpjpe_mm"] == pytest.approx(score[fold["clip"]][pick])
         held.append(score[fold["clip"]][pick] * frames[fold["clip"]])

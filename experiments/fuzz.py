@@ -1148,7 +1148,7 @@ def report(
         f"`python experiments/fuzz.py --cases {n_cases} --seed {seed_} --time-budget {budget_s:g}"
         + (f" --families {' '.join(families)}" if families else "")
         + "`: "
-        f"{total} cases in {wall_s:.0f} s wall ({total / max(wall_s, 1e-9):.1f} cases/s on this machine's "
+        f"{total} cases in {wall_s:.0f} s wall ({total / max(wall_s, 1e-9):.3g} cases/s on this machine's "
         f"shared 2 cores), {n_find} finding(s), {raw} raw traceback(s). Cases count every call of a check, "
         "hypothesis's shrinking calls included.",
         "",

@@ -260,6 +260,21 @@ def _md(data: dict) -> str:
         if run.get("capture_s") is not None:
             lines += [f"Real recording: `nssjax capture --masks` (done once, not in the columns): "
                       f"{run['capture_s']:.1f} s.", ""]  # fmt: skip
+    if data.get("live"):
+        lines += ["## Live at 50 mm: `nssjax.run` (with the posture) one frame at a time, steady state", "",
+                  "`--live ROUNDS`: the demo body waving at 50 mm, every frame run once first (compilations), "
+                  "then ROUNDS passes timed frame by frame, in one process.", "",
+                  "| run | frames x rounds | s/frame (median) | frames/s | s/frame (p90) | graph | geodesics | mds "
+                  "| nss | posture | ghosts |", "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+        for tag, r in data["live"].items():
+            st = r["stage_median_s"]
+            keys = ("graph", "geodesics", "mds", "nss", "posture", "ghosts")
+            cells = " | ".join(f"{st.get(k, 0.0):.4f}" for k in keys)
+            lines.append(f"| {tag} ({r['when']}) | {r['frames']} x {r['rounds']} | {r['s_per_frame_median']:.4f} | "
+                         f"**{r['frames_per_s']:.1f}** | {r['s_per_frame_p90']:.4f} | {cells} |")  # fmt: skip
+        lines.append("")
+    if data.get("notes"):
+        lines += ["## Notes", ""] + [f"- {n}" for n in data["notes"]] + [""]
     return "\n".join(lines) + "\n"
 
 
@@ -325,9 +340,9 @@ def main(argv=None) -> int:
                     print(case, k, f"{r['process_s']:.1f} s", f"compiled {r['compilations']}",
                           f"fill {r['sequence_s'].get('fit_filled', 0):.1f} s", flush=True)  # fmt: skip
         run["cases"][case] = pairs
-    data = json.loads(js.read_text()) if js.exists() else {"runs": {}}
-    data["runs"][args.tag] = run
-    _write(args.out, data)
+        data = json.loads(js.read_text()) if js.exists() else {"runs": {}}
+        data["runs"][args.tag] = run  # written after every case: a run cut short keeps what it measured
+        _write(args.out, data)
     print(args.out.with_suffix(".md").read_text())
     return 0
 

@@ -113,6 +113,14 @@ def _count(xs) -> str:
     return ", ".join(f"{v}: {c}" for v, c in zip(vals, n, strict=True))
 
 
+def _own(r) -> int:
+    """Measured frames plus those whose own posture (torso, head, legs, hands) the fit started from,
+    its arms unseen from the shoulder (``Posture.arms_seen`` False)."""
+    arms = [f == "fitted" and (why or "").startswith("arms against the torso")
+            for f, why in zip(r["fill_list"], r["fill_reasons"], strict=True)]  # fmt: skip
+    return r["measured"] + sum(arms)
+
+
 def _md(rows: dict, times: dict, args) -> str:
     lines = [
         "# The shared real recording end to end (pose2sim_balancing)",
@@ -132,6 +140,8 @@ def _md(rows: dict, times: dict, args) -> str:
         lines.append(f"| {name} | " + " | ".join(f(rows[k], k) for k in keys) + " |")
 
     row("frames with a posture of their own", lambda r, k: f"**{r['measured']} of {r['frames']}**")
+    row("... and frames posed from their own posture, only the arms fitted (upper arms against the torso)",
+        lambda r, k: f"{_own(r)} of {r['frames']}")  # fmt: skip
     row("fill", lambda r, k: ", ".join(f"{n} {c}" for n, c in r["fill"].items() if c))
     row("limbs per frame, first curve", lambda r, k: _count(r["limbs_before"]))
     row("limbs per frame, after the ghost test", lambda r, k: _count(r["limbs_after"]))
@@ -187,7 +197,12 @@ def main(argv=None) -> int:
         "--json", type=Path, default=HERE / "results" / "real_balancing.json",
         help="the rows of every variant; a run of some variants keeps the others' rows from it",
     )  # fmt: skip
+    ap.add_argument("--md-only", action="store_true", help="write the markdown from the json, run nothing")
     args = ap.parse_args(argv)
+    if args.md_only:
+        old = json.loads(args.json.read_text())
+        args.md.write_text(_md(old["rows"], old["times"], args))
+        return 0
     if not DATA.is_dir():
         raise SystemExit(f"{DATA} is absent: this experiment needs ../shared/data")
     args.work.mkdir(parents=True, exist_ok=True)

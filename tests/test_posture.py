@@ -359,10 +359,10 @@ def test_legs_that_part_below_the_hips_raise_the_pelvis():
     assert P is not None and not P.hips_seen, res.posture_error
     low = posture(res.skeleton, res.embedding.points, PostureConfig(merged_thighs=False))
     assert low.hips_seen and "not a human's" in human_proportions(low)  # what the rule refused before
-    # the raised pelvis is nearer the true one than the fork of the legs is (measured 125 mm against
-    # 290: the capsule body's curve has legs 1.96 x its torso, the prior is a 4-camera hull's 1.35)
+    # the raised pelvis is nearer the true one than the fork of the legs is (measured 62 mm against
+    # 290; the capsule body's curve has legs 1.96 x its torso, the prior is 1.63)
     assert np.linalg.norm(P.pelvis - J[ji("pelvis")]) < 0.5 * np.linalg.norm(low.pelvis - J[ji("pelvis")])
-    assert np.linalg.norm(P.pelvis - J[ji("pelvis")]) < 6 * VOXEL
+    assert np.linalg.norm(P.pelvis - J[ji("pelvis")]) < 4 * VOXEL
     assert np.linalg.norm(P.chest - low.chest) < 1e-9 and np.linalg.norm(P.chest - J[ji("neck")]) < 3 * VOXEL
     L = frame_lengths(P)
     assert np.isnan(L[0]) and np.all(np.isnan(L[4:])) and np.all(np.isfinite(L[1:4]))

@@ -36,7 +36,10 @@ class PostureConfig:
             than either arm and at least ``kinematics.proportions.LEG_TO_HEAD`` x the head, are
             legs whose thighs merge in the hull (a few-camera visual hull fills the gap between
             them), so the legs part below the hips: the pelvis is raised up the torso until the
-            legs are ``hip_leg_to_torso`` x the torso, and ``Posture.hips_seen`` is False.
+            legs are ``hip_leg_to_torso`` x the torso, and ``Posture.hips_seen`` is False
+            (1.63: the median over every clip's postures that see their hips, synthetic and
+            real, by ``experiments/eval_seen_parts.py``; left out of a clip, the others' value
+            puts its pelvis 30 mm off, median over clips, 133 mm on the worst).
         merged_leg_to_torso, hip_leg_to_torso: see ``merged_thighs``.
         min_arm_to_head: arms whose curve (root to tip) is shorter than this many times the head
             (chest to head centre) are forearms and hands only, the upper arms against the body:
@@ -54,7 +57,7 @@ class PostureConfig:
     head_width_ratio: float = 1.4
     merged_thighs: bool = True
     merged_leg_to_torso: float = 1.0
-    hip_leg_to_torso: float = 1.35
+    hip_leg_to_torso: float = 1.63
     min_arm_to_head: float = 1.0
 
     _constraints = {

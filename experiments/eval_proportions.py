@@ -115,6 +115,40 @@ def choose(samples) -> float:
     return float(GRID[best[len(best) // 2]])
 
 
+def synthetic_clips(frames: int, voxel: float, bodies, rigs):
+    """``(name, volumes, truth joints, rig or None)`` of every shared BVH clip and procedural motion
+    (``frames`` at 10 Hz) on each body, voxelized directly (``"direct"``), carved by 4 cameras around
+    (``"ring4"``) or by the harness's N-camera rig (``"N"``); a clip that does not map is skipped
+    with a line saying why."""
+    motions = {p.stem: (lambda p=p: bvh_motion(p, fps=10.0, max_frames=frames)) for p in
+               sorted((EA.SHARED / "bvh").glob("*.bvh"))}  # fmt: skip
+    for name in ("waving", "walking", "jumping_jacks"):
+        motions[name] = lambda name=name: S.PROCEDURAL_MOTIONS[name](n_frames=frames, fps=10.0)
+    mh = None
+    if "makehuman" in bodies:
+        from nssjax.synth.makehuman import load_makehuman
+
+        mh = load_makehuman()
+    for body in bodies:
+        for name, make in motions.items():
+            try:
+                seq, sources = EA.synthesize(make(), body, voxel, None, mh)
+            except Exception as exc:  # a clip that does not map is reported, not fatal
+                print(f"{name} {body}: skipped ({exc})", flush=True)
+                continue
+            truth = [f.joints for f in seq.frames]
+            for kind in rigs:
+                key = f"{name}, {body} ({kind})"
+                if kind == "direct":
+                    yield key, seq.volumes, truth, None
+                elif kind == "ring4":
+                    rig = EG.ring_rig(seq, 4)
+                    yield key, EG.carved(seq, sources, rig, voxel), truth, rig
+                else:
+                    rig = EA.rig_for(seq, int(kind))
+                    yield key, EA.carved_volumes(seq, sources, int(kind), voxel, None), truth, rig
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", type=int, default=8)
@@ -128,36 +162,11 @@ def main(argv=None) -> int:
     ap.add_argument("--md", type=Path, default=HERE / "results" / "proportions.md")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    motions = {p.stem: (lambda p=p: bvh_motion(p, fps=10.0, max_frames=args.frames)) for p in
-               sorted((EA.SHARED / "bvh").glob("*.bvh"))}  # fmt: skip
-    for name in ("waving", "walking", "jumping_jacks"):
-        motions[name] = lambda name=name: S.PROCEDURAL_MOTIONS[name](n_frames=args.frames, fps=10.0)
     clips: dict[str, list[dict]] = {}
-    mh = None
-    if "makehuman" in args.bodies:
-        from nssjax.synth.makehuman import load_makehuman
-
-        mh = load_makehuman()
-    for body in args.bodies:
-        for name, make in motions.items():
-            try:
-                seq, sources = EA.synthesize(make(), body, args.voxel_mm, None, mh)
-            except Exception as exc:  # a clip that does not map is reported, not fatal
-                print(f"{name} {body}: skipped ({exc})", flush=True)
-                continue
-            truth = [f.joints for f in seq.frames]
-            for kind in args.rigs:
-                key = f"{name}, {body} ({kind})"
-                if kind == "direct":
-                    clips[key] = _samples(seq.volumes, truth, None)
-                elif kind == "ring4":
-                    rig = EG.ring_rig(seq, 4)
-                    clips[key] = _samples(EG.carved(seq, sources, rig, args.voxel_mm), truth, rig)
-                else:
-                    rig = EA.rig_for(seq, int(kind))
-                    clips[key] = _samples(EA.carved_volumes(seq, sources, int(kind), args.voxel_mm, None), truth, rig)
-                print(key, len(clips[key]), sum(not s["right"] for s in clips[key]), "wrong",
-                      f"{time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
+    for key, vols, truth, rig in synthetic_clips(args.frames, args.voxel_mm, args.bodies, args.rigs):
+        clips[key] = _samples(vols, truth, rig)
+        print(key, len(clips[key]), sum(not s["right"] for s in clips[key]), "wrong",
+              f"{time.perf_counter() - t0:.0f} s", flush=True)  # fmt: skip
     clips["pose2sim_balancing (real, upright truth)"] = _real(args.voxel_mm)
     rows = []
     names = list(clips)

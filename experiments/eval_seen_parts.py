@@ -34,7 +34,6 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-import eval_accuracy as EA  # noqa: E402
 import eval_ghosts as EG  # noqa: E402
 import eval_proportions as EP  # noqa: E402
 
@@ -43,7 +42,6 @@ import nssjax.synth as S  # noqa: E402
 from nssjax.kinematics import PostureConfig  # noqa: E402
 from nssjax.kinematics.posture import frame_lengths, posture  # noqa: E402
 from nssjax.kinematics.proportions import human_proportions  # noqa: E402
-from nssjax.synth.bvh_body import bvh_motion  # noqa: E402
 
 COUNTS = ("postures", "right", "old_right_accepted", "new_right_accepted", "old_wrong_accepted", "new_wrong_accepted")
 OLD = PostureConfig(merged_thighs=False, min_arm_to_head=0.0)
@@ -110,35 +108,10 @@ def main(argv=None) -> int:
     ap.add_argument("--md", type=Path, default=HERE / "results" / "seen_parts.md")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    motions = {p.stem: (lambda p=p: bvh_motion(p, fps=10.0, max_frames=args.frames)) for p in
-               sorted((EA.SHARED / "bvh").glob("*.bvh"))}  # fmt: skip
-    for name in ("waving", "walking", "jumping_jacks"):
-        motions[name] = lambda name=name: S.PROCEDURAL_MOTIONS[name](n_frames=args.frames, fps=10.0)
     clips: dict[str, list[dict]] = {}
-    mh = None
-    if "makehuman" in args.bodies:
-        from nssjax.synth.makehuman import load_makehuman
-
-        mh = load_makehuman()
-    for body in args.bodies:
-        for name, make in motions.items():
-            try:
-                seq, sources = EA.synthesize(make(), body, args.voxel_mm, None, mh)
-            except Exception as exc:  # a clip that does not map is reported, not fatal
-                print(f"{name} {body}: skipped ({exc})", flush=True)
-                continue
-            truth = [f.joints for f in seq.frames]
-            for kind in args.rigs:
-                key = f"{name}, {body} ({kind})"
-                if kind == "direct":
-                    clips[key] = _samples(seq.volumes, truth, None)
-                elif kind == "ring4":
-                    rig = EG.ring_rig(seq, 4)
-                    clips[key] = _samples(EG.carved(seq, sources, rig, args.voxel_mm), truth, rig)
-                else:
-                    rig = EA.rig_for(seq, int(kind))
-                    clips[key] = _samples(EA.carved_volumes(seq, sources, int(kind), args.voxel_mm, None), truth, rig)
-                print(key, len(clips[key]), f"{time.perf_counter() - t0:.0f} s", flush=True)
+    for key, vols, truth, rig in EP.synthetic_clips(args.frames, args.voxel_mm, args.bodies, args.rigs):
+        clips[key] = _samples(vols, truth, rig)
+        print(key, len(clips[key]), f"{time.perf_counter() - t0:.0f} s", flush=True)
     vols, rig = EG.real_volumes(args.voxel_mm)
     clips["pose2sim_balancing (real, masks)"] = _samples(vols, None, rig)
     names = [n for n in clips if clips[n]]

@@ -197,7 +197,10 @@ def test_filled_frames_are_fitted_into_their_voxels():
     for k in filled:
         vols[k] = _fuse_arm(seq.frames[k])
     truth = np.stack([f.joints for f in seq.frames])
-    unfiltered = SequenceConfig(cutoff_hz=0)  # so that the measured frames can be compared exactly
+    # unfiltered, so that the measured frames can be compared exactly; collapsed torsos not used, so that
+    # the fused frames are held without fits (with "auto" a fused frame whose torso collapsed is posed
+    # from its own posture: frame 19 then 124 mm off, not held)
+    unfiltered = SequenceConfig(cutoff_hz=0, collapsed_torso=False)
     plain = nssjax.run_sequence(vols, fps=seq.fps, sequence=dataclasses.replace(unfiltered, fit_filled=False))
     fitted = nssjax.run_sequence(vols, fps=seq.fps, sequence=unfiltered)
     assert [k for k, f in enumerate(fitted.fill) if f is Fill.FITTED] == filled
@@ -232,12 +235,12 @@ def test_no_frame_with_five_limbs_fits_a_proportional_model():
     model of human proportions is fitted into every frame (flagged), close to the truth."""
     seq = S.synthesize(S.walking(n_frames=10), 50.0)
     vols = [_fuse_arm(f) for f in seq.frames]
-    motion = nssjax.run_sequence(vols, fps=seq.fps)
-    assert all(f is Fill.FITTED for f in motion.fill)
     # the bridge breaks the tree into six limbs; pruned and merged into five at two nodes, the
     # chest and the pelvis come out swapped (a 900-1,000 mm "head"), which the retry refuses;
-    # merged into one node (frames 0 and 3) it gives a collapsed-torso posture, which the
-    # sequence pass does not use by default
+    # merged into one node (frames 0 and 3) it gives a collapsed-torso posture, which the default
+    # (collapsed_torso "auto") poses from; without those, no frame has a posture
+    motion = nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(collapsed_torso=False))
+    assert all(f is Fill.FITTED for f in motion.fill)
     assert all(r.posture is None or not r.posture.torso_seen for r in motion.results)
     assert all(not any("redone" in w for w in r.warnings) for r in motion.results if r.posture is None)
     assert any("proportional" in w for w in motion.warnings)
@@ -245,7 +248,20 @@ def test_no_frame_with_five_limbs_fits_a_proportional_model():
     err = score_motion(motion.joints, np.stack([f.joints for f in seq.frames])).target_error_mm()
     assert err < 40.0, err  # measured 18.5 mm on 20 frames
     with pytest.raises(TopologyNotFoundError, match="no frame"):  # without the fit there is no model
-        nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(fit_filled=False))
+        nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(fit_filled=False, collapsed_torso=False))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known (issue 27): collapsed_torso 'auto' builds the model from the two collapsed frames (0 and 3), "
+    "whose fused arm spoils it: 87.6 mm, against 18.5 with the proportional model",
+)
+def test_collapsed_frames_with_a_fused_arm_pose_as_well_as_the_proportional_model():
+    seq = S.synthesize(S.walking(n_frames=10), 50.0)
+    vols = [_fuse_arm(f) for f in seq.frames]
+    auto = nssjax.run_sequence(vols, fps=seq.fps)  # the collapsed frames' postures make the model
+    assert not any("proportional" in w for w in auto.warnings)
+    assert score_motion(auto.joints, np.stack([f.joints for f in seq.frames])).target_error_mm() < 40.0
 
 
 def test_fill_gaps_roots_follow_the_anchors():

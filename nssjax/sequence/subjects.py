@@ -38,6 +38,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from ..constraints import Integer, Real, validate
 from ..errors import EmptyVolumeError, InvalidInputError, TopologyNotFoundError
 from ..frozenmap import pickles_read_only
 from ..types import Volume, frozen
@@ -82,20 +83,17 @@ class TrackConfig:
     join_overlap: float = 0.5
     seed_margin_voxels: float = 1.0
 
+    _constraints = {
+        "min_body_mm3": Real(0.0, lo_open=True),
+        "gate_mm": Real(0.0, lo_open=True),
+        "gate_growth_mm": Real(0.0),
+        "max_extrapolate": Integer(0),
+        "join_overlap": Real(0.0, 1.0, lo_open=True),
+        "seed_margin_voxels": Real(0.0),
+    }
+
     def __post_init__(self) -> None:
-        for name in ("min_body_mm3", "gate_mm"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not v > 0:
-                raise InvalidInputError(f"TrackConfig.{name} must be a positive number, got {v!r}")
-        for name in ("gate_growth_mm", "seed_margin_voxels"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not v >= 0:
-                raise InvalidInputError(f"TrackConfig.{name} must be a number >= 0, got {v!r}")
-        m = self.max_extrapolate
-        if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 0:
-            raise InvalidInputError(f"TrackConfig.max_extrapolate must be an integer >= 0, got {m!r}")
-        if not 0.0 < self.join_overlap <= 1.0:
-            raise InvalidInputError(f"TrackConfig.join_overlap must be a fraction in (0, 1], got {self.join_overlap!r}")
+        validate(self)
 
 
 @pickles_read_only

@@ -1,13 +1,15 @@
 """Plate-free silhouettes on the real pose2sim_balancing recording against the shared masks.
 
 Frames 0:100:3 (34) of the four cameras, no empty plate: :func:`nssjax.capture.plate_free`
-with a few values of ``scene_match`` (leave-one-camera-out: the value is chosen on three
-cameras, the fourth is scored; 0 = the previous method, without the scene match), against the
+with a grid of ``scene_match`` and ``subject_gap_voxels`` values (leave-one-camera-out: the pair is
+chosen on three cameras, the fourth is scored; scene_match 0 = without the scene match), against the
 baseline that fits a median background to the videos themselves (what ``BackgroundModel`` would
 do without a plate: it puts the still torso into the background). Writes
 experiments/results/real_silhouettes.md and .png.
 
-    python experiments/eval_silhouettes.py [--step 3] [--thresholds 0 14 22 30]
+    python experiments/eval_silhouettes.py [--step 3] [--thresholds 0 14 22 30] [--gaps 0 1 2]
+
+The hand-written section that starts with "## Where it fails" is kept from the previous file.
 """
 
 from __future__ import annotations
@@ -75,6 +77,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--step", type=int, default=3)
     ap.add_argument("--thresholds", type=float, nargs="+", default=[0.0, 14.0, 22.0, 30.0])
+    ap.add_argument("--gaps", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
     idx = list(range(0, 100, args.step))
     rig = load_rig()
@@ -88,13 +91,17 @@ def main():
     base_s = pf.PlateFreeSettings()
     base = [iou(b, r) for b, r in zip(median_baseline(rig, frames, base_s), refs, strict=True)]
     runs = {}
-    for th in args.thresholds:
-        t = time.perf_counter()
-        cv2.setRNGSeed(0)  # GrabCut draws from OpenCV's global generator
-        res = pf.plate_free(rig, frames, settings=pf.PlateFreeSettings(scene_match=th))
-        runs[th] = (res, [iou(m, r) for m, r in zip(res.masks, refs, strict=True)], time.perf_counter() - t)
-        print(th, [round(float(x.mean()), 3) for x in runs[th][1]], round(runs[th][2], 1), flush=True)
-    default = base_s.scene_match if base_s.scene_match in runs else args.thresholds[0]
+    for gap in args.gaps:
+        for th in args.thresholds:
+            t = time.perf_counter()
+            cv2.setRNGSeed(0)  # GrabCut draws from OpenCV's global generator
+            res = pf.plate_free(rig, frames, settings=pf.PlateFreeSettings(scene_match=th, subject_gap_voxels=gap))
+            key = (th, gap)
+            runs[key] = (res, [iou(m, r) for m, r in zip(res.masks, refs, strict=True)], time.perf_counter() - t)
+            print(key, [round(float(x.mean()), 3) for x in runs[key][1]], round(runs[key][2], 1), flush=True)
+    default = (base_s.scene_match, base_s.subject_gap_voxels)
+    if default not in runs:
+        default = next(iter(runs))
     res, ious, secs = runs[default]
     names = rig.names
     lines = [
@@ -103,7 +110,8 @@ def main():
         f"`python experiments/eval_silhouettes.py --step {args.step}`: frames 0:100:{args.step} ({len(idx)}) "
         "of 4 cameras,",
         "IoU against the shared MediaPipe masks (masks_mediapipe_pose, a learned segmenter's output, not",
-        f"ground truth). Settings: PlateFreeSettings() defaults (scene_match={default}). One machine core",
+        f"ground truth). Settings: PlateFreeSettings() defaults (scene_match={default[0]}, "
+        f"subject_gap_voxels={default[1]}). One machine core",
         "pair (2 shared cores), CPU JAX.",
         "",
         "## IoU per camera (in-sample: the default settings)",
@@ -122,9 +130,9 @@ def main():
                  f"{np.median(allb):.3f} | {allb.min():.3f} |")  # fmt: skip
     lines += [
         "",
-        "## Leave one camera out (scene_match chosen on the other three cameras)",
+        "## Leave one camera out ((scene_match, subject_gap_voxels) chosen on the other three cameras)",
         "",
-        "| held-out camera | chosen threshold | held-out mean IoU | in-sample best mean IoU (its own best threshold) |",
+        "| held-out camera | chosen (scene_match, gap) | held-out mean IoU | in-sample best mean IoU (its own best pair) |",
         "|---|---|---|---|",
     ]
     ths = list(runs)
@@ -139,10 +147,13 @@ def main():
             f"{table[:, c].max():.3f} ({ths[int(np.argmax(table[:, c]))]}) |"
         )
     lines.append(f"| mean | | {np.mean(held):.3f} | {table.max(axis=0).mean():.3f} |")
-    header = "| scene_match | " + " | ".join(names) + " | seconds |"
-    lines += ["", "Mean IoU per threshold and camera:", "", header, "|---|" + "---|" * (len(names) + 1)]
+    header = "| scene_match | subject_gap_voxels | " + " | ".join(names) + " | all | seconds |"
+    lines += ["", "Mean IoU per setting and camera:", "", header, "|---|---|" + "---|" * (len(names) + 2)]
     for t, row in zip(ths, table, strict=True):
-        lines.append(f"| {t} | " + " | ".join(f"{v:.3f}" for v in row) + f" | {runs[t][2]:.1f} |")
+        lines.append(
+            f"| {t[0]} | {t[1]} | " + " | ".join(f"{v:.3f}" for v in row)
+            + f" | {np.concatenate(runs[t][1]).mean():.3f} | {runs[t][2]:.1f} |"
+        )
     lines += [
         "",
         "## Time per stage (default settings, seconds)",
@@ -160,7 +171,13 @@ def main():
         "green: ours).",
     ]
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "real_silhouettes.md").write_text("\n".join(lines) + "\n")
+    path = OUT / "real_silhouettes.md"
+    kept = ""
+    if path.exists() and "## Where it fails" in path.read_text():
+        kept = "\n" + path.read_text()[path.read_text().index("## Where it fails"):]
+    tmp = path.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(lines) + "\n" + kept)
+    tmp.replace(path)
     picks = [0, len(idx) // 2, len(idx) - 1]
     figure(frames, refs, res.masks, picks, OUT / "real_silhouettes.png")
     print("\n".join(lines))

@@ -116,3 +116,26 @@ def test_real_recording_reduced_resolution(shared_data):
     # (experiments/results/real_silhouettes.md: 0.81 on 34 frames at full size), not the target 0.85
     assert np.mean(ious) > 0.77
     assert min(ious) > 0.72
+
+
+def test_subject_joins_pieces_across_a_small_gap():
+    """A hull broken at the knee (one empty voxel layer between thigh and shin) keeps both
+    pieces with ``subject_gap_voxels=1`` (up to two empty layers), only the larger without; a
+    blob three voxels away
+    (another person, a ghost) stays out either way, and nothing outside the occupancy enters."""
+    from nssjax.capture.plate_free import _subject
+
+    shape = (20, 8, 8)
+    g = np.zeros(shape, dtype=bool)
+    g[0:8, 2:5, 2:5] = True  # thigh, 72 voxels
+    g[9:14, 2:5, 2:5] = True  # shin, one empty layer (x = 8) below, 45 voxels
+    g[17:20, 2:4, 2:4] = True  # a blob three layers beyond the shin
+    occ = g.reshape(1, -1)
+    thigh = np.zeros(shape, dtype=bool)
+    thigh[0:8, 2:5, 2:5] = True
+    assert np.array_equal(_subject(occ, shape, 0)[0].reshape(shape), thigh)
+    joined = _subject(occ, shape, 1)[0].reshape(shape)
+    assert np.array_equal(joined, g & (np.arange(20) < 14)[:, None, None])
+    assert not (_subject(occ, shape, 1) & ~occ).any()
+    two = _subject(occ, shape, 2)[0].reshape(shape)  # up to 2 x 2 empty layers: the blob joins
+    assert np.array_equal(two, g)

@@ -13,7 +13,8 @@ image:
    the body covers in most frames but not in j is judged against frames where it is also free;
 3. multi-view consistency: the masks are carved (look-up-table carving, ``min_views``
    silhouettes, default all cameras but one), the subject's component kept (the largest of each
-   frame), projected into every camera dilated by ``support_margin_px``, and each mask keeps
+   frame, pieces at most ``2 subject_gap_voxels`` empty voxels apart joined: a standing leg
+   that holds still drops out of some views, and the hull breaks at the knee), projected into every camera dilated by ``support_margin_px``, and each mask keeps
    only what that projection covers (people and blobs the other cameras do not confirm go);
 4. ``max_iterations`` rounds of ``cv2.grabCut`` per frame and camera (``GC_INIT_WITH_MASK``)
    seeded from the masks: background beyond ``grabcut_margin_px`` of the hull's projection,
@@ -94,6 +95,7 @@ class PlateFreeSettings:
     colour_bins: int = 16  # 0: no colour odds across frames
     colour_doubt: float = 0.3
     scene_match: float = 22.0  # 0: off; chosen leave-one-camera-out on pose2sim_balancing (experiments/results)
+    subject_gap_voxels: int = 1  # chosen leave-one-camera-out on pose2sim_balancing (experiments/results)
 
     def __post_init__(self):
         def bad(name, why):
@@ -118,6 +120,7 @@ class PlateFreeSettings:
             "grabcut_margin_px",
             "grabcut_erode_px",
             "colour_bins",
+            "subject_gap_voxels",
         ):
             if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 0:
                 bad(name, "must be an integer >= 0")
@@ -281,12 +284,19 @@ def _clean(mask: np.ndarray, support: np.ndarray | None, s: PlateFreeSettings) -
     return m
 
 
-def _subject(occ: np.ndarray, shape) -> np.ndarray:
-    """The largest 26-connected component of each frame's occupancy (T, V) -> (T, V)."""
+def _subject(occ: np.ndarray, shape, gap: int = 0) -> np.ndarray:
+    """The subject in each frame's occupancy (T, V) -> (T, V): the voxels of the largest
+    26-connected component, where pieces at most ``2 gap`` empty voxels apart count as one (each
+    grown by ``gap`` voxels before labelling; a hull the silhouettes break at a knee or an ankle
+    keeps its legs)."""
     out = np.zeros_like(occ)
+    cross = ndi.generate_binary_structure(3, 1)
     for i, o in enumerate(occ):
-        lab, n = ndi.label(o.reshape(shape), np.ones((3, 3, 3)))
+        g = o.reshape(shape)
+        joined = ndi.binary_dilation(g, cross, iterations=gap) if gap > 0 else g
+        lab, n = ndi.label(joined, np.ones((3, 3, 3)))
         if n:
+            lab = np.where(g, lab, 0)
             sizes = np.bincount(lab.ravel())
             sizes[0] = 0
             out[i] = (lab == int(np.argmax(sizes))).ravel()
@@ -476,7 +486,7 @@ def plate_free(
 
     def consistent(ms):
         """Each view's mask where the subject's hull (carved from all views) projects."""
-        occ = _subject(carver.carve_occupancy(ms), grid.shape)
+        occ = _subject(carver.carve_occupancy(ms), grid.shape, s.subject_gap_voxels)
         if not occ.any():
             raise InvalidInputError(
                 f"the silhouettes carve no voxel in {lo.round().tolist()} .. {hi.round().tolist()} mm with "

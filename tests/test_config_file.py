@@ -37,7 +37,7 @@ CHANGED = {
                         head_width_ratio=1.6, merged_thighs=False, merged_leg_to_torso=0.9,
                         hip_leg_to_torso=1.5, min_arm_to_head=0.8),
     SequenceConfig: dict(cutoff_hz=4.5, order=3, symmetric=False, min_bend_deg=20.0, min_bent_frames=4,
-                         min_bent_share=0.2, outlier_tolerance=0.5, track_window=5, limb_pose="ik",
+                         min_bent_share=0.2, outlier_tolerance=0.5, reach_tolerance=0.8, track_window=5, limb_pose="ik",
                          collapsed_torso=True),  # fit_filled: a table, below
     RefineConfig: dict(solver="dogleg", max_steps=25, rtol=1e-5, atol=1e-7, n_points=256, min_points=30, tau_mm=4.0,
                        hinge_mm=2.0, slack_voxels=0.25, robust_mm=12.0, volume_weight=0.5, samples_per_body=8,
@@ -55,7 +55,7 @@ CHANGED = {
                             shadow_chroma=10.0, kernel_px=5, min_area_frac=0.003, hole_area_frac=0.001,
                             refine_band_px=2, far_fraction=0.35, far_threshold=16.0, far_rank=3, grabcut_margin_px=8,
                             grabcut_erode_px=2, grabcut_iterations=3, colour_bins=8, colour_doubt=0.25,
-                            scene_match=20.0),
+                            scene_match=20.0, subject_gap_voxels=2),
     SimSettings: dict(timestep=0.001, density=1000.0, frequency_hz=25.0, damping_ratio=0.8, armature=0.01,
                       gravity=9.8, gravity_compensation=True),
 }  # fmt: skip

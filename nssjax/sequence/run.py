@@ -46,7 +46,7 @@ from .fill import fill_gaps
 from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
 from .fit import UNEXPLAINED_LIMIT, fit_filled, fit_score
 from .motion import Fill, FramePoses, Motion
-from .normalize import normalized_model, outliers
+from .normalize import REACH_TOLERANCE, normalized_model, outliers
 from .pose import LIMB_POSES, pose_model
 from .prior import proportional_model, standing_pose
 
@@ -69,8 +69,11 @@ class SequenceConfig:
         min_bent_frames, min_bent_share: ... but only when at least ``max(min_bent_frames,
             min_bent_share x frames)`` such bends are seen (both sides pooled when
             ``symmetric``); fewer split it at the human proportion (``normalized_model``).
-        outlier_tolerance: frames whose torso, head or limb lengths differ from the sequence's
+        outlier_tolerance: frames whose torso or leg lengths differ from the sequence's
             median by more than this fraction are filled like frames without a posture.
+        reach_tolerance: the same for the head and the arms, whose measured lengths follow the
+            pose (where the arms leave the torso sets where the chest node falls; see
+            ``normalize.REACH_TOLERANCE``).
         track_window: earlier frames that each frame's labels are compared with.
         limb_pose: how the model's limbs are posed in a frame: ``"aim"`` (segments along the
             measured directions) or ``"ik"`` (two-link IK to the measured tip); see ``pose``.
@@ -102,6 +105,7 @@ class SequenceConfig:
     min_bent_frames: int = 3
     min_bent_share: float = 0.1
     outlier_tolerance: float = 0.35
+    reach_tolerance: float = REACH_TOLERANCE
     track_window: int = 3
     limb_pose: str = "aim"
     collapsed_torso: bool | Literal["auto"] = "auto"
@@ -113,6 +117,8 @@ class SequenceConfig:
             raise InvalidInputError(f"cutoff_hz must be None, 0 (no filtering) or a positive frequency, got {c!r}")
         if not (0.0 < self.outlier_tolerance):
             raise InvalidInputError(f"outlier_tolerance must be positive, got {self.outlier_tolerance}")
+        if not (0.0 < self.reach_tolerance):
+            raise InvalidInputError(f"reach_tolerance must be positive, got {self.reach_tolerance}")
         if isinstance(self.min_bent_frames, bool) or int(self.min_bent_frames) < 1:
             raise InvalidInputError(f"min_bent_frames must be a positive integer, got {self.min_bent_frames!r}")
         if not (0.0 <= self.min_bent_share <= 1.0):
@@ -398,7 +404,7 @@ def _correspond(results, cfg: Config, seq_cfg: SequenceConfig, centroids) -> tup
                     "its torso's curve collapsed into one branching node (arms hanging down against it): filled, "
                     "as SequenceConfig.collapsed_torso is off"
                 )
-    for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance):
+    for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance, reach_tolerance=seq_cfg.reach_tolerance):
         postures[k] = None
         reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"
     swaps = track_labels(postures, window=int(seq_cfg.track_window))

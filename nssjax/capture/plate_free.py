@@ -55,6 +55,7 @@ import numpy as np
 from jaxtyping import Bool, UInt8
 from scipy import ndimage as ndi
 
+from ..constraints import Integer, Real, validate
 from ..errors import InvalidInputError
 from .bounds import auto_bounds, scaled_rig
 from .cameras import Rig
@@ -97,59 +98,42 @@ class PlateFreeSettings:
     scene_match: float = 22.0  # 0: off; chosen leave-one-camera-out on pose2sim_balancing (experiments/results)
     subject_gap_voxels: int = 1  # chosen leave-one-camera-out on pose2sim_balancing (experiments/results)
 
-    def __post_init__(self):
-        def bad(name, why):
-            raise InvalidInputError(f"PlateFreeSettings.{name} {why}, got {getattr(self, name)!r}")
+    _constraints = {
+        "scale": Real(0.0, 1.0, lo_open=True),
+        "voxel_mm": Real(0.0, lo_open=True),
+        "min_views": Integer(1, none=True),
+        "max_iterations": Integer(1),
+        "tolerance": Real(0.0, 1.0, hi_open=True),
+        **{
+            name: Integer(0)
+            for name in (
+                "cover_margin_px", "support_margin_px", "blur_px", "kernel_px", "refine_band_px",
+                "grabcut_margin_px", "grabcut_erode_px", "colour_bins", "subject_gap_voxels",
+            )
+        },
+        "min_free_frames": Integer(1),
+        **{
+            name: Real(0.0)
+            for name in (
+                "chroma_threshold", "value_threshold", "noise_factor", "shadow_chroma", "far_threshold", "scene_match",
+            )
+        },
+        "min_area_frac": Real(0.0, 1.0, hi_open=True),
+        "hole_area_frac": Real(0.0, 1.0, hi_open=True),
+        "far_fraction": Real(0.0, 1.0, lo_open=True, hi_open=True),
+        "far_rank": Integer(1),
+        "grabcut_iterations": Integer(1),
+        "colour_doubt": Real(0.0, 1.0),
+    }  # fmt: skip
 
-        if not 0 < self.scale <= 1:
-            bad("scale", "must be in (0, 1]")
-        if not self.voxel_mm > 0:
-            bad("voxel_mm", "must be > 0 (mm)")
-        if self.min_views is not None and self.min_views < 1:
-            bad("min_views", "must be >= 1 or None")
-        if self.max_iterations < 1:
-            bad("max_iterations", "must be >= 1")
-        if not 0 <= self.tolerance < 1:
-            bad("tolerance", "must be in [0, 1)")
-        for name in (
-            "cover_margin_px",
-            "support_margin_px",
-            "blur_px",
-            "kernel_px",
-            "refine_band_px",
-            "grabcut_margin_px",
-            "grabcut_erode_px",
-            "colour_bins",
-            "subject_gap_voxels",
-        ):
-            if int(getattr(self, name)) != getattr(self, name) or getattr(self, name) < 0:
-                bad(name, "must be an integer >= 0")
-        if not 0 < self.far_fraction < 1:
-            bad("far_fraction", "must be in (0, 1)")
-        if self.far_rank < 1:
-            bad("far_rank", "must be >= 1")
-        if self.grabcut_iterations < 1:
-            bad("grabcut_iterations", "must be >= 1")
-        if not 0 <= self.colour_doubt <= 1:
-            bad("colour_doubt", "must be in [0, 1]")
-        if self.min_free_frames < 1:
-            bad("min_free_frames", "must be >= 1")
-        for name in (
-            "chroma_threshold",
-            "value_threshold",
-            "noise_factor",
-            "shadow_chroma",
-            "far_threshold",
-            "scene_match",
-        ):
-            if not getattr(self, name) >= 0:
-                bad(name, "must be >= 0")
-        lo, hi = self.shadow_ratio
-        if not 0 < lo < hi <= 1:
-            bad("shadow_ratio", "must be (lo, hi) with 0 < lo < hi <= 1")
-        for name in ("min_area_frac", "hole_area_frac"):
-            if not 0 <= getattr(self, name) < 1:
-                bad(name, "must be in [0, 1)")
+    def __post_init__(self):
+        validate(self)
+        ratio = self.shadow_ratio
+        ok = isinstance(ratio, tuple | list) and len(ratio) == 2 and all(Real().ok(r) for r in ratio)
+        if not (ok and 0 < ratio[0] < ratio[1] <= 1):
+            raise InvalidInputError(
+                f"PlateFreeSettings.shadow_ratio must be (lo, hi) with 0 < lo < hi <= 1, got {ratio!r}"
+            )
 
 
 @dataclass(frozen=True, eq=False)

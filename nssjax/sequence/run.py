@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from ..config import Config
+from ..constraints import Boolean, Integer, OneOf, Real, validate
 from ..errors import InvalidInputError, NssjaxError, TopologyNotFoundError
 from ..frames_batched import run_frames
 from ..frozenmap import FrozenMap
@@ -111,25 +112,22 @@ class SequenceConfig:
     collapsed_torso: bool | Literal["auto"] = "auto"
     fit_filled: bool | RefineConfig | None = True
 
+    _constraints = {
+        "cutoff_hz": Real(0.0, none=True),
+        "order": Integer(1),
+        "symmetric": Boolean(),
+        "min_bend_deg": Real(0.0, 180.0),
+        "min_bent_frames": Integer(1),
+        "min_bent_share": Real(0.0, 1.0),
+        "outlier_tolerance": Real(0.0, lo_open=True),
+        "reach_tolerance": Real(0.0, lo_open=True),
+        "track_window": Integer(1),
+        "limb_pose": OneOf(*LIMB_POSES),
+        "collapsed_torso": OneOf("auto", True, False),
+    }
+
     def __post_init__(self) -> None:
-        c = self.cutoff_hz
-        if c is not None and (isinstance(c, bool) or not np.isfinite(c) or c < 0):
-            raise InvalidInputError(f"cutoff_hz must be None, 0 (no filtering) or a positive frequency, got {c!r}")
-        if not (0.0 < self.outlier_tolerance):
-            raise InvalidInputError(f"outlier_tolerance must be positive, got {self.outlier_tolerance}")
-        if not (0.0 < self.reach_tolerance):
-            raise InvalidInputError(f"reach_tolerance must be positive, got {self.reach_tolerance}")
-        if isinstance(self.min_bent_frames, bool) or int(self.min_bent_frames) < 1:
-            raise InvalidInputError(f"min_bent_frames must be a positive integer, got {self.min_bent_frames!r}")
-        if not (0.0 <= self.min_bent_share <= 1.0):
-            raise InvalidInputError(f"min_bent_share must be a fraction in [0, 1], got {self.min_bent_share!r}")
-        if int(self.track_window) < 1:
-            raise InvalidInputError(f"track_window must be at least 1, got {self.track_window}")
-        c = self.collapsed_torso
-        if not (isinstance(c, (bool, np.bool_)) or (isinstance(c, str) and c == "auto")):
-            raise InvalidInputError(f'collapsed_torso must be "auto", True or False, got {c!r}')
-        if self.limb_pose not in LIMB_POSES:
-            raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {self.limb_pose!r}")
+        validate(self)
         self.fill_fit_config()  # validates
 
     def fill_fit_config(self):

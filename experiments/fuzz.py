@@ -1106,20 +1106,34 @@ def run_family(
     return stats
 
 
+def allocate(n_cases: int, weights: list[float]) -> list[int]:
+    """Cases per family: ``n_cases`` split by ``weights`` (largest remainders, so that they add up
+    to ``n_cases`` exactly), at least one each."""
+    total = sum(weights)
+    raw = [max(n_cases, len(weights)) * w / total for w in weights]
+    n = [max(1, int(r)) for r in raw]
+    while sum(n) > max(n_cases, len(n)):  # the ones raised to 1 came out of the others
+        i = min((k for k in range(len(n)) if n[k] > 1), key=lambda k: raw[k] - n[k] + 1)
+        n[i] -= 1
+    order = sorted(range(len(raw)), key=lambda i: raw[i] - n[i], reverse=True)
+    for i in order[: max(0, n_cases - sum(n))]:
+        n[i] += 1
+    return n
+
+
 def campaign(
     n_cases: int, seed_: int, budget_s: float, families=None, *, journal=None, isolate: bool = True
 ) -> dict[str, Stats]:
     """Run every family (``families``: a subset) for ``n_cases`` cases in all, within ``budget_s``;
     the isolated families' cases run in one worker process (``isolate=False``: in this one)."""
     names = list(families or FAMILIES)
-    total = sum(FAMILIES[n].weight for n in names)
+    counts = allocate(n_cases, [FAMILIES[n].weight for n in names])
     start = time.monotonic()
     out: dict[str, Stats] = {}
     worker = Worker() if isolate and any(FAMILIES[n].isolate for n in names) else None
     try:
         for i, name in enumerate(names):
-            share = FAMILIES[name].weight / total
-            n = max(1, round(n_cases * share))
+            n = counts[i]
             # each family gets its share of what is left of the budget (unused time passes on), at least
             # an even share's half (the subprocess families have few cases of many seconds each)
             left = budget_s - (time.monotonic() - start)

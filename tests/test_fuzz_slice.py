@@ -30,7 +30,6 @@ def fuzz():
 
 
 # (family, cases): the in-process families; the subprocess ones (interrupt, determinism across
-# processes) cost 5-20 s a case and run in the campaign only
 # processes) cost 5-20 s a case and run in the campaign only; the slice's command lines do not
 # run the whole pipeline
 SLICE = [("npz", 25), ("npy", 15), ("bvh", 30), ("toml", 15), ("cli", 8), ("volume", 4), ("sequence", 3)]
@@ -115,3 +114,16 @@ def test_worker_turns_a_crash_into_a_finding(fuzz):
         worker.call("selftest", {})
     finally:
         worker.close()
+
+
+def test_campaign_runs_the_cases_asked_for(fuzz):
+    """``--cases N`` splits N over the families by weight and runs N, not N - 1 (the seed-4 run
+    of 10,000 ran 9,999: each family's share was rounded on its own)."""
+    weights = [f.weight for f in fuzz.FAMILIES.values()]
+    assert fuzz.allocate(len(weights), weights) == [1] * len(weights)
+    for n in (10_000, 10_001, 12_345, 977):
+        counts = fuzz.allocate(n, weights)
+        assert sum(counts) == n and min(counts) >= 1
+        # every family within one case of its share, except those raised to one case
+        assert all(abs(c - n * w / sum(weights)) < 1 or c == 1 for c, w in zip(counts, weights, strict=True))
+    assert sum(fuzz.allocate(3, weights)) == len(weights)  # fewer cases than families: one each

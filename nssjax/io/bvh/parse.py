@@ -222,7 +222,18 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
     lines = text.splitlines()
     # The MOTION header is read line by line: frame rows must hold exactly the channel count.
     motion_line = next((n for n, line in enumerate(lines) if line.strip() == "MOTION"), None)
-    head = lines if motion_line is None else lines[:motion_line]
+    joints = _read_hierarchy(lines if motion_line is None else lines[:motion_line], path)
+    if motion_line is None:
+        last = len(lines) if lines else 1
+        raise BVHParseError("no MOTION section (truncated file?)", line=last, path=path)
+    n_frames, frame_time, pos = _motion_header(lines, motion_line + 1, path)
+    n_channels = sum(len(j.channels) for j in joints)
+    motion = _frame_rows(lines, pos, n_frames, n_channels, path)
+    return BVH(tuple(joints), frame_time, motion, path)
+
+
+def _read_hierarchy(head: list[str], path: str | None) -> list[BVHJoint]:
+    """The joints of the ``HIERARCHY ROOT ...`` section (the lines before ``MOTION``): one root, nothing after it."""
     tk = _Tokens(head, path)
     tok, line = tk.next("'HIERARCHY'")
     if tok != "HIERARCHY":
@@ -235,33 +246,36 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
     if tk.peek() is not None:
         tok, line = tk.next("")
         raise tk.error(f"unexpected '{tok}' after the hierarchy (one ROOT per file)", line)
-    if motion_line is None:
-        last = len(lines) if lines else 1
-        raise BVHParseError("no MOTION section (truncated file?)", line=last, path=path)
+    return joints
 
-    n_channels = sum(len(j.channels) for j in joints)
-    pos = motion_line + 1
 
-    def header(key: str) -> tuple[str, int]:
-        nonlocal pos
-        while pos < len(lines) and not lines[pos].strip():
-            pos += 1
-        if pos >= len(lines):
-            raise BVHParseError(f"file ends early: expected '{key}' (truncated file?)", line=len(lines), path=path)
-        text_line = lines[pos].strip()
+def _header_line(lines: list[str], pos: int, key: str, path: str | None) -> tuple[str, int]:
+    """The value after ``key`` on the first non-blank line from index ``pos``, and the index after
+    that line (which is also its 1-based line number, for messages)."""
+    while pos < len(lines) and not lines[pos].strip():
         pos += 1
-        if not text_line.startswith(key):
-            raise BVHParseError(f"expected '{key}', found '{text_line[:40]}'", line=pos, path=path)
-        return text_line[len(key) :].strip(), pos
+    if pos >= len(lines):
+        raise BVHParseError(f"file ends early: expected '{key}' (truncated file?)", line=len(lines), path=path)
+    text_line = lines[pos].strip()
+    pos += 1
+    if not text_line.startswith(key):
+        raise BVHParseError(f"expected '{key}', found '{text_line[:40]}'", line=pos, path=path)
+    return text_line[len(key) :].strip(), pos
 
-    value, ln = header("Frames:")
+
+def _motion_header(lines: list[str], pos: int, path: str | None) -> tuple[int, float, int]:
+    """``Frames:`` and ``Frame Time:`` from line index ``pos`` on, checked against the capture rates
+    and the longest clip a file may declare; returns them and the index of the first frame row."""
+    value, pos = _header_line(lines, pos, "Frames:", path)
+    ln = pos
     try:
         n_frames = int(value)
     except ValueError:
         raise BVHParseError(f"'Frames:' needs an integer, found '{value}'", line=ln, path=path) from None
     if n_frames < 0:
         raise BVHParseError(f"'Frames:' must not be negative, found {n_frames}", line=ln, path=path)
-    value, ln = header("Frame Time:")
+    value, pos = _header_line(lines, pos, "Frame Time:", path)
+    ln = pos
     try:
         frame_time = float(value)
     except ValueError:
@@ -283,6 +297,14 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
             line=ln,
             path=path,
         )
+    return n_frames, frame_time, pos
+
+
+def _frame_rows(
+    lines: list[str], pos: int, n_frames: int, n_channels: int, path: str | None
+) -> Float[np.ndarray, "T C"]:
+    """The ``n_frames`` motion rows from line index ``pos`` on (blank lines skipped), each of exactly
+    ``n_channels`` finite numbers, and nothing but blank lines after them."""
     rows = sum(1 for line in lines[pos:] if line.strip())
     if n_frames > rows:  # refused before allocating for a count the file cannot hold (one line a frame)
         raise BVHParseError(
@@ -290,7 +312,6 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
             line=len(lines),
             path=path,
         )
-
     motion = np.empty((n_frames, n_channels), dtype=np.float64)
     t = 0
     while t < n_frames:
@@ -325,7 +346,7 @@ def parse_bvh(text: str, path: str | None = None) -> BVH:
                 line=rest + 1,
                 path=path,
             )
-    return BVH(tuple(joints), frame_time, motion, path)
+    return motion
 
 
 def _show(tok: str) -> str:

@@ -252,72 +252,16 @@ def load_makehuman(folder: str | os.PathLike | None = None, *, stature_mm: float
     if "body" not in faces:
         raise InvalidInputError(f"{root / 'base.obj'} has no group 'body' (the skin)")
     skin_idx = _group_vertices(groups, "body")
-    quads = np.asarray(faces["body"])
-    if quads.ndim != 2 or quads.shape[1] not in (3, 4):
-        raise InvalidInputError("the 'body' group of base.obj must hold triangles or quads")
-    remap = np.full(len(obj_v), -1)
-    remap[skin_idx] = np.arange(len(skin_idx))
-    quads = remap[quads]
-    if np.any(quads < 0):
-        raise InvalidInputError("faces of the 'body' group use vertices outside the group")
-    tris = quads if quads.shape[1] == 3 else np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-
-    # OBJ: Y up, faces +Z, character's left +X, decimetres -> nssjax: (x, -z, y) in mm
-    def to_world(p):
-        p = np.asarray(p, dtype=np.float64)
-        return np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1) * _DM_TO_MM
-
-    world_v = to_world(obj_v)
-
-    def point(spec: dict) -> np.ndarray:
-        if spec.get("strategy") == "CUBE":
-            return world_v[_group_vertices(groups, spec["cube_name"])].mean(axis=0)
-        if spec.get("strategy") == "MEAN":
-            return world_v[np.asarray(spec["vertex_indices"])].mean(axis=0)
-        raise InvalidInputError(f"rig.cmu_mb.json: unknown joint strategy {spec.get('strategy')!r}")
-
-    # bones in an order where parents precede children
-    order: list[str] = []
-    pending = sorted(rig)
-    while pending:
-        ready = [b for b in pending if (rig[b]["parent"] or None) is None or rig[b]["parent"] in order]
-        if not ready:
-            raise InvalidInputError(f"rig.cmu_mb.json: bones {pending} have no root")
-        order += ready
-        pending = [b for b in pending if b not in ready]
-    unmapped = [b for b in order if b not in _BONE_PARTS]
-    if unmapped:
-        raise InvalidInputError(f"rig.cmu_mb.json: bones {unmapped} have no body part")
+    tris = _skin_triangles(faces["body"], len(obj_v), skin_idx)
+    world_v = _obj_to_world(obj_v)
+    order = _bone_order(rig)
     parents = np.array([order.index(rig[b]["parent"]) if rig[b]["parent"] else -1 for b in order])
-    heads = np.array([point(rig[b]["head"]) for b in order])
-    tails = np.array([point(rig[b]["tail"]) for b in order])
-
-    W = np.zeros((len(obj_v), len(order)))
-    for bi, b in enumerate(order):
-        pairs = np.asarray(weight_lists.get(b, []), dtype=np.float64).reshape(-1, 2)
-        np.add.at(W[:, bi], pairs[:, 0].astype(int), pairs[:, 1])
-    W = W[skin_idx]
-    total = W.sum(axis=1, keepdims=True)
-    if np.any(total <= 0):
-        raise InvalidInputError(f"weights.cmu_mb.json: {(total <= 0).sum()} skin vertices have no weight")
-    W = W / total
+    heads = np.array([_rig_point(rig[b]["head"], world_v, groups) for b in order])
+    tails = np.array([_rig_point(rig[b]["tail"], world_v, groups) for b in order])
+    W = _skin_weights(weight_lists, order, len(obj_v), skin_idx)
     bone_part = np.array([PARTS.index(_BONE_PARTS[b]) for b in order])
     labels = bone_part[np.argmax(W, axis=1)]
-
-    joints = np.zeros((len(JOINTS), 3))
-    joint_bones = np.zeros(len(JOINTS), dtype=np.int64)
-    for j, name in enumerate(JOINTS):
-        bone, where = _JOINT_SOURCES[name]
-        bi = order.index(bone)
-        joint_bones[j] = bi
-        if where == "head":
-            joints[j] = heads[bi]
-        elif where == "tail":
-            joints[j] = tails[bi]
-        elif where == "centre":
-            joints[j] = 0.5 * (heads[bi] + tails[bi])
-        else:
-            joints[j] = world_v[_group_vertices(groups, where)].mean(axis=0)
+    joints, joint_bones = _canonical_joints(order, heads, tails, world_v, groups)
 
     skin_v = world_v[skin_idx]
     # feet on the floor, pelvis above the origin
@@ -340,6 +284,87 @@ def load_makehuman(folder: str | os.PathLike | None = None, *, stature_mm: float
         joint_bones=joint_bones,
         source=str(root),
     )
+
+
+def _skin_triangles(body_faces: list[list[int]], n_obj_vertices: int, skin_idx: np.ndarray) -> Int[np.ndarray, "F 3"]:
+    """The skin's faces as triangles (quads split in two), indexing the skin's own vertices."""
+    quads = np.asarray(body_faces)
+    if quads.ndim != 2 or quads.shape[1] not in (3, 4):
+        raise InvalidInputError("the 'body' group of base.obj must hold triangles or quads")
+    remap = np.full(n_obj_vertices, -1)
+    remap[skin_idx] = np.arange(len(skin_idx))
+    quads = remap[quads]
+    if np.any(quads < 0):
+        raise InvalidInputError("faces of the 'body' group use vertices outside the group")
+    return quads if quads.shape[1] == 3 else np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
+
+
+def _obj_to_world(p) -> np.ndarray:
+    """OBJ: Y up, faces +Z, character's left +X, decimetres -> nssjax: (x, -z, y) in mm."""
+    p = np.asarray(p, dtype=np.float64)
+    return np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1) * _DM_TO_MM
+
+
+def _rig_point(spec: dict, world_v: np.ndarray, groups: dict) -> np.ndarray:
+    """A rig joint's position: the mean of a vertex group (``CUBE``) or of listed vertices (``MEAN``)."""
+    if spec.get("strategy") == "CUBE":
+        return world_v[_group_vertices(groups, spec["cube_name"])].mean(axis=0)
+    if spec.get("strategy") == "MEAN":
+        return world_v[np.asarray(spec["vertex_indices"])].mean(axis=0)
+    raise InvalidInputError(f"rig.cmu_mb.json: unknown joint strategy {spec.get('strategy')!r}")
+
+
+def _bone_order(rig: dict) -> list[str]:
+    """The rig's bones in an order where parents precede children, each mapped to a body part."""
+    order: list[str] = []
+    pending = sorted(rig)
+    while pending:
+        ready = [b for b in pending if (rig[b]["parent"] or None) is None or rig[b]["parent"] in order]
+        if not ready:
+            raise InvalidInputError(f"rig.cmu_mb.json: bones {pending} have no root")
+        order += ready
+        pending = [b for b in pending if b not in ready]
+    unmapped = [b for b in order if b not in _BONE_PARTS]
+    if unmapped:
+        raise InvalidInputError(f"rig.cmu_mb.json: bones {unmapped} have no body part")
+    return order
+
+
+def _skin_weights(
+    weight_lists: dict, order: list[str], n_obj_vertices: int, skin_idx: np.ndarray
+) -> Float[np.ndarray, "V B"]:
+    """The skin vertices' bone weights, columns in ``order``, each row normalised to sum to 1."""
+    W = np.zeros((n_obj_vertices, len(order)))
+    for bi, b in enumerate(order):
+        pairs = np.asarray(weight_lists.get(b, []), dtype=np.float64).reshape(-1, 2)
+        np.add.at(W[:, bi], pairs[:, 0].astype(int), pairs[:, 1])
+    W = W[skin_idx]
+    total = W.sum(axis=1, keepdims=True)
+    if np.any(total <= 0):
+        raise InvalidInputError(f"weights.cmu_mb.json: {(total <= 0).sum()} skin vertices have no weight")
+    return W / total
+
+
+def _canonical_joints(
+    order: list[str], heads: np.ndarray, tails: np.ndarray, world_v: np.ndarray, groups: dict
+) -> tuple[Float[np.ndarray, "21 3"], Int[np.ndarray, " 21"]]:
+    """The 21 canonical joints from their sources in ``_JOINT_SOURCES`` (a bone's head, tail or
+    centre, or a vertex group's mean), and the bone each is fixed in."""
+    joints = np.zeros((len(JOINTS), 3))
+    joint_bones = np.zeros(len(JOINTS), dtype=np.int64)
+    for j, name in enumerate(JOINTS):
+        bone, where = _JOINT_SOURCES[name]
+        bi = order.index(bone)
+        joint_bones[j] = bi
+        if where == "head":
+            joints[j] = heads[bi]
+        elif where == "tail":
+            joints[j] = tails[bi]
+        elif where == "centre":
+            joints[j] = 0.5 * (heads[bi] + tails[bi])
+        else:
+            joints[j] = world_v[_group_vertices(groups, where)].mean(axis=0)
+    return joints, joint_bones
 
 
 def mesh_volume_mm3(vertices: Float[np.ndarray, "V 3"], triangles: Int[np.ndarray, "F 3"]) -> float:

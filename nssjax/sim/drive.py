@@ -156,6 +156,46 @@ def simulate(
     mujoco = require_mujoco()
     s = settings or SimSettings()
     bvh = as_bvh(source)
+    duration, n = _step_count(bvh, s, max_seconds)
+    hum = map_hierarchy(bvh, upper_body=upper_body, unit_mm=unit_mm, up=up, radii=radii)
+    xml = build_mjcf(hum, s)
+    model = load_model(xml)
+    last = min(bvh.n_frames, int(np.ceil(duration / float(bvh.frame_time) + 1e-9)) + 2)  # the frames needed
+    tg = joint_targets(hum, BVH(bvh.joints, bvh.frame_time, bvh.motion[:last], bvh.path))
+    t = np.arange(n) * s.timestep
+    reference = _interpolate(tg, t)
+    run = _drive(mujoco, model, hum, reference, t, show_progress)
+    sl = slice(0, run.done)
+    act = hum.actuated
+    upright, tilt, fell_at, fall = _uprightness(hum, run, t)
+    masses = {sg.name: capsule_mass(sg, s.density) for sg in hum.segments}
+    return SimResult(
+        hum,
+        xml,
+        s,
+        hum.hinge_names(),
+        [sg.name for sg in hum.segments],
+        t[sl],
+        reference[0][sl],
+        run.angles[sl],
+        run.positions[sl],
+        run.target_positions[sl],
+        _joint_error_deg(hum, run),
+        [hum.segments[i].name for i in act],
+        run.stable,
+        run.message or "ok",
+        run.unstable_at,
+        upright,
+        tilt,
+        masses,
+        fell_at,
+        fall,
+    )
+
+
+def _step_count(bvh: BVH, s: SimSettings, max_seconds: float | None) -> tuple[float, int]:
+    """The seconds to simulate and their physics steps; refuses a clip of one frame, a
+    ``max_seconds`` that is no positive number, more than ``MAX_STEPS`` steps or fewer than two."""
     if bvh.n_frames < 2:
         raise InvalidInputError(f"{bvh.path or 'BVH'}: a motion to simulate needs at least two frames")
     where = bvh.path or "BVH"
@@ -177,14 +217,29 @@ def simulate(
         raise InvalidInputError(
             f"{where}: {duration:.6g} s is less than one physics step ({s.timestep:g} s); nothing to simulate"
         )
-    hum = map_hierarchy(bvh, upper_body=upper_body, unit_mm=unit_mm, up=up, radii=radii)
-    xml = build_mjcf(hum, s)
-    model = load_model(xml)
-    last = min(bvh.n_frames, int(np.ceil(duration / float(bvh.frame_time) + 1e-9)) + 2)  # the frames needed
-    tg = joint_targets(hum, BVH(bvh.joints, bvh.frame_time, bvh.motion[:last], bvh.path))
-    t = np.arange(n) * s.timestep
-    q_ref, qd_ref, p_ref, v_ref, quat_ref, w_ref = _interpolate(tg, t)
+    return duration, n
 
+
+@dataclass(frozen=True, eq=False)
+class _Run:
+    """What one drive recorded per physics step; the simulated arrays stay NaN from ``done`` on."""
+
+    angles: Float[np.ndarray, "N H"]  # rad, simulated hinges
+    positions: Float[np.ndarray, "N S 3"]  # segment origins, simulated
+    rotations: Float[np.ndarray, "N S 3 3"]  # segment rotations, simulated
+    target_positions: Float[np.ndarray, "N S 3"]  # the model at the target pose
+    target_rotations: Float[np.ndarray, "N S 3 3"]
+    stable: bool
+    message: str
+    unstable_at: float | None
+    done: int  # steps recorded
+
+
+def _drive(mujoco, model, hum: Humanoid, reference: tuple, t: np.ndarray, show_progress: bool) -> _Run:
+    """Step the model at each time ``t``, each step tracking the interpolated targets, and record the
+    simulated and the target segment poses; stop at the first NaN, bad acceleration or runaway hinge."""
+    q_ref, qd_ref, p_ref, v_ref, quat_ref, w_ref = reference
+    n = len(t)
     hinges = hum.hinge_names()
     H = len(hinges)
     qadr = np.array([model.jnt_qposadr[model.joint(h).id] for h in hinges], dtype=int)
@@ -223,21 +278,36 @@ def simulate(
         angles[k], pos[k], xmat[k] = qpos, data.xpos[seg_ids], data.xmat[seg_ids].reshape(S, 3, 3)
         data.ctrl[:] = np.ravel(np.stack([q_ref[k], qd_ref[k]], axis=1))  # (position, velocity) per hinge
         mujoco.mj_step(model, data)
-    sl = slice(0, done)
+    return _Run(angles, pos, xmat, tpos, txmat, stable, message, unstable_at, done)
+
+
+def _joint_error_deg(hum: Humanoid, run: _Run) -> Float[np.ndarray, "N A"]:
+    """Per recorded step and actuated segment, the angle between the simulated and the target
+    rotation relative to the parent segment."""
+    sl = slice(0, run.done)
     act = hum.actuated
     parents = [hum.segments[i].parent for i in act]
+    xmat, txmat = run.rotations, run.target_rotations
     rel_sim = np.swapaxes(xmat[sl][:, parents], -1, -2) @ xmat[sl][:, act]
     rel_ref = np.swapaxes(txmat[sl][:, parents], -1, -2) @ txmat[sl][:, act]
-    err = _rel_angle_deg(rel_sim, rel_ref)
+    return _rel_angle_deg(rel_sim, rel_ref)
+
+
+def _uprightness(hum: Humanoid, run: _Run, t: np.ndarray) -> tuple[bool | None, float | None, float | None, str]:
+    """For the floating body: whether it stayed upright (torso within ``UPRIGHT_DEG`` of vertical,
+    pelvis above half its target height), its largest tilt, and when and why it first fell;
+    ``None``s for the fixed base or a run that recorded nothing."""
     upright = tilt = fell_at = None
     fall = ""
-    if hum.floating and done > 0:
+    if hum.floating and run.done > 0:
+        sl = slice(0, run.done)
+        pos, tpos = run.positions, run.target_positions
         ti = hum.index("torso")
         a, b = (np.asarray(p) for p in hum.segments[ti].capsule)
-        tilts = _tilt_deg(xmat[sl][:, ti], b - a)
+        tilts = _tilt_deg(run.rotations[sl][:, ti], b - a)
         low = pos[sl][:, 0, 2] < 0.5 * tpos[sl][:, 0, 2]
         tilt = float(tilts.max())
-        upright = bool(tilt <= UPRIGHT_DEG and not low.any()) and stable
+        upright = bool(tilt <= UPRIGHT_DEG and not low.any()) and run.stable
         down = (tilts > UPRIGHT_DEG) | low
         if down.any():
             k = int(np.argmax(down))
@@ -247,29 +317,7 @@ def simulate(
                 if tilts[k] > UPRIGHT_DEG
                 else f"the pelvis dropped to {pos[k, 0, 2]:.2f} m, below half its target height {tpos[k, 0, 2]:.2f} m"
             )
-    masses = {sg.name: capsule_mass(sg, s.density) for sg in hum.segments}
-    return SimResult(
-        hum,
-        xml,
-        s,
-        hinges,
-        [sg.name for sg in hum.segments],
-        t[sl],
-        q_ref[sl],
-        angles[sl],
-        pos[sl],
-        tpos[sl],
-        err,
-        [hum.segments[i].name for i in act],
-        stable,
-        message or "ok",
-        unstable_at,
-        upright,
-        tilt,
-        masses,
-        fell_at,
-        fall,
-    )
+    return upright, tilt, fell_at, fall
 
 
 def save_result(result: SimResult, out: str | os.PathLike, *, plot: bool = True) -> dict[str, Path]:

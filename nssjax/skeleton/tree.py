@@ -72,33 +72,66 @@ def principal_curve_tree(
     Y = np.asarray(intrinsic, dtype=np.float64)
     n = len(Y)
     cluster, cshell = clusters_within_shells(shells.index, pairs)
-    C = len(cshell)
+    innermost = int(cshell.min())
     warnings: list[str] = []
+    links = _cluster_links(cluster, pairs, len(cshell))
+    parent, rep = _link_inward(links, cshell, max_gap, max_loop_shells, warnings)
+    cluster, parent, cshell = _compact(cluster, parent, cshell, rep)  # merged clusters share a shell
+    C = len(cshell)
+    counts = np.bincount(cluster, minlength=C)
+    means = np.zeros((C, Y.shape[1]))
+    np.add.at(means, cluster, Y)
+    means /= counts[:, None]
+    roots = np.flatnonzero(parent < 0)
+    first_roots = roots[cshell[roots] == innermost]
+    _attach_orphans(parent, cshell, means, roots, innermost, warnings)
+    intrinsic_nodes, node_shell, new_parent, point_node = _rooted(
+        parent, cshell, means, cluster, first_roots, shells.centre
+    )
+    assert n == len(point_node)
+    return ShellTree(intrinsic_nodes, node_shell.astype(np.int64), new_parent.astype(np.int64), point_node, shells,
+                     tuple(warnings))  # fmt: skip
+
+
+def _cluster_links(cluster: np.ndarray, pairs, C: int) -> sp.csr_matrix:
+    """Symmetric (C, C) counts of the overlapping point pairs that join two different clusters."""
     pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
     a, b = cluster[pairs[:, 0]], cluster[pairs[:, 1]]
     cross = a != b
     links = sp.coo_matrix((np.ones(int(cross.sum())), (a[cross], b[cross])), shape=(C, C)).tocsr()
-    links = (links + links.T).tocsr()
+    return (links + links.T).tocsr()
+
+
+def _find(rep: np.ndarray, x: int) -> int:
+    """The representative of cluster ``x`` among merged clusters (union-find, compressing ``rep``)."""
+    root = x
+    while rep[root] != root:
+        root = rep[root]
+    while rep[x] != root:
+        rep[x], x = root, rep[x]
+    return int(root)
+
+
+def _path_up(rep: np.ndarray, parent: np.ndarray, cshell: np.ndarray, x: int, stop_shell: int) -> list[int]:
+    """The representatives from cluster ``x`` up its parents while they lie at shell ``stop_shell`` or out."""
+    out = [_find(rep, x)]
+    while parent[out[-1]] >= 0:
+        up = _find(rep, int(parent[out[-1]]))
+        if cshell[up] < stop_shell:
+            break
+        out.append(up)
+    return out
+
+
+def _link_inward(
+    links: sp.csr_matrix, cshell: np.ndarray, max_gap: int, max_loop_shells: int, warnings: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each cluster's parent: the cluster of the nearest inner shell it overlaps most, after merging
+    the candidates that close a short loop. Returns the parents and the union-find representatives
+    of the merged clusters; appends what it did to ``warnings``."""
+    C = len(cshell)
     parent = np.full(C, -1, dtype=np.int64)
     rep = np.arange(C)
-
-    def find(x: int) -> int:
-        root = x
-        while rep[root] != root:
-            root = rep[root]
-        while rep[x] != root:
-            rep[x], x = root, rep[x]
-        return int(root)
-
-    def path_up(x: int, stop_shell: int) -> list[int]:
-        out = [find(x)]
-        while parent[out[-1]] >= 0:
-            up = find(int(parent[out[-1]]))
-            if cshell[up] < stop_shell:
-                break
-            out.append(up)
-        return out
-
     innermost = int(cshell.min())
     indptr, indices, data = links.indptr, links.indices, links.data  # row c's entries, as links.getrow(c) has them
     for c in range(C):
@@ -106,7 +139,7 @@ def principal_curve_tree(
         lo, hi = int(indptr[c]), int(indptr[c + 1])
         if hi == lo:
             continue
-        reps = np.array([find(int(j)) for j in indices[lo:hi]])
+        reps = np.array([_find(rep, int(j)) for j in indices[lo:hi]])
         keep = cshell[reps] < s
         if not keep.any():
             continue
@@ -119,51 +152,73 @@ def principal_curve_tree(
         at = cshell[nb] == best_shell
         cand, cw = nb[at], w[at]
         if len(cand) > 1 and max_loop_shells > 0:
-            # a short loop (the candidates meet again within max_loop_shells shells) is one
-            # cross-section cut in two by the shells, e.g. a ring of torso: merge it
-            stop = best_shell - max_loop_shells
-            paths = {int(k): path_up(int(k), stop) for k in cand}
-            merged = False
-            for i, j in itertools.combinations(sorted(paths), 2):
-                pi, pj = [find(x) for x in paths[i]], [find(x) for x in paths[j]]
-                common = set(pi) & set(pj)
-                if not common or find(i) == find(j):
-                    continue
-                meet = max(common, key=lambda x: cshell[x])
-                for x in pi[: pi.index(meet)]:
-                    for y in pj[: pj.index(meet)]:
-                        if cshell[x] == cshell[y] and find(x) != find(y):
-                            rx, ry = find(x), find(y)
-                            rep[max(rx, ry)] = min(rx, ry)
-                merged = True
-            if merged:
-                warnings.append(f"shell {best_shell}: merged clusters closing a loop within {max_loop_shells} shells")
-                reps2 = np.unique([find(int(k)) for k in cand])
-                cw = np.array([cw[[find(int(k)) == r for k in cand]].sum() for r in reps2])
-                cand = reps2
+            cand, cw = _merge_short_loops(rep, parent, cshell, cand, cw, best_shell, max_loop_shells, warnings)
         order = np.lexsort((cand, -cw))
-        parent[find(c)] = cand[order[0]]
+        parent[_find(rep, c)] = cand[order[0]]
         if len(cand) > 1:
             warnings.append(
                 f"shell {s}: a cluster touches {len(cand)} clusters of shell {best_shell}; kept the link with "
                 f"{int(cw[order[0]])} overlapping pairs, broke {len(cand) - 1} (touching limbs?)"
             )
-    # compact merged clusters
-    final = np.array([find(i) for i in range(C)])
+    return parent, rep
+
+
+def _merge_short_loops(
+    rep: np.ndarray,
+    parent: np.ndarray,
+    cshell: np.ndarray,
+    cand: np.ndarray,
+    cw: np.ndarray,
+    best_shell: int,
+    max_loop_shells: int,
+    warnings: list[str],
+) -> tuple[np.ndarray, np.ndarray]:
+    """A short loop (the candidates meet again within ``max_loop_shells`` shells) is one
+    cross-section cut in two by the shells, e.g. a ring of torso: merge it (in ``rep``). Returns
+    the candidates and their overlap counts, merged candidates summed into one."""
+    stop = best_shell - max_loop_shells
+    paths = {int(k): _path_up(rep, parent, cshell, int(k), stop) for k in cand}
+    merged = False
+    for i, j in itertools.combinations(sorted(paths), 2):
+        pi, pj = [_find(rep, x) for x in paths[i]], [_find(rep, x) for x in paths[j]]
+        common = set(pi) & set(pj)
+        if not common or _find(rep, i) == _find(rep, j):
+            continue
+        meet = max(common, key=lambda x: cshell[x])
+        for x in pi[: pi.index(meet)]:
+            for y in pj[: pj.index(meet)]:
+                if cshell[x] == cshell[y] and _find(rep, x) != _find(rep, y):
+                    rx, ry = _find(rep, x), _find(rep, y)
+                    rep[max(rx, ry)] = min(rx, ry)
+        merged = True
+    if merged:
+        warnings.append(f"shell {best_shell}: merged clusters closing a loop within {max_loop_shells} shells")
+        reps2 = np.unique([_find(rep, int(k)) for k in cand])
+        cw = np.array([cw[[_find(rep, int(k)) == r for k in cand]].sum() for r in reps2])
+        cand = reps2
+    return cand, cw
+
+
+def _compact(
+    cluster: np.ndarray, parent: np.ndarray, cshell: np.ndarray, rep: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Renumber the clusters so that each merged group is one: the points' clusters, the parents
+    and the shells of the remaining clusters."""
+    C = len(cshell)
+    final = np.array([_find(rep, i) for i in range(C)])
     keep_ids = np.unique(final)
     new_id = np.full(C, -1, dtype=np.int64)
     new_id[keep_ids] = np.arange(len(keep_ids))
     cluster = new_id[final[cluster]]
-    parent = np.array([new_id[find(int(parent[k]))] if parent[k] >= 0 else -1 for k in keep_ids], dtype=np.int64)
-    cshell = cshell[keep_ids]
-    C = len(keep_ids)
-    counts = np.bincount(cluster, minlength=C)
-    means = np.zeros((C, Y.shape[1]))
-    np.add.at(means, cluster, Y)
-    means /= counts[:, None]
-    roots = np.flatnonzero(parent < 0)
-    first_roots = roots[cshell[roots] == innermost]
-    # orphans outside the innermost shell: attach to the nearest inner cluster in intrinsic space
+    parent = np.array([new_id[_find(rep, int(parent[k]))] if parent[k] >= 0 else -1 for k in keep_ids], dtype=np.int64)
+    return cluster, parent, cshell[keep_ids]
+
+
+def _attach_orphans(
+    parent: np.ndarray, cshell: np.ndarray, means: np.ndarray, roots: np.ndarray, innermost: int, warnings: list[str]
+) -> None:
+    """Orphans outside the innermost shell: attach each (in ``parent``) to the nearest inner cluster
+    in intrinsic space."""
     for c in roots:
         if cshell[c] == innermost:
             continue
@@ -171,6 +226,20 @@ def principal_curve_tree(
         j = inner[np.argmin(np.linalg.norm(means[inner] - means[c], axis=1))]
         parent[c] = j
         warnings.append(f"cluster {c} (shell {int(cshell[c])}) overlaps no inner cluster; attached to the nearest")
+
+
+def _rooted(
+    parent: np.ndarray,
+    cshell: np.ndarray,
+    means: np.ndarray,
+    cluster: np.ndarray,
+    first_roots: np.ndarray,
+    centre: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Renumber so that the root is node 0: the one innermost cluster, or else a virtual node at the
+    mean (``centre``) that parents every root. Returns the nodes' intrinsic positions, shells,
+    parents and every point's node."""
+    C = len(cshell)
     if len(first_roots) == 1:
         root = int(first_roots[0])
         order = np.concatenate([[root], np.delete(np.arange(C), root)])
@@ -179,10 +248,9 @@ def principal_curve_tree(
         virtual = False
     else:
         order = np.arange(C)
-        intrinsic_nodes = np.vstack([shells.centre[None], means])
+        intrinsic_nodes = np.vstack([centre[None], means])
         node_shell = np.concatenate([[-1], cshell])
         virtual = True
-    # renumber: the root is node 0
     remap = np.empty(C, dtype=np.int64)
     if virtual:
         remap[order] = np.arange(C) + 1
@@ -191,7 +259,4 @@ def principal_curve_tree(
         remap[order] = np.arange(C)
         p = parent[order]
         new_parent = np.where(p < 0, -1, remap[np.maximum(p, 0)])
-    point_node = remap[cluster]
-    assert n == len(point_node)
-    return ShellTree(intrinsic_nodes, node_shell.astype(np.int64), new_parent.astype(np.int64), point_node, shells,
-                     tuple(warnings))  # fmt: skip
+    return intrinsic_nodes, node_shell, new_parent, remap[cluster]

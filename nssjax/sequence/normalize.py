@@ -188,6 +188,29 @@ def normalized_model(
             "model to build; check the volumes (nssjax.run on one frame shows what NSS finds)"
         )
     warnings: list[str] = []
+    torso_rows, arm_rows, measured, no_arms = _model_frames(good, warnings)
+    L = np.stack([frame_lengths(P, measured=measured) for P in good])
+    B = len(BODIES)
+    lengths = np.zeros(B)
+    lengths[TORSO] = float(np.median(L[torso_rows, 0]))
+    lengths[HEAD] = float(np.median(L[:, 1]))
+    offsets = _limb_roots(good, torso_rows, arm_rows, lengths[TORSO], symmetric, functional_roots)
+    offsets[HEAD] = (0.0, 0.0, lengths[TORSO])
+    total, frac = _limb_samples(good, torso_rows, arm_rows, offsets, min_bend_deg, min_segment_fraction)
+    _split_limbs(
+        lengths, total, frac, torso_rows, arm_rows, symmetric, min_bend_deg, min_bent_frames, min_bent_share, warnings
+    )
+    radii = _model_radii(good, arm_rows, lengths, symmetric, warnings)
+    if no_arms:  # the parts seen (forearms, hands) would make short arms rooted down the arm
+        _proportional_arms(lengths, offsets)
+    for u, lo in zip(UPPER, LOWER, strict=True):
+        offsets[lo] = (0.0, 0.0, lengths[u])
+    return KinematicModel(lengths=lengths, radii=radii, offsets=offsets, arm1_side=arm1_side), tuple(warnings)
+
+
+def _model_frames(good: Sequence[Posture], warnings: list[str]) -> tuple[np.ndarray, np.ndarray, bool, bool]:
+    """Which frames make the model's torso and legs, and which its arms; whether any torso was
+    measured and whether no frame sees the arms (then appends a warning)."""
     # the frames whose torso (its length, its frame, the hips on it) makes the model's: not those
     # whose torso curve collapsed into one node (``Posture.torso_seen``) or whose thighs merge in
     # the hull (``Posture.hips_seen``: the pelvis placed by a proportion), unless no other has one
@@ -204,18 +227,23 @@ def normalized_model(
             "in every frame): the arms' lengths and shoulders are a human's proportions (Drillis and Contini) of "
             "the measured torso, head and legs"
         )
-    L = np.stack([frame_lengths(P, measured=measured) for P in good])
-    B = len(BODIES)
-    lengths = np.zeros(B)
-    lengths[TORSO] = float(np.median(L[torso_rows, 0]))
-    lengths[HEAD] = float(np.median(L[:, 1]))
+    return torso_rows, arm_rows, measured, no_arms
 
-    # limb roots on the torso (torso frame, relative to the pelvis): the measured root (the first
-    # curve node past the branching node) lies down the limb, so the root is the functional joint
-    # centre, the point nearest to all frames' upper-segment lines (``functional_roots``)
+
+def _limb_roots(
+    good: Sequence[Posture],
+    torso_rows: np.ndarray,
+    arm_rows: np.ndarray,
+    torso_length: float,
+    symmetric: bool,
+    functional_roots: bool,
+) -> np.ndarray:
+    """(B, 3) offsets holding the limb roots on the torso (torso frame, relative to the pelvis),
+    the other rows zero. The measured root (the first curve node past the branching node) lies
+    down the limb, so the root is the functional joint centre, the point nearest to all frames'
+    upper-segment lines (``functional_roots``)."""
     mirror = np.array([1.0, -1.0, 1.0])  # arm1's root is on the torso's -Y side (X = Z x (arm1 - arm2))
-    offsets = np.zeros((B, 3))
-    offsets[HEAD] = (0.0, 0.0, lengths[TORSO])
+    offsets = np.zeros((len(BODIES), 3))
     r_torso = np.array([P.radii[TORSO] for P in good])
     r_torso = np.where(np.isfinite(r_torso), r_torso, np.nanmedian(r_torso) if np.any(np.isfinite(r_torso)) else 0.0)
 
@@ -228,7 +256,7 @@ def normalized_model(
         frames = arms_good if a == "arm1" else legs_good
         (pa, da), (pb, db) = _upper_lines(frames, a), _upper_lines(frames, b)
         if a == "arm1":  # the measured shoulders lie down the arm: the prior is where it meets the torso
-            qa, qb = (_shoulder_guess(p_, d_, r_torso[arm_rows], lengths[TORSO]) for p_, d_ in ((pa, da), (pb, db)))
+            qa, qb = (_shoulder_guess(p_, d_, r_torso[arm_rows], torso_length) for p_, d_ in ((pa, da), (pb, db)))
         else:  # the hips are already placed at the pelvis level (``posture``)
             qa, qb = pa, pb
         if symmetric:  # both sides pooled, arm1's (leg1's) mirrored onto arm2's side
@@ -238,10 +266,19 @@ def normalized_model(
             ra, rb = fit(pa, da, qa), fit(pb, db, qb)
         offsets[BODIES.index(f"{a}_upper")] = ra
         offsets[BODIES.index(f"{b}_upper")] = rb
+    return offsets
 
-    # limb lengths from the root: each limb's whole length (root to tip) over all frames; where
-    # it splits (the upper fraction) from the frames bent by at least ``min_bend_deg``; a limb
-    # bent that much in too few frames is split by the human proportion (``DEFAULT_UPPER_FRACTION``)
+
+def _limb_samples(
+    good: Sequence[Posture],
+    torso_rows: np.ndarray,
+    arm_rows: np.ndarray,
+    offsets: np.ndarray,
+    min_bend_deg: float,
+    min_segment_fraction: float,
+) -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """Per limb, each frame's whole length from the model's root (root to tip), and the upper
+    fraction of the frames bent by at least ``min_bend_deg`` away from the limb's ends."""
     total: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
     frac: dict[str, list[float]] = {lab: [] for lab in _LIMBS}
     for P, seen, torso in zip(good, arm_rows, torso_rows, strict=True):
@@ -256,10 +293,28 @@ def normalized_model(
                 f = float(up / (up + lo))
                 if min_segment_fraction <= f <= 1.0 - min_segment_fraction:
                     frac[lab].append(f)
+    return total, frac
+
+
+def _split_limbs(
+    lengths: np.ndarray,
+    total: dict[str, list[float]],
+    frac: dict[str, list[float]],
+    torso_rows: np.ndarray,
+    arm_rows: np.ndarray,
+    symmetric: bool,
+    min_bend_deg: float,
+    min_bent_frames: int,
+    min_bent_share: float,
+    warnings: list[str],
+) -> None:
+    """The limbs' upper and lower lengths (in ``lengths``): median whole lengths split at the median
+    upper fraction; a limb bent in too few frames (``min_bent_frames``, ``min_bent_share``) is split
+    by the human proportion (``DEFAULT_UPPER_FRACTION``), with a warning (its ``frac`` list is cleared)."""
     pairs = (("arm1", "arm2"), ("leg1", "leg2"))
     need_by = {
-        a: min(max(int(min_bent_frames), int(np.ceil(min_bent_share * len(f)))), len(f))
-        for a, f in (("arm1", arms_good), ("leg1", legs_good))
+        a: min(max(int(min_bent_frames), int(np.ceil(min_bent_share * n))), n)
+        for a, n in (("arm1", int(arm_rows.sum())), ("leg1", int(torso_rows.sum())))
     }
     for a, b in pairs:
         need = need_by[a]
@@ -281,7 +336,14 @@ def normalized_model(
         lengths[upper(i)] = fracs[lab] * totals[lab]
         lengths[lower(i)] = (1.0 - fracs[lab]) * totals[lab]
 
-    # radii: medians of the frames' fitted radii (NaN where a body had no voxels)
+
+def _model_radii(
+    good: Sequence[Posture], arm_rows: np.ndarray, lengths: np.ndarray, symmetric: bool, warnings: list[str]
+) -> np.ndarray:
+    """Medians of the frames' fitted radii (NaN where a body had no voxels; the upper arms only from
+    frames that see them), both sides pooled when ``symmetric``; a body never measured gets 0.15
+    of its length, with a warning."""
+    B = len(BODIES)
     R = np.stack([P.radii for P in good])
     # arms not seen from the shoulder: their radii are the forearms' only
     R[~arm_rows, upper(0) : lower(1) + 1] = np.nan
@@ -295,9 +357,4 @@ def normalized_model(
     if np.any(missing):
         radii[missing] = 0.15 * lengths[missing]
         warnings.append(f"no voxels to measure the radius of {[BODIES[b] for b in np.flatnonzero(missing)]}")
-
-    if no_arms:  # the parts seen (forearms, hands) would make short arms rooted down the arm
-        _proportional_arms(lengths, offsets)
-    for u, lo in zip(UPPER, LOWER, strict=True):
-        offsets[lo] = (0.0, 0.0, lengths[u])
-    return KinematicModel(lengths=lengths, radii=radii, offsets=offsets, arm1_side=arm1_side), tuple(warnings)
+    return radii

@@ -95,12 +95,12 @@ TARGETS = {
 CV_GRIDS = {
     "tiny": {"collapsed_torso": ("auto", False)},
     "torso": {"collapsed_torso": ("auto", True, False)},
-    "reach": {"reach_tolerance": (0.35, 0.6, 0.9), "outlier_tolerance": (0.25, 0.35, 0.5)},
+    "reach": {"reach_tolerance": (0.35, 0.6, 0.9), "outlier_tolerance": (0.15, 0.25, 0.35, 0.5)},
     "default": {
         "collapsed_torso": ("auto", True, False),
-        "outlier_tolerance": (0.25, 0.35, 0.5),
+        "outlier_tolerance": (0.15, 0.25, 0.35, 0.5),
         "reach_tolerance": (0.35, 0.6, 0.9),
-        "min_bend_deg": (10.0, 15.0, 20.0),
+        "min_bend_deg": (10.0, 15.0, 20.0, 25.0, 30.0),
     },
 }
 """The sequence pass's choices made from data that ``--cv`` cross-validates, and their values."""

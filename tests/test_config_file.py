@@ -36,7 +36,7 @@ CHANGED = {
                         effector_window_mm=120.0, hip_from_crotch=False, neck_chest=False, max_arm_drop=0.3,
                         head_width_ratio=1.6, merged_thighs=False, merged_leg_to_torso=0.9,
                         hip_leg_to_torso=1.5, min_arm_to_head=0.8),
-    SequenceConfig: dict(cutoff_hz=4.5, order=3, symmetric=False, min_bend_deg=20.0, min_bent_frames=4,
+    SequenceConfig: dict(cutoff_hz=4.5, order=3, symmetric=False, min_bend_deg=25.0, min_bent_frames=4,
                          min_bent_share=0.2, outlier_tolerance=0.5, reach_tolerance=0.8, track_window=5, limb_pose="ik",
                          collapsed_torso=True),  # fit_filled: a table, below
     RefineConfig: dict(solver="dogleg", max_steps=25, rtol=1e-5, atol=1e-7, n_points=256, min_points=30, tau_mm=4.0,

@@ -42,7 +42,15 @@ from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture, frame_lengths
 from .prior import PROPORTIONS
 
-__all__ = ["DEFAULT_UPPER_FRACTION", "REACH_TOLERANCE", "frame_lengths", "normalized_model", "outliers"]
+__all__ = [
+    "DEFAULT_UPPER_FRACTION",
+    "MIN_BEND_DEG",
+    "OUTLIER_TOLERANCE",
+    "REACH_TOLERANCE",
+    "frame_lengths",
+    "normalized_model",
+    "outliers",
+]
 
 DEFAULT_UPPER_FRACTION = {"arm": 0.42, "leg": 0.5}
 """Upper arm / shoulder-to-hand-end and thigh / hip-to-ankle of Drillis and Contini's segment table
@@ -52,16 +60,26 @@ runs to the end of the hand, a leg's to the ankle (the foot is cut off as an end
 _LIMBS = ("arm1", "arm2", "leg1", "leg2")
 
 
+MIN_BEND_DEG = 20.0
+"""Frames bent at least this much tell where a limb splits. Chosen leave-one-clip-out over 41
+synthetic clips (29 directly voxelized, 12 carved from 4 cameras): 20 in every fold, held-out
+MPJPE 47.0 mm against 48.0 at the earlier 15 (experiments/results/accuracy_cv.md)."""
+
+OUTLIER_TOLERANCE = 0.25
+"""``outliers``' tolerance for the torso and the legs. Chosen leave-one-clip-out over the same 41
+clips: 0.25 in every fold, held-out 47.7 mm against 48.0 at the earlier 0.35."""
+
 REACH_TOLERANCE = 0.6
 """The head's and the arms' share of ``outliers``' tolerance: where the arms leave the torso sets
 where the chest node falls, and how much of each arm the torso's curve swallows, so these lengths
 follow the pose (the shared 4-camera recording: heads of 150-200 mm with the arms held out and
 220-300 with them down, arms of 320-730 mm, all right), while a limb taken for another is off by
-more (a head merged with an arm: 443 mm against the median 259; a head stub: 47 mm)."""
+more (a head merged with an arm: 443 mm against the median 259; a head stub: 47 mm). Leave-one-clip-out over
+the 41 clips keeps 0.6 (40 of 41 folds; held-out 48.7 mm, 0.9 ties it in-sample)."""
 
 
 def outliers(
-    postures: Sequence[Posture | None], *, tolerance: float = 0.35, reach_tolerance: float = REACH_TOLERANCE
+    postures: Sequence[Posture | None], *, tolerance: float = OUTLIER_TOLERANCE, reach_tolerance: float = REACH_TOLERANCE
 ) -> list[int]:
     """Frames whose body lengths are off the sequence's medians by more than ``tolerance`` (the
     torso and the legs) or ``reach_tolerance`` (the head and the arms: ``REACH_TOLERANCE``)."""
@@ -157,7 +175,7 @@ def normalized_model(
     postures: Sequence[Posture | None],
     *,
     symmetric: bool = True,
-    min_bend_deg: float = 15.0,
+    min_bend_deg: float = MIN_BEND_DEG,
     arm1_side: str | None = None,
     functional_roots: bool = True,
     min_segment_fraction: float = 0.3,

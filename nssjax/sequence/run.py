@@ -47,7 +47,7 @@ from .fill import fill_gaps
 from .filtering import DEFAULT_ORDER, lowpass, lowpass_rotations, min_frames
 from .fit import UNEXPLAINED_LIMIT, fit_filled, fit_score
 from .motion import Fill, FramePoses, Motion
-from .normalize import REACH_TOLERANCE, normalized_model, outliers
+from .normalize import MIN_BEND_DEG, OUTLIER_TOLERANCE, REACH_TOLERANCE, normalized_model, outliers
 from .pose import LIMB_POSES, pose_model
 from .prior import proportional_model, standing_pose
 
@@ -66,12 +66,14 @@ class SequenceConfig:
             motion; at the paper's 10 Hz the Nyquist limit is 5 Hz, so 3 Hz). 0 disables filtering.
         order: Butterworth order (applied forward and backward: zero phase).
         symmetric: both arms (and both legs) share lengths, radii and mirrored offsets.
-        min_bend_deg: frames where a limb bends at least this much tell where the limb splits.
+        min_bend_deg: frames where a limb bends at least this much tell where the limb splits
+            (``normalize.MIN_BEND_DEG``, chosen leave-one-clip-out).
         min_bent_frames, min_bent_share: ... but only when at least ``max(min_bent_frames,
             min_bent_share x frames)`` such bends are seen (both sides pooled when
             ``symmetric``); fewer split it at the human proportion (``normalized_model``).
         outlier_tolerance: frames whose torso or leg lengths differ from the sequence's
-            median by more than this fraction are filled like frames without a posture.
+            median by more than this fraction are filled like frames without a posture
+            (``normalize.OUTLIER_TOLERANCE``, chosen leave-one-clip-out).
         reach_tolerance: the same for the head and the arms, whose measured lengths follow the
             pose (where the arms leave the torso sets where the chest node falls; see
             ``normalize.REACH_TOLERANCE``).
@@ -102,10 +104,10 @@ class SequenceConfig:
     cutoff_hz: float | None = None
     order: int = DEFAULT_ORDER
     symmetric: bool = True
-    min_bend_deg: float = 15.0
+    min_bend_deg: float = MIN_BEND_DEG
     min_bent_frames: int = 3
     min_bent_share: float = 0.1
-    outlier_tolerance: float = 0.35
+    outlier_tolerance: float = OUTLIER_TOLERANCE
     reach_tolerance: float = REACH_TOLERANCE
     track_window: int = 3
     limb_pose: str = "aim"

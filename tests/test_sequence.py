@@ -485,7 +485,7 @@ def test_kinks_near_a_limb_root_do_not_set_where_it_splits(walking):
     """A bend within 0.3 of the limb from its root (a kink of a straight limb's curve) does not
     tell where the limb splits; a bend mid-limb does."""
     from nssjax.kinematics.model import BODIES
-    from nssjax.sequence.normalize import DEFAULT_UPPER_FRACTION, normalized_model
+    from nssjax.sequence.normalize import DEFAULT_UPPER_FRACTION, MIN_BEND_DEG, normalized_model
 
     _, motion = walking
     up, lo = BODIES.index("arm1_upper"), BODIES.index("arm1_lower")
@@ -504,7 +504,8 @@ def test_kinks_near_a_limb_root_do_not_set_where_it_splits(walking):
         model, warnings = normalized_model(postures, **kw)
         return model.lengths[up] / (model.lengths[up] + model.lengths[lo]), warnings
 
-    unknown = "arm1 is bent by 15 degrees or more (away from its ends) in fewer than"
+    unknown = f"arm1 is bent by {MIN_BEND_DEG:g} degrees or more (away from its ends) in fewer than"
+    assert MIN_BEND_DEG <= 20.0  # the bends below (20 degrees) count
     frac, warnings = arm_fraction(0.1)
     assert frac == pytest.approx(DEFAULT_UPPER_FRACTION["arm"])
     assert any(unknown in w for w in warnings)
@@ -554,7 +555,9 @@ def test_arms_not_seen_from_the_shoulder_leave_the_arm_model_alone(walking):
     np.testing.assert_allclose(model.lengths[arms], clean.lengths[arms], rtol=0.03)
     np.testing.assert_allclose(model.radii[arms], clean.radii[arms], rtol=0.03)
     wrong, _ = normalized_model([forearm_only(P, True) if t % 3 else P for t, P in enumerate(motion.postures)])
-    assert np.all(np.abs(wrong.lengths[arms] / clean.lengths[arms] - 1.0) > 0.1)  # taken for arms, they shrink
+    # taken for arms, they spoil the arms well beyond the 3% above (min_bend_deg 15: all four by
+    # more than 10%; at 20, where fewer frames set the split, the upper arms by 8.6%)
+    assert np.max(np.abs(wrong.lengths[arms] / clean.lengths[arms] - 1.0)) > 0.06
     assert outliers(mixed) == outliers(motion.postures)
     assert np.isnan(frame_lengths(mixed[1])[2:4]).all() and np.isfinite(frame_lengths(mixed[0])).all()
     everywhere, warnings = normalized_model([forearm_only(P, False) for P in motion.postures])

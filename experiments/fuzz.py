@@ -549,7 +549,10 @@ def check_bvh(spec: dict) -> None:
         fk = bvh_forward_kinematics(bvh)
         if not (np.all(np.isfinite(fk.positions)) and np.all(np.isfinite(fk.rotations))):
             raise Finding("invariant", f"a BVH that parses has non-finite forward kinematics ({p.name})")
-        again = parse_bvh(format_bvh(bvh))
+        try:
+            again = parse_bvh(format_bvh(bvh))
+        except _nssjax_error() as exc:  # what read_bvh accepted, format_bvh and parse_bvh must too
+            raise Finding("invariant", f"a BVH that parses does not round-trip: {type(exc).__name__}: {exc}") from exc
         if again.names != bvh.names or again.motion.shape != bvh.motion.shape:
             raise Finding("invariant", "format_bvh -> parse_bvh changed the hierarchy")
         tol = 1e-6 + 1e-12 * np.abs(bvh.motion)

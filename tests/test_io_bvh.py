@@ -102,6 +102,22 @@ def test_wrong_channel_count_reports_line():
         parse_bvh(text)
 
 
+def test_a_joint_without_a_name_is_refused_where_it_is():
+    """``JOINT`` or ``ROOT`` followed by the brace (the name left out; a line doubled): the brace
+    was read as the joint's name, the file parsed, and only writing it back failed (the seed-5 fuzz
+    campaign's finding: format_bvh refuses a joint named '{')."""
+    from nssjax.io.bvh import format_bvh
+
+    text = SMALL.replace("JOINT Chest\n  {", "JOINT\n  {\n  {")
+    with pytest.raises(nssjax.BVHParseError, match="name of a joint under 'Hips' is missing") as err:
+        parse_bvh(text)
+    assert err.value.line == _line_of(text, "JOINT") + 1
+    with pytest.raises(nssjax.BVHParseError, match="root's name is missing"):
+        parse_bvh(SMALL.replace("ROOT Hips\n{", "ROOT\n{\n{"))
+    again = parse_bvh(format_bvh(parse_bvh(SMALL)))  # a named joint still round-trips
+    assert list(again.names) == ["Hips", "Chest"]
+
+
 def test_non_numeric_value_reports_line():
     text = SMALL.replace("1 2 3 90", "1 2 abc 90")
     with pytest.raises(nssjax.BVHParseError, match="non-numeric value 'abc'") as err:

@@ -154,6 +154,14 @@ class _Tokens:
         return self.items[self.pos][0] if self.pos < len(self.items) else None
 
 
+def _joint_name(tk: _Tokens, what: str) -> str:
+    """The name after ``ROOT`` or ``JOINT``: a word, not a brace (a name left out of the file)."""
+    name, line = tk.next(what)
+    if name in ("{", "}"):
+        raise tk.error(f"{what} is missing: found '{name}' where the name should be", line)
+    return name
+
+
 def _joint_header(tk: _Tokens, name: str, parent: int, joints: list[BVHJoint]) -> None:
     """Read ``{ OFFSET x y z CHANNELS n ...`` of one joint and append it to ``joints``."""
     tk.expect("{")
@@ -197,7 +205,7 @@ def _parse_hierarchy(tk: _Tokens, root: str) -> list[BVHJoint]:
         if tok == "}":
             stack.pop()
         elif tok == "JOINT":
-            child, _ = tk.next("a joint name")
+            child = _joint_name(tk, f"the name of a joint under '{name}'")
             _joint_header(tk, child, index, joints)
             stack.append(len(joints) - 1)
         elif tok == "End":
@@ -241,7 +249,7 @@ def _read_hierarchy(head: list[str], path: str | None) -> list[BVHJoint]:
     tok, line = tk.next("'ROOT'")
     if tok != "ROOT":
         raise tk.error(f"expected 'ROOT', found '{tok}'", line)
-    root, _ = tk.next("the root's name")
+    root = _joint_name(tk, "the root's name")
     joints = _parse_hierarchy(tk, root)
     if tk.peek() is not None:
         tok, line = tk.next("")

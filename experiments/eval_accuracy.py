@@ -95,6 +95,7 @@ TARGETS = {
 CV_GRIDS = {
     "tiny": {"collapsed_torso": ("auto", False)},
     "torso": {"collapsed_torso": ("auto", True, False)},
+    "outlier": {"outlier_tolerance": (0.05, 0.1, 0.15, 0.25, 0.35)},
     "reach": {"reach_tolerance": (0.35, 0.6, 0.9), "outlier_tolerance": (0.15, 0.25, 0.35, 0.5)},
     "default": {
         "collapsed_torso": ("auto", True, False),

@@ -132,7 +132,8 @@ def main():
         "",
         "## Leave one camera out ((scene_match, subject_gap_voxels) chosen on the other three cameras)",
         "",
-        "| held-out camera | chosen (scene_match, gap) | held-out mean IoU | in-sample best mean IoU (its own best pair) |",
+        "| held-out camera | chosen (scene_match, gap) | held-out mean IoU "
+        "| in-sample best mean IoU (its own best pair) |",
         "|---|---|---|---|",
     ]
     ths = list(runs)

@@ -14,8 +14,9 @@ image:
 3. multi-view consistency: the masks are carved (look-up-table carving, ``min_views``
    silhouettes, default all cameras but one), the subject's component kept (the largest of each
    frame, pieces at most ``2 subject_gap_voxels`` empty voxels apart joined: a standing leg
-   that holds still drops out of some views, and the hull breaks at the knee), projected into every camera dilated by ``support_margin_px``, and each mask keeps
-   only what that projection covers (people and blobs the other cameras do not confirm go);
+   that holds still drops out of some views, and the hull breaks at the knee), projected into
+   every camera dilated by ``support_margin_px``, and each mask keeps only what that projection
+   covers (people and blobs the other cameras do not confirm go);
 4. ``max_iterations`` rounds of ``cv2.grabCut`` per frame and camera (``GC_INIT_WITH_MASK``)
    seeded from the masks: background beyond ``grabcut_margin_px`` of the hull's projection,
    probable foreground on the mask, definite foreground on the mask eroded by
@@ -415,6 +416,34 @@ def _grabcut(img: np.ndarray, tri: np.ndarray, iterations: int) -> np.ndarray:
     return out
 
 
+def _grabcut_camera(
+    mm: np.ndarray, ss: np.ndarray, img: np.ndarray, stack: np.ndarray, s: PlateFreeSettings
+) -> np.ndarray:
+    """Step 4 for one camera: each frame's mask ``mm`` (T, h, w) re-segmented by GrabCut from the
+    trimap of the hull's ``support`` ``ss``, the subject's colour odds and the scene match (see the
+    module docstring); ``img`` (T, h, w, 3) uint8, ``stack`` the same frames blurred, float32."""
+    region = np.stack([cv2.dilate(sp.astype(np.uint8), _disk(s.grabcut_margin_px)) > 0 for sp in ss])
+    odds = _colour_odds(img, mm, region & ~mm, s.colour_bins) if s.colour_bins else None
+    scene = _scene_match(stack, (odds < s.colour_doubt) | ~region, s) if odds is not None else None
+    out = []
+    for j in range(len(mm)):
+        m8 = mm[j].astype(np.uint8)
+        tri = np.full(m8.shape, cv2.GC_BGD, dtype=np.uint8)
+        tri[region[j]] = cv2.GC_PR_BGD
+        tri[mm[j]] = cv2.GC_PR_FGD
+        core = cv2.erode(m8, _disk(s.grabcut_erode_px)) > 0
+        if odds is not None:
+            tri[mm[j] & (odds[j] < s.colour_doubt)] = cv2.GC_PR_BGD
+            core &= odds[j] >= 0.5
+        if scene is not None:
+            core &= ~scene[j]
+        tri[core] = cv2.GC_FGD
+        if scene is not None:
+            tri[mm[j] & scene[j]] = cv2.GC_BGD
+        out.append(_grabcut(img[j], tri, s.grabcut_iterations))
+    return np.stack(out)
+
+
 def _colour_odds(img: np.ndarray, masks: np.ndarray, ring: np.ndarray, bins: int) -> np.ndarray:
     """P(subject | colour) per pixel of ``img`` (T, H, W, 3) uint8 from colour histograms of
     the masks' pixels over all frames (subject) and of ``ring`` (the scene around them)."""
@@ -489,27 +518,7 @@ def plate_free(
     for _ in range(s.max_iterations):
         new = []
         for c in range(n):
-            mm, ss, img = masks[c], support[c], images[c]
-            region = np.stack([cv2.dilate(sp.astype(np.uint8), _disk(s.grabcut_margin_px)) > 0 for sp in ss])
-            odds = _colour_odds(img, mm, region & ~mm, s.colour_bins) if s.colour_bins else None
-            scene = _scene_match(stacks[c], (odds < s.colour_doubt) | ~region, s) if odds is not None else None
-            out = []
-            for j in range(len(mm)):
-                m8 = mm[j].astype(np.uint8)
-                tri = np.full(m8.shape, cv2.GC_BGD, dtype=np.uint8)
-                tri[region[j]] = cv2.GC_PR_BGD
-                tri[mm[j]] = cv2.GC_PR_FGD
-                core = cv2.erode(m8, _disk(s.grabcut_erode_px)) > 0
-                if odds is not None:
-                    tri[mm[j] & (odds[j] < s.colour_doubt)] = cv2.GC_PR_BGD
-                    core &= odds[j] >= 0.5
-                if scene is not None:
-                    core &= ~scene[j]
-                tri[core] = cv2.GC_FGD
-                if scene is not None:
-                    tri[mm[j] & scene[j]] = cv2.GC_BGD
-                out.append(_grabcut(img[j], tri, s.grabcut_iterations))
-            new.append(np.stack(out))
+            new.append(_grabcut_camera(masks[c], support[c], images[c], stacks[c], s))
         lap("grabcut")
         new, support = consistent(new)
         lap("carve")

@@ -79,7 +79,10 @@ the 41 clips keeps 0.6 (40 of 41 folds; held-out 48.7 mm, 0.9 ties it in-sample)
 
 
 def outliers(
-    postures: Sequence[Posture | None], *, tolerance: float = OUTLIER_TOLERANCE, reach_tolerance: float = REACH_TOLERANCE
+    postures: Sequence[Posture | None],
+    *,
+    tolerance: float = OUTLIER_TOLERANCE,
+    reach_tolerance: float = REACH_TOLERANCE,
 ) -> list[int]:
     """Frames whose body lengths are off the sequence's medians by more than ``tolerance`` (the
     torso and the legs) or ``reach_tolerance`` (the head and the arms: ``REACH_TOLERANCE``)."""

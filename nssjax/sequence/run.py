@@ -57,6 +57,7 @@ if TYPE_CHECKING:
 
 __all__ = ["SequenceConfig", "SequenceFailure", "run_sequence", "sequence_pass"]
 
+
 @dataclass(frozen=True)
 class SequenceConfig:
     """Settings of the sequence pass.

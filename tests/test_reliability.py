@@ -286,7 +286,13 @@ def test_ctrl_c_while_the_command_starts_is_not_lost(tmp_path):
     import nssjax.synth as S
     from nssjax.io import save_sequence
 
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # this process imported nssjax
+    # importing nssjax leaves the SIGINT handler as it was (compared within one process: a test run
+    # started in the background from a script inherits SIG_IGN, not Python's default handler)
+    check = (
+        "import signal; h = signal.getsignal(signal.SIGINT); import nssjax; "
+        "assert signal.getsignal(signal.SIGINT) is h"
+    )
+    subprocess.run([sys.executable, "-c", check], check=True, timeout=120)
     src = save_sequence(tmp_path / "in.npz", [S.demo_volume(50.0)], fps=10.0)
     out = tmp_path / "x.bvh"
     p = subprocess.Popen(

@@ -63,7 +63,7 @@ _LIMBS = ("arm1", "arm2", "leg1", "leg2")
 MIN_BEND_DEG = 20.0
 """Frames bent at least this much tell where a limb splits. Chosen leave-one-clip-out over 41
 synthetic clips (29 directly voxelized, 12 carved from 4 cameras): 20 in every fold, held-out
-MPJPE 47.0 mm against 48.0 at the earlier 15 (experiments/results/accuracy_cv.md)."""
+MPJPE 47.0 mm against 48.0 at the earlier 15 (experiments/results/accuracy_cv.md, round 1; round 2 keeps it)."""
 
 OUTLIER_TOLERANCE = 0.25
 """``outliers``' tolerance for the torso and the legs. Chosen leave-one-clip-out over the same 41

@@ -1116,7 +1116,7 @@ def allocate(n_cases: int, weights: list[float]) -> list[int]:
     raw = [max(n_cases, len(weights)) * w / total for w in weights]
     n = [max(1, int(r)) for r in raw]
     while sum(n) > max(n_cases, len(n)):  # the ones raised to 1 came out of the others
-        i = min((k for k in range(len(n)) if n[k] > 1), key=lambda k: raw[k] - n[k] + 1)
+        i = min((k for k in range(len(n)) if n[k] > 1), key=lambda k: raw[k] - n[k])  # most over its share
         n[i] -= 1
     order = sorted(range(len(raw)), key=lambda i: raw[i] - n[i], reverse=True)
     for i in order[: max(0, n_cases - sum(n))]:

@@ -269,7 +269,7 @@ def _clean(mask: np.ndarray, support: np.ndarray | None, s: PlateFreeSettings) -
     return m
 
 
-def _subject(occ: np.ndarray, shape, gap: int = 0) -> np.ndarray:
+def _subject(occ: np.ndarray, shape, gap: int) -> np.ndarray:
     """The subject in each frame's occupancy (T, V) -> (T, V): the voxels of the largest
     26-connected component, where pieces at most ``2 gap`` empty voxels apart count as one (each
     grown by ``gap`` voxels before labelling; a hull the silhouettes break at a knee or an ankle

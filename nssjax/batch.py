@@ -14,6 +14,8 @@ By default the tasks run on a Dask ``LocalCluster`` of ``jobs`` single-threaded 
 thread pools share two cores slow a fit 4.3x, pinned 1.0x (experiments/results/concurrency_cpu.md).
 ``client=`` (Python) or ``--scheduler ADDRESS`` runs them on an existing cluster instead. Workers
 turn on the persistent compilation cache (:mod:`nssjax.cache`), one folder shared on a machine.
+Items are handed out largest input first (:func:`input_bytes`; longest-processing-time first), so
+that a batch does not end waiting for one big item that started last.
 
 A batch can be stopped and run again: an item whose report is complete
 (:func:`nssjax.io.report.report_complete`) is skipped. A failing item records its error in its
@@ -35,8 +37,8 @@ from pathlib import Path
 from .errors import InvalidInputError, NssjaxError
 from .runner import RunOptions
 
-__all__ = ["CaptureOptions", "Item", "ItemResult", "BatchResult", "find_items", "run_item", "run_many",
-           "add_parser", "main"]  # fmt: skip
+__all__ = ["CaptureOptions", "Item", "ItemResult", "BatchResult", "find_items", "input_bytes", "run_item",
+           "run_many", "add_parser", "main"]  # fmt: skip
 
 VOLUME_SUFFIXES = (".npz", ".npy")
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg")
@@ -189,6 +191,23 @@ def find_items(inputs: Sequence[str | os.PathLike], out_dir: str | os.PathLike) 
         raise InvalidInputError(f"--out-dir {out} is a file; give a folder (it is created)")
     names = _names(paths)
     return [Item(n, p, _kind(p), out / n) for n, p in zip(names, paths, strict=True)]
+
+
+def input_bytes(item: Item) -> int:
+    """The size of an item's input in bytes (its file; a frame folder's volume files; a recording's
+    videos), the batch's estimate of its work: items are submitted largest first. 0 for an input
+    that does not exist or is of no known kind (its task fails at once)."""
+    try:
+        if item.kind == "volumes":
+            return item.input.stat().st_size
+        if item.kind == "frames":
+            return sum(p.stat().st_size for p in item.input.iterdir()
+                       if p.suffix.lower() in VOLUME_SUFFIXES and not p.name.startswith("."))  # fmt: skip
+        if item.kind == "recording":
+            return sum(p.stat().st_size for p in _videos(item.input))
+    except OSError:
+        return 0
+    return 0
 
 
 def _natural(paths):
@@ -498,10 +517,12 @@ def _submit(client, todo, options, formats, capture, cache, progress, say) -> di
 
     from ._progress import progress as bar
 
+    # largest first: submitted in that order and with that priority (Dask runs higher priorities first)
+    order = sorted(todo, key=input_bytes, reverse=True)
     futures = {
         client.submit(run_item, it, options, formats, capture, cache, key=f"nssjax-batch-{it.name}-{time.time_ns()}",
-                      pure=False): it
-        for it in todo
+                      pure=False, priority=len(order) - rank): it
+        for rank, it in enumerate(order)
     }  # fmt: skip
     out: dict[str, ItemResult] = {}
     try:

@@ -108,6 +108,23 @@ def test_an_item_whose_output_was_removed_runs_again(sequences, reference, clien
     assert not (out / "jacks" / "jacks.trc").exists()
 
 
+def test_items_run_largest_input_first(sequences, tmp_path):
+    """One worker takes the items in the order of their inputs' size, largest first, whatever the
+    order they were given in (longest-processing-time first: the batch does not end on a big item)."""
+    smallest_first = sorted(sequences.values(), key=lambda p: p.stat().st_size)
+    sizes = [p.stat().st_size for p in smallest_first]
+    assert len(set(sizes)) == len(sizes)  # the order is decided by size alone
+    items = B.find_items(smallest_first, tmp_path / "batch")
+    assert [B.input_bytes(it) for it in items] == sizes
+    lines: list[str] = []
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0"
+    ) as cluster, distributed.Client(cluster) as c:  # fmt: skip
+        B.run_many(smallest_first, tmp_path / "batch", client=c, formats=["bvh"], say=lines.append)
+    assert [line.split(":")[0] for line in lines] == [p.stem for p in reversed(smallest_first)]
+    assert B.input_bytes(B.find_items([tmp_path / "nowhere.npz"], tmp_path / "b")[0]) == 0
+
+
 def test_the_command_line_lists_failures_and_exits_1(sequences, client, tmp_path, capsys):
     parser = argparse.ArgumentParser(prog="nssjax")
     B.add_parser(parser.add_subparsers(dest="command"))

@@ -151,10 +151,9 @@ def markdown(meta: dict, coldwarm: list[dict], warmup: dict, rows: list[dict]) -
     lines = [
         "# Many sequences at once: one worker against two pinned workers; cold against warm compilation cache",
         "",
-        f"Machine: {meta['machine']}, **shared with other engineers' jobs and busy** (load average "
-        f"{meta['load_before']} before, {meta['load_after']} after): the numbers are this run's, not a quiet "
-        f"machine's. {meta['when']}. Command: `{meta['command']}`. Sequences of {meta['frames']} frames at "
-        f"{VOXEL_MM:g} mm.",
+        f"Machine: {meta['machine']}, load average {meta['load_before']} before, {meta['load_after']} after "
+        f"(this run's own load included; other jobs on a shared machine show as more than its cores). "
+        f"{meta['when']}. Command: `{meta['command']}`. Sequences of {meta['frames']} frames at {VOXEL_MM:g} mm.",
         "",
         "## Cold and warm compilation cache: `nssjax run` of one sequence, a new process each",
         "",

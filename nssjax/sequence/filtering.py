@@ -35,7 +35,6 @@ import numbers
 
 import numpy as np
 from jaxtyping import Float
-from scipy import signal
 
 from ..errors import InvalidInputError
 from ..kinematics.rotations import matrix_to_quaternion, quaternion_continuity, quaternion_to_matrix
@@ -66,6 +65,8 @@ def _padding(sos: np.ndarray, T: int, fs: float, cutoff: float) -> int:
 
 def min_frames(order: int = DEFAULT_ORDER) -> int:
     """The fewest frames the filters accept at this order: the padding plus one (16 for order 4)."""
+    from scipy import signal  # here, not at import: scipy.signal takes 0.5 s to import
+
     return _padlen(signal.butter(_check_order(order), 0.25, output="sos")) + 1
 
 
@@ -80,6 +81,8 @@ def _design(fs, cutoff, order) -> np.ndarray:
             f"cutoff {cutoff:g} Hz must be below the Nyquist frequency {nyquist:g} Hz (half the frame rate "
             f"fs = {fs:g} Hz); lower the cutoff or give the sequence's real frame rate"
         )
+    from scipy import signal
+
     return signal.butter(order, cutoff, btype="low", fs=fs, output="sos")
 
 
@@ -133,6 +136,8 @@ def lowpass(
     ax = axis % arr.ndim
     moved = np.moveaxis(arr, ax, 0)
     _frames_check(moved, "x", order)
+    from scipy import signal
+
     y = signal.sosfiltfilt(sos, moved, axis=0, padlen=_padding(sos, moved.shape[0], fs, cutoff))
     return np.moveaxis(y, 0, ax).astype(out)
 
@@ -158,6 +163,8 @@ def lowpass_quaternions(
     if np.any(n < 1e-12):
         raise InvalidInputError(f"q has {int(np.count_nonzero(n < 1e-12))} zero-length quaternions")
     cont = quaternion_continuity(arr / n)
+    from scipy import signal
+
     y = signal.sosfiltfilt(sos, cont, axis=0, padlen=_padding(sos, cont.shape[0], fs, cutoff))
     norm = np.linalg.norm(y, axis=-1, keepdims=True)
     if np.any(norm < 0.5):

@@ -120,7 +120,11 @@ def _update(g, D, nbr, w, W, G: int):
     for k in range(K):  # one contiguous-row gather a slot, fused into the min
         acc = jnp.minimum(acc, D[idx[:, k]] + wg[:, k, None])
     Wg = lax.dynamic_index_in_dim(W, g, keepdims=False)
-    new = jnp.min(Wg[:, :, None] + acc[None, :, :], axis=1)  # closure inside the group
+    # the closure inside the group, one column of it at a time: (G, S) rows in registers, no
+    # (G, G, S) temporary (1.12x a pass against jnp.min over the broadcast; experiments/bench_kernel.py)
+    new = acc[0][None, :] + Wg[:, 0, None]
+    for j in range(1, G):
+        new = jnp.minimum(new, acc[j][None, :] + Wg[:, j, None])
     changed = jnp.any(new < old)
     # `where` makes the test an input of the write (a no-op on the values), so XLA orders
     # the read of the old rows before the in-place write instead of copying the block

@@ -14,8 +14,9 @@ reads them. (min,+) pairs of a pass: ``n_pad * chunk * (k_pad + group)``.
   ``gcc -O3 -march=native``: *plain*, the same pass written as loops, the innermost over the chunk's
   contiguous columns (the compiler vectorizes it for the machine's SIMD width); *intrinsics*,
   hand-vectorized with AVX: each row's running minimum over 32 columns held in four registers while
-  the neighbour rows (then the closure's columns) stream past. The faster is the reference. Same inputs, and the output is compared
-  with JAX's element for element (min and + in float32 round the same in any order).
+  the neighbour rows (then the closure's columns) stream past. The faster is the reference. Same
+  inputs, and the outputs are compared with JAX's element for element (min and + in float32 round
+  the same in any order).
 - **the whole kernel**: ``GaussSeidel().all_pairs`` on the same graph (its passes, group skipping and
   chunk loop), its (min,+) pairs counted as the solver counts them, per second.
 
@@ -254,8 +255,8 @@ def markdown(r: dict) -> str:
         "group of the demo body's voxel graph (see `experiments/bench_kernel.py`); median of "
         f"{r['repeats']} runs each; one core.", "",
         "| voxel | points | n_pad x chunk | group, slots | (min,+) pairs a pass | JAX pass ms | JAX G/s | C G/s plain, "
-        "intrinsics | C best pass ms | JAX / C best | same result | whole kernel s (passes) | kernel G/s | kernel / C best "
-        "| JAX compile s |",
+        "intrinsics | C best pass ms | JAX / C best | same result | whole kernel s (passes) | kernel G/s | "
+        "kernel / C best | JAX compile s |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     for x in r["rows"]:

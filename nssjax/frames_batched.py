@@ -47,7 +47,7 @@ from jax import lax
 
 from ._progress import progress as _progress
 from .config import Config
-from .errors import NssjaxError
+from .errors import InvalidInputError, NssjaxError
 from .frozenmap import FrozenMap
 from .manifold._gauss_seidel import gauss_seidel_all_pairs_padded, gauss_seidel_sources_padded
 from .manifold._padding import bucket_size, resolve_dtype
@@ -56,7 +56,7 @@ from .manifold.isomap import Embedding, _n_landmarks, _take_rows
 from .manifold.landmarks import maxmin_landmarks
 from .manifold.mds import classical_mds, landmark_mds, residual_variance
 from .manifold.neighbours import Graph
-from .pipeline import Result, _graph, _run_frame
+from .pipeline import HullBeside, Result, _graph, _run_frame
 from .types import Volume, frozen
 
 __all__ = ["BATCHED_BACKENDS", "frame_batching", "embed_frames", "run_frames"]
@@ -292,7 +292,19 @@ def run_frames(volumes: Sequence, cfg: Config, *, progress: bool = False, camera
     size bucket (:func:`embed_frames`) and the rest per frame."""
     mode = frame_batching(cfg)
     prepared = embed_frames(volumes, cfg, mode) if mode != "loop" else [None] * len(volumes)
+    cams = _per_frame(cameras, len(volumes))
     return [
-        _run_frame(v, cfg, throw=False, refine=None, cameras=cameras, prepared=p)
-        for v, p in _progress(list(zip(volumes, prepared, strict=True)), label="nssjax run", enabled=progress)
+        _run_frame(v, cfg, throw=False, refine=None, cameras=c, prepared=p)
+        for v, p, c in _progress(list(zip(volumes, prepared, cams, strict=True)), label="nssjax run",
+                                 enabled=progress)  # fmt: skip
     ]
+
+
+def _per_frame(cameras, n: int) -> list:
+    """One ``cameras`` for every frame: a rig (or None) for all, or a list of one
+    ``pipeline.HullBeside`` per frame (a subject of several)."""
+    if isinstance(cameras, (list, tuple)) and cameras and all(isinstance(c, HullBeside) for c in cameras):
+        if len(cameras) != n:
+            raise InvalidInputError(f"cameras: {len(cameras)} HullBeside for {n} frames; give one a frame")
+        return list(cameras)
+    return [cameras] * n

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
+from jaxtyping import Float
 
 from .compiled import ensure_map_headroom
 from .config import Config
@@ -28,7 +29,7 @@ from .skeleton.prune import SkeletonCurve
 from .skeleton.tree import ShellTree
 from .types import Volume
 
-__all__ = ["Status", "Result", "run"]
+__all__ = ["Status", "Result", "HullBeside", "run"]
 
 class Status(Enum):
     """What NSS found; each member carries a message for people."""
@@ -107,6 +108,24 @@ def _status(curve: SkeletonCurve) -> Status:
     return Status.NO_LIMBS
 
 
+@dataclass(frozen=True, eq=False)
+class HullBeside:
+    """``cameras`` for a volume that is one body cut out of a larger hull (one subject of several,
+    ``nssjax.sequence.subjects``): the rig it was carved with and the voxel centres ``points``
+    ``(M, 3)`` (mm) of the rest of that frame's hull. The ghost test counts them as covering the
+    views and never removes them: a ghost limb that the other bodies' silhouettes carved beside this
+    body is seen apart from this body alone, not from the whole hull."""
+
+    cameras: object
+    points: Float[np.ndarray, "M 3"]
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(pts)):
+            raise InvalidInputError("HullBeside.points must be finite (M, 3) voxel centres in mm")
+        object.__setattr__(self, "points", pts)
+
+
 def footprints(cameras, points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, np.ndarray]:
     """Each point's pixel ``(C, N, 2)`` in each camera and the projected half-size ``(C, N)`` of a
     voxel of ``voxel_mm`` there (NaN where the camera does not see it); ``cameras`` is a
@@ -134,7 +153,8 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
     (``skeleton.ghosts``): limbs of the first curve that no camera sees apart from the rest of
     the hull (exclusivity below ``Config.ghost_threshold``) are ghosts of the visual hull; their
     voxels leave the volume and NSS runs again on the rest (``Result.volume`` is then the
-    cleaned volume, ``Result.ghosts`` the test's report).
+    cleaned volume, ``Result.ghosts`` the test's report). A :class:`HullBeside` gives the rig with
+    the rest of the frame's hull, for a volume that is one subject of several.
 
     Example:
         >>> import nssjax, nssjax.synth
@@ -166,9 +186,14 @@ def _run_frame_on(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, 
     curve, emb = first.skeleton, first.embedding
     points = volume.points()[emb.point_indices]
     t = time.perf_counter()
-    uv, radius = footprints(cameras, points, float(np.max(volume.voxel_size)))
     labels = np.asarray(curve.branch)[np.asarray(curve.point_node)]
-    report = find_ghost_limbs(uv, radius, labels, curve.n_limbs, cfg.ghost_threshold)
+    seen, seen_labels = points, labels
+    if isinstance(cameras, HullBeside):  # the rest of the hull covers the views like the trunk (-1)
+        seen = np.concatenate([points, cameras.points])
+        seen_labels = np.concatenate([labels, np.full(len(cameras.points), -1, dtype=labels.dtype)])
+        cameras = cameras.cameras
+    uv, radius = footprints(cameras, seen, float(np.max(volume.voxel_size)))
+    report = find_ghost_limbs(uv, radius, seen_labels, curve.n_limbs, cfg.ghost_threshold)
     t_ghosts = time.perf_counter() - t
     if report.removed:
         drop = np.isin(labels, report.removed)

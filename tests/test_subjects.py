@@ -196,3 +196,82 @@ def test_auto_bounds_cover_two_people():
     for motion, off in people:  # every joint of both people inside the bounds (the largest blob alone: one)
         J = motion.joints[0] + off
         assert np.all(J >= lo) and np.all(J <= hi), (lo, hi, J.min(axis=0), J.max(axis=0))
+
+
+def _carved_pair(T: int = 3):
+    """Two bodies diagonally 1.2 m apart carved from a three-sided rig of four cameras, on the grid of
+    the scene voxelized directly (the truth)."""
+    from nssjax.capture import Carver
+    from nssjax.capture.carving import VoxelGrid
+
+    a, b = S.walking(n_frames=T), S.waving(n_frames=T)
+    pelvis = S.JOINTS.index("pelvis")
+    off = a.joints[:, pelvis, :2].mean(axis=0) - b.joints[:, pelvis, :2].mean(axis=0) + [840.0, 840.0]
+    off = np.r_[np.round(off / VOX) * VOX, 0.0]
+    caps = [[S.body_capsules(j) for j in a.joints], [S.body_capsules(j + off) for j in b.joints]]
+    bb = np.stack([c.bounds() for row in caps for c in row])
+    lo = np.r_[bb[:, 0, :2].min(axis=0) - 500.0, 0.0]
+    hi = np.r_[bb[:, 1, :2].max(axis=0) + 500.0, bb[:, 1, 2].max() + 300.0]
+    sc = synthesize_scene([a, b], [np.zeros(3), off], VOX, box=np.stack([lo, hi]))
+    size = np.maximum([4000.0, 4000.0, 2500.0], hi - lo)
+    box_lo = np.r_[(lo + hi)[:2] / 2 - size[:2] / 2, 0.0]
+    rig = S.three_sided_rig(4, bounds=(box_lo, box_lo + size))
+    masks = [np.stack([S.render_capsules(cam, caps[0][t]) | S.render_capsules(cam, caps[1][t]) for t in range(T)])
+             for cam in rig]  # fmt: skip
+    v0 = sc.volumes[0]
+    return sc, rig, Carver(rig, VoxelGrid(v0.shape, v0.voxel_size, v0.origin)).carve(masks)
+
+
+def test_ghost_pieces_of_the_hull_between_two_bodies_are_left_out():
+    """Two bodies diagonally 1.2 m apart seen by four cameras: their silhouette cones also cross where
+    neither body is, and the hull holds a body-sized ghost piece there. Without the cameras it is taken
+    for a third subject; with them no camera sees it apart from the two bodies, it is removed, and every
+    voxel removed is more than a voxel from both bodies (truth: the bodies voxelized directly)."""
+    from scipy import ndimage
+
+    sc, rig, carved = _carved_pair()
+    plain = track_subjects(carved)
+    assert plain.n_subjects == 3 and not plain.ghost_voxels.any()  # the ghost is taken for a body
+    assert track_subjects(carved, TrackConfig(ghost_threshold=0.0), cameras=rig).n_subjects == 3
+    tested = track_subjects(carved, cameras=rig)
+    assert tested.n_subjects == 2 and tested.ghost_voxels.sum() > 100
+    assert any("ghost" in e for e in tested.events)
+    for t, vol in enumerate(carved):
+        far = ndimage.distance_transform_edt(np.asarray(sc.owners[t]) == -1) > np.sqrt(3)  # > 1 voxel from both
+        idx = vol.indices()
+        removed = (tested.assignment[t] == -1) & (plain.assignment[t] >= 0)
+        assert np.count_nonzero(removed) == tested.ghost_voxels[t]
+        assert far[idx[removed, 0], idx[removed, 1], idx[removed, 2]].all()
+        # each subject holds one body's voxels
+        own = np.asarray(sc.owners[t])[idx[:, 0], idx[:, 1], idx[:, 2]]
+        for s in range(tested.n_subjects):
+            bodies = set(own[(tested.assignment[t] == s) & (own >= 0)].tolist())
+            assert len(bodies) <= 1
+
+
+def test_the_ghost_limb_test_of_a_subject_counts_the_other_subjects_voxels():
+    """A subject's ghost-limb test with the other subjects' voxels beside it (HullBeside): the rest of
+    the hull can only cover more of each limb's views, so every limb's exclusivity is at most what it
+    is against the subject alone, and with nothing beside it the test is the plain one."""
+    from nssjax.frames_batched import _per_frame
+    from nssjax.pipeline import HullBeside
+
+    sc, rig, carved = _carved_pair(T=2)
+    tr = track_subjects(carved, cameras=rig)
+    lower = 0
+    for t in range(2):
+        for s in range(tr.n_subjects):
+            vol = tr.volume(carved, s, t)
+            plain = nssjax.run(vol, cameras=rig, throw=False)
+            beside = nssjax.run(vol, cameras=HullBeside(rig, tr.beside(carved, s, t)), throw=False)
+            alone = nssjax.run(vol, cameras=HullBeside(rig, np.zeros((0, 3))), throw=False)
+            assert plain.ghosts is not None and beside.ghosts is not None
+            assert np.all(beside.ghosts.exclusivity <= plain.ghosts.exclusivity + 1e-12)
+            np.testing.assert_array_equal(alone.ghosts.exclusivity, plain.ghosts.exclusivity)
+            assert alone.ghosts.removed == plain.ghosts.removed
+            lower += int(np.sum(beside.ghosts.exclusivity < plain.ghosts.exclusivity - 0.05))
+    assert lower > 0  # the other body does cover some of the limbs' views
+    with pytest.raises(InvalidInputError, match="one a frame"):
+        _per_frame([HullBeside(rig, np.zeros((0, 3)))] * 2, 3)
+    with pytest.raises(InvalidInputError, match="finite"):
+        HullBeside(rig, np.full((1, 3), np.nan))

@@ -21,8 +21,16 @@
 4. **Motions.** Every kept subject's voxels, frame by frame (only the frames it is present in,
    ``Subjects.frames``), run through ``run_sequence`` on their own: own model, motion and fill.
 
-Not done here: ghost voxels of the visual hull between two people (voxels that both people's
-silhouettes project into) are not told apart from either body.
+**Ghosts between people.** With few cameras the visual hull of two people holds *ghost* pieces
+where their silhouette cones cross outside both bodies. Given the cameras the volumes were carved
+with (``cameras=``), a component is a ghost when no camera sees it apart from the other components:
+its exclusivity (``nssjax.skeleton.ghosts``; the same test as the ghost limbs, with components for
+limbs) is below ``TrackConfig.ghost_threshold`` in every camera. Ghosts are removed least exclusive
+first, before tracking, and counted per frame (``Tracking.ghost_voxels``). A ghost joined to a body
+is not a component of its own: the per-subject run's ghost-limb test (``nssjax.run(..., cameras=)``)
+is what removes it, with the other subjects' voxels of the frame counted as covering the views
+(``pipeline.HullBeside``): a ghost the two bodies carved together is seen apart from its own body
+alone, not from the whole hull.
 """
 
 from __future__ import annotations
@@ -41,6 +49,8 @@ from scipy.spatial import cKDTree
 from ..constraints import Integer, Real, validate
 from ..errors import EmptyVolumeError, InvalidInputError, TopologyNotFoundError
 from ..frozenmap import pickles_read_only
+from ..pipeline import HullBeside, footprints
+from ..skeleton.ghosts import find_ghost_limbs
 from ..types import Volume, frozen
 
 __all__ = ["MIN_BODY_MM3", "Subjects", "TrackConfig", "Tracking", "run_subjects", "split_joined", "track_subjects"]
@@ -74,6 +84,8 @@ class TrackConfig:
             (whatever its centroid; two subjects' shares in one component make it a join).
         seed_margin_voxels: a voxel seeds a subject's part of a joined component when its predicted
             voxels are within one voxel and every other subject's at least this many voxels further.
+        ghost_threshold: with ``cameras``, a component whose exclusivity in its best camera is below
+            this is a ghost of the hull between bodies and is removed (0 keeps every component).
     """
 
     min_body_mm3: float = MIN_BODY_MM3
@@ -82,6 +94,7 @@ class TrackConfig:
     max_extrapolate: int = 2
     join_overlap: float = 0.5
     seed_margin_voxels: float = 1.0
+    ghost_threshold: float = 0.3
 
     _constraints = {
         "min_body_mm3": Real(0.0, lo_open=True),
@@ -90,6 +103,7 @@ class TrackConfig:
         "max_extrapolate": Integer(0),
         "join_overlap": Real(0.0, 1.0, lo_open=True),
         "seed_margin_voxels": Real(0.0),
+        "ghost_threshold": Real(0.0, 1.0),
     }
 
     def __post_init__(self) -> None:
@@ -106,7 +120,9 @@ class Tracking:
     ``present[s, t]``: subject s has voxels in frame t; ``joined[s, t]``: its voxels were split from a
     component it shared with another subject; ``centroids[s, t]``: its voxels' centroid (NaN where
     absent); ``returns[s]``: how often it came back after missing frames; ``small_voxels[t]``: voxels
-    of frame t in pieces below the minimum; ``events``: what happened, one line each."""
+    of frame t in pieces below the minimum; ``ghost_voxels[t]``: voxels of frame t in components
+    removed as ghosts between bodies (``track_subjects(..., cameras=)``; 0 without cameras);
+    ``events``: what happened, one line each."""
 
     assignment: tuple[Int[np.ndarray, " N"], ...]
     present: Bool[np.ndarray, "S T"]
@@ -114,6 +130,7 @@ class Tracking:
     centroids: Float[np.ndarray, "S T 3"]
     returns: Int[np.ndarray, " S"]
     small_voxels: Int[np.ndarray, " T"]
+    ghost_voxels: Int[np.ndarray, " T"]
     events: tuple[str, ...]
 
     @property
@@ -127,6 +144,11 @@ class Tracking:
     def voxel_frames(self) -> Int[np.ndarray, " S"]:
         """Every subject's voxels summed over the frames (how much of the capture it is)."""
         return np.array([sum(int(np.count_nonzero(a == s)) for a in self.assignment) for s in range(self.n_subjects)])
+
+    def beside(self, volumes: Sequence[Volume], s: int, t: int) -> Float[np.ndarray, "M 3"]:
+        """The voxel centres (mm) of frame ``t``'s other subjects (what lies beside subject ``s``)."""
+        a = self.assignment[t]
+        return volumes[t].points()[(a >= 0) & (a != s)]
 
     def volume(self, volumes: Sequence[Volume], s: int, t: int) -> Volume:
         """Subject ``s``'s voxels of frame ``t`` (``volumes`` as tracked), on a grid cropped around them."""
@@ -159,6 +181,23 @@ def _components(vol: Volume, min_voxels: int) -> tuple[np.ndarray, int, int]:
     remap[keep] = np.arange(len(keep))
     out = remap[comp] if n else comp
     return out, len(keep), int(np.count_nonzero(out < 0))
+
+
+def _drop_ghosts(vol: Volume, comp: np.ndarray, n: int, cameras, threshold: float) -> tuple[np.ndarray, int, int]:
+    """``comp`` without the components that no camera sees apart from the others (see the module
+    docstring), renumbered; the count left; the ghosts' voxels. At least one component is kept."""
+    if cameras is None or n < 2 or threshold <= 0.0:
+        return comp, n, 0
+    body = comp >= 0
+    uv, radius = footprints(cameras, vol.points()[body], float(np.max(vol.voxel_size)))
+    report = find_ghost_limbs(uv, radius, comp[body], n, threshold, min_limbs=1)
+    if not report.removed:
+        return comp, n, 0
+    remap = np.full(n + 1, -1, dtype=np.int64)  # remap[-1], the extra entry, keeps -1 (no body) -1
+    kept = [j for j in range(n) if j not in report.removed]
+    remap[kept] = np.arange(len(kept))
+    ghost = np.isin(comp, report.removed)
+    return remap[comp], len(kept), int(np.count_nonzero(ghost))
 
 
 def _neighbour_graph(idx: Int[np.ndarray, "N 3"], vs: np.ndarray):
@@ -262,19 +301,25 @@ def _check_volumes(volumes) -> list[Volume]:
     return vols
 
 
-def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None) -> Tracking:
-    """Bodies of every frame, tracked from frame to frame (steps 1-3 of the module docstring)."""
+def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None, *, cameras=None) -> Tracking:
+    """Bodies of every frame, tracked from frame to frame (steps 1-3 of the module docstring);
+    ``cameras`` (the ``nssjax.capture.Rig`` the volumes were carved with) removes the hull's ghosts
+    between bodies first."""
     cfg = config or TrackConfig()
     if not isinstance(cfg, TrackConfig):
         raise InvalidInputError(f"config must be a TrackConfig, got {type(config).__name__}")
     vols = _check_volumes(volumes)
     tracks: list[_Track] = []
-    assignment, events, small = [], [], []
+    assignment, events, small, ghosts = [], [], [], []
     joined_at: list[tuple[int, int]] = []
     for t, vol in enumerate(vols):
         h = float(np.max(vol.voxel_size))
         comp, n, n_small = _components(vol, int(np.ceil(cfg.min_body_mm3 / vol.voxel_volume_mm3)))
+        comp, n, n_ghost = _drop_ghosts(vol, comp, n, cameras, cfg.ghost_threshold)
         small.append(n_small)
+        ghosts.append(n_ghost)
+        if n_ghost:
+            events.append(f"frame {t}: {n_ghost} voxels in ghost piece(s) of the hull no camera sees apart; left out")
         idx, pts = vol.indices(), vol.points()
         cent = np.array([pts[comp == j].mean(axis=0) for j in range(n)]).reshape(n, 3)
         lab = np.full(len(pts), -1, dtype=np.int64)
@@ -375,6 +420,7 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None)
         centroids=frozen(cents),
         returns=frozen(returns),
         small_voxels=frozen(np.array(small, dtype=np.int64)),
+        ghost_voxels=frozen(np.array(ghosts, dtype=np.int64)),
         events=tuple(events),
     )
 
@@ -442,7 +488,7 @@ def run_subjects(
     if not isinstance(throw, (bool, np.bool_)):
         raise InvalidInputError(f"throw must be True or False, got {throw!r}")
     vols = _check_volumes(volumes)
-    tracking = track_subjects(vols, track)
+    tracking = track_subjects(vols, track, cameras=kwargs.get("cameras"))
     if tracking.n_subjects == 0:
         raise EmptyVolumeError(
             f"no frame holds a body: no connected component of at least {(track or TrackConfig()).min_body_mm3:g} mm^3 "
@@ -456,10 +502,13 @@ def run_subjects(
     if limit is not None and tracking.n_subjects > limit:
         warnings.append(f"{tracking.n_subjects} subjects found; kept the {limit} largest (subjects={limit})")
     motions, frames, joined = [], [], []
+    rig = kwargs.pop("cameras", None)
     for s in keep:
         f = np.flatnonzero(tracking.present[s])
         sub = [tracking.volume(vols, s, int(t)) for t in f]
-        m = run_one(sub, config, fps=fps, throw=False, **kwargs)
+        # the ghost-limb test of each subject's frames sees the other subjects' voxels too
+        cams = None if rig is None else [HullBeside(rig, tracking.beside(vols, s, int(t))) for t in f]
+        m = run_one(sub, config, fps=fps, throw=False, cameras=cams, **kwargs)
         motions.append(m)
         frames.append(frozen(f))
         joined.append(frozen(tracking.joined[s, f]))

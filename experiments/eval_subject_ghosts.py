@@ -45,29 +45,18 @@ from nssjax.pipeline import footprints
 from nssjax.sequence.subjects import TrackConfig, _components, track_subjects
 from nssjax.skeleton.ghosts import limb_exclusivity
 from nssjax.synth.body import body_capsules
-from nssjax.synth.bvh_body import bvh_motion
 from nssjax.synth.scenes import _placed, synthesize_scene
 
-SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
-PAIRS = (
-    ("waving", "jumping_jacks"),
-    ("walking", "waving"),
-    ("fair1_wave_hello", "fair1_jumping"),
-    ("fair1_zombie", "10_01"),
-    ("131_01", "fair1_wave_hello"),
-    ("jumping_jacks", "fair1_zombie"),
-)
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from eval_subjects import PAIRS as SUBJECT_PAIRS  # noqa: E402  (the pairs of eval_subjects.py, and one more)
+from eval_subjects import clip  # noqa: E402
+
+PAIRS = (*SUBJECT_PAIRS, ("jumping_jacks", "fair1_zombie"))
 LAYOUTS = {"side by side": (1.0, 0.0), "diagonal": (0.7, 0.7)}
 COLS = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
 MIN_PIECE = 8
 """Components of at least this many voxels are samples of the exclusivity test (smaller: specks)."""
 _BOX_26 = np.ones((3, 3, 3), dtype=bool)
-
-
-def clip(name: str, frames: int, fps: float):
-    if name in S.PROCEDURAL_MOTIONS:
-        return S.PROCEDURAL_MOTIONS[name](n_frames=frames, fps=fps)
-    return bvh_motion(SHARED / "bvh" / f"{name}.bvh", fps=fps, max_frames=frames)
 
 
 def carved_scene(a, b, offset_b, args):

@@ -301,6 +301,104 @@ def _check_volumes(volumes) -> list[Volume]:
     return vols
 
 
+def _predict(tracks: list[_Track], t: int, cfg: TrackConfig, comp, n: int, pts, h: float):
+    """Each subject's predicted centroid and voxels in frame ``t`` (constant velocity, extrapolated at
+    most ``max_extrapolate`` frames) and the share of its predicted voxels each component holds."""
+    pred_c, pred_p, overlap = [], [], np.zeros((len(tracks), n))
+    body = comp >= 0
+    tree = cKDTree(pts[body]) if body.any() else None
+    for k, tr in enumerate(tracks):
+        c = tr.centroid + tr.velocity * min(t - tr.last, cfg.max_extrapolate)
+        p = tr.points + (c - tr.centroid)
+        pred_c.append(c)
+        pred_p.append(p)
+        if tree is not None:
+            dd, ii = tree.query(p, distance_upper_bound=1.5 * h)
+            hit = np.isfinite(dd)
+            overlap[k] = np.bincount(comp[body][ii[hit]], minlength=n)[:n] / max(len(p), 1)
+    return pred_c, pred_p, overlap
+
+
+def _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at, events):
+    """Step 3: components holding the predicted voxels of several subjects seen in the frame before,
+    split between them (``lab`` written); the components and subjects used."""
+    idx, pts = vol.indices(), vol.points()
+    used_c: set[int] = set()
+    used_t: set[int] = set()
+    near = _nearest_component(pts, comp, n, pred_c)
+    for j in range(n):
+        ks = [k for k in range(len(tracks)) if tracks[k].last == t - 1 and overlap[k, j] >= cfg.join_overlap]
+        # or: the component nearest to several subjects' predicted centroids, as large as most of
+        # their bodies together (one body whose neighbour left the box is not)
+        close = [k for k in range(len(tracks)) if tracks[k].last == t - 1 and near[k] == j]
+        size = int(np.count_nonzero(comp == j))
+        if len(close) >= 2 and size >= JOIN_SIZE * sum(len(tracks[k].points) for k in close):
+            ks = sorted(set(ks) | set(close))
+        if len(ks) < 2:
+            continue
+        where = np.flatnonzero(comp == j)
+        part = split_joined(idx[where], pts[where], [pred_p[k] for k in ks], vol.voxel_size,
+                            cfg.seed_margin_voxels)  # fmt: skip
+        for i, k in enumerate(ks):
+            lab[where[part == i]] = k
+            joined_at.append((k, t))
+        used_c.add(j)
+        used_t.update(ks)
+        events.append(f"frame {t}: subjects {', '.join(map(str, ks))} joined in one volume; split between them")
+    return used_c, used_t
+
+
+def _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t, events) -> None:
+    """Step 2's one-to-one assignment of the other components and subjects: centroid distance within
+    the gate, or the predicted voxels held (Hungarian); ``lab`` and ``used_c`` written."""
+    free_t = [k for k in range(len(tracks)) if k not in used_t]
+    free_c = [j for j in range(n) if j not in used_c]
+    big = 1e18
+    cost = np.full((len(free_t), len(free_c)), big)
+    for a, k in enumerate(free_t):
+        tr = tracks[k]
+        gate = cfg.gate_mm + cfg.gate_growth_mm * (t - tr.last - 1)
+        for b, j in enumerate(free_c):
+            dist = float(np.linalg.norm(cent[j] - pred_c[k]))
+            if t - tr.last > 1:
+                dist = min(dist, float(np.linalg.norm(cent[j] - tr.centroid)))
+            if dist <= gate or overlap[k, j] >= cfg.join_overlap:
+                cost[a, b] = dist
+    if not cost.size:
+        return
+    ra, cb = linear_sum_assignment(cost)
+    for a, b in zip(ra, cb, strict=True):
+        if cost[a, b] < big:
+            k, j = free_t[a], free_c[b]
+            lab[comp == j] = k
+            used_c.add(j)
+            if t - tracks[k].last > 1:
+                events.append(f"frame {t}: subject {k} back after {t - tracks[k].last - 1} missing frame(s)")
+
+
+def _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events) -> None:
+    """New subjects for the components left over, then every seen subject's centroid, velocity and
+    voxels from its voxels of frame ``t``."""
+    for j in range(n):
+        if j not in used_c:
+            k = len(tracks)
+            tracks.append(_Track(cent[j], np.zeros(3), pts[comp == j], t))
+            lab[comp == j] = k
+            if t > 0:
+                events.append(f"frame {t}: a new subject {k} ({int(np.count_nonzero(comp == j))} voxels)")
+    for k, tr in enumerate(tracks):
+        mine = lab == k
+        if not mine.any():
+            if tr.last == t - 1:
+                events.append(f"frame {t}: subject {k} not seen (left the volume, or too small)")
+            continue
+        c = pts[mine].mean(axis=0)
+        if tr.last < t:
+            dt = t - tr.last
+            tr.velocity = (c - tr.centroid) / dt if dt <= cfg.max_extrapolate + 1 else np.zeros(3)
+        tr.centroid, tr.points, tr.last = c, pts[mine], t
+
+
 def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None, *, cameras=None) -> Tracking:
     """Bodies of every frame, tracked from frame to frame (steps 1-3 of the module docstring);
     ``cameras`` (the ``nssjax.capture.Rig`` the volumes were carved with) removes the hull's ghosts
@@ -313,93 +411,19 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None,
     assignment, events, small, ghosts = [], [], [], []
     joined_at: list[tuple[int, int]] = []
     for t, vol in enumerate(vols):
-        h = float(np.max(vol.voxel_size))
         comp, n, n_small = _components(vol, int(np.ceil(cfg.min_body_mm3 / vol.voxel_volume_mm3)))
         comp, n, n_ghost = _drop_ghosts(vol, comp, n, cameras, cfg.ghost_threshold)
         small.append(n_small)
         ghosts.append(n_ghost)
         if n_ghost:
             events.append(f"frame {t}: {n_ghost} voxels in ghost piece(s) of the hull no camera sees apart; left out")
-        idx, pts = vol.indices(), vol.points()
+        pts = vol.points()
         cent = np.array([pts[comp == j].mean(axis=0) for j in range(n)]).reshape(n, 3)
         lab = np.full(len(pts), -1, dtype=np.int64)
-        pred_c, pred_p, overlap = [], [], np.zeros((len(tracks), n))
-        body = comp >= 0
-        tree = cKDTree(pts[body]) if body.any() else None
-        for k, tr in enumerate(tracks):
-            dt = t - tr.last
-            c = tr.centroid + tr.velocity * min(dt, cfg.max_extrapolate)
-            p = tr.points + (c - tr.centroid)
-            pred_c.append(c)
-            pred_p.append(p)
-            if tree is not None:
-                dd, ii = tree.query(p, distance_upper_bound=1.5 * h)
-                hit = np.isfinite(dd)
-                overlap[k] = np.bincount(comp[body][ii[hit]], minlength=n)[:n] / max(len(p), 1)
-        used_c: set[int] = set()
-        used_t: set[int] = set()
-        # joins: one component holding the predicted voxels of several subjects seen just before
-        near = _nearest_component(pts, comp, n, pred_c)
-        for j in range(n):
-            ks = [k for k in range(len(tracks)) if tracks[k].last == t - 1 and overlap[k, j] >= cfg.join_overlap]
-            # or: the component nearest to several subjects' predicted centroids, as large as most of
-            # their bodies together (one body whose neighbour left the box is not)
-            close = [k for k in range(len(tracks)) if tracks[k].last == t - 1 and near[k] == j]
-            size = int(np.count_nonzero(comp == j))
-            if len(close) >= 2 and size >= JOIN_SIZE * sum(len(tracks[k].points) for k in close):
-                ks = sorted(set(ks) | set(close))
-            if len(ks) < 2:
-                continue
-            where = np.flatnonzero(comp == j)
-            part = split_joined(idx[where], pts[where], [pred_p[k] for k in ks], vol.voxel_size,
-                                cfg.seed_margin_voxels)  # fmt: skip
-            for i, k in enumerate(ks):
-                lab[where[part == i]] = k
-                joined_at.append((k, t))
-            used_c.add(j)
-            used_t.update(ks)
-            events.append(f"frame {t}: subjects {', '.join(map(str, ks))} joined in one volume; split between them")
-        # one to one: centroid distance within the gate, or the predicted voxels held
-        free_t = [k for k in range(len(tracks)) if k not in used_t]
-        free_c = [j for j in range(n) if j not in used_c]
-        big = 1e18
-        cost = np.full((len(free_t), len(free_c)), big)
-        for a, k in enumerate(free_t):
-            tr = tracks[k]
-            gate = cfg.gate_mm + cfg.gate_growth_mm * (t - tr.last - 1)
-            for b, j in enumerate(free_c):
-                dist = float(np.linalg.norm(cent[j] - pred_c[k]))
-                if t - tr.last > 1:
-                    dist = min(dist, float(np.linalg.norm(cent[j] - tr.centroid)))
-                if dist <= gate or overlap[k, j] >= cfg.join_overlap:
-                    cost[a, b] = dist
-        if cost.size:
-            ra, cb = linear_sum_assignment(cost)
-            for a, b in zip(ra, cb, strict=True):
-                if cost[a, b] < big:
-                    k, j = free_t[a], free_c[b]
-                    lab[comp == j] = k
-                    used_c.add(j)
-                    if t - tracks[k].last > 1:
-                        events.append(f"frame {t}: subject {k} back after {t - tracks[k].last - 1} missing frame(s)")
-        for j in range(n):
-            if j not in used_c:
-                k = len(tracks)
-                tracks.append(_Track(cent[j], np.zeros(3), pts[comp == j], t))
-                lab[comp == j] = k
-                if t > 0:
-                    events.append(f"frame {t}: a new subject {k} ({int(np.count_nonzero(comp == j))} voxels)")
-        for k, tr in enumerate(tracks):
-            mine = lab == k
-            if not mine.any():
-                if tr.last == t - 1:
-                    events.append(f"frame {t}: subject {k} not seen (left the volume, or too small)")
-                continue
-            c = pts[mine].mean(axis=0)
-            if tr.last < t:
-                dt = t - tr.last
-                tr.velocity = (c - tr.centroid) / dt if dt <= cfg.max_extrapolate + 1 else np.zeros(3)
-            tr.centroid, tr.points, tr.last = c, pts[mine], t
+        pred_c, pred_p, overlap = _predict(tracks, t, cfg, comp, n, pts, float(np.max(vol.voxel_size)))
+        used_c, used_t = _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at, events)
+        _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t, events)
+        _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events)
         assignment.append(frozen(lab))
     S, T = len(tracks), len(vols)
     present = np.zeros((S, T), dtype=bool)

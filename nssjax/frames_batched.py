@@ -302,7 +302,7 @@ def run_frames(volumes: Sequence, cfg: Config, *, progress: bool = False, camera
 
 def _per_frame(cameras, n: int) -> list:
     """One ``cameras`` for every frame: a rig (or None) for all, or a list of one
-    ``pipeline.HullBeside`` per frame (a subject of several)."""
+    ``skeleton.ghosts.HullBeside`` per frame (a subject of several)."""
     if isinstance(cameras, (list, tuple)) and cameras and all(isinstance(c, HullBeside) for c in cameras):
         if len(cameras) != n:
             raise InvalidInputError(f"cameras: {len(cameras)} HullBeside for {n} frames; give one a frame")

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from enum import Enum
 
 import numpy as np
-from jaxtyping import Float
 
 from .compiled import ensure_map_headroom
 from .config import Config
@@ -23,7 +22,7 @@ from .kinematics.posture import posture as _posture
 from .kinematics.proportions import human_proportions as _human_proportions
 from .manifold.isomap import Embedding, isomap
 from .manifold.neighbours import Graph, Neighbours, neighbour_graph
-from .skeleton.ghosts import GhostReport, find_ghost_limbs
+from .skeleton.ghosts import GhostReport, HullBeside, find_ghost_limbs, footprints
 from .skeleton.nss import nss_skeleton
 from .skeleton.prune import SkeletonCurve
 from .skeleton.tree import ShellTree
@@ -106,38 +105,6 @@ def _status(curve: SkeletonCurve) -> Status:
     if curve.n_nodes > 1:
         return Status.SINGLE_CURVE
     return Status.NO_LIMBS
-
-
-@dataclass(frozen=True, eq=False)
-class HullBeside:
-    """``cameras`` for a volume that is one body cut out of a larger hull (one subject of several,
-    ``nssjax.sequence.subjects``): the rig it was carved with and the voxel centres ``points``
-    ``(M, 3)`` (mm) of the rest of that frame's hull. The ghost test counts them as covering the
-    views and never removes them: a ghost limb that the other bodies' silhouettes carved beside this
-    body is seen apart from this body alone, not from the whole hull."""
-
-    cameras: object
-    points: Float[np.ndarray, "M 3"]
-
-    def __post_init__(self) -> None:
-        pts = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
-        if not np.all(np.isfinite(pts)):
-            raise InvalidInputError("HullBeside.points must be finite (M, 3) voxel centres in mm")
-        object.__setattr__(self, "points", pts)
-
-
-def footprints(cameras, points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, np.ndarray]:
-    """Each point's pixel ``(C, N, 2)`` in each camera and the projected half-size ``(C, N)`` of a
-    voxel of ``voxel_mm`` there (NaN where the camera does not see it); ``cameras`` is a
-    ``nssjax.capture.Rig`` or any sequence of its cameras."""
-    uv = np.full((len(cameras), len(points), 2), np.nan)
-    radius = np.full((len(cameras), len(points)), np.nan)
-    for c, cam in enumerate(cameras):
-        p, seen = cam.project_visible(points)
-        depth = cam.to_camera(points)[:, 2]
-        uv[c, seen] = p[seen]
-        radius[c, seen] = 0.5 * voxel_mm * float(np.sqrt(cam.K[0, 0] * cam.K[1, 1])) / depth[seen]
-    return uv, radius
 
 
 def run(volume: Volume, config: Config | None = None, *, throw: bool = True, refine=None, cameras=None) -> Result:

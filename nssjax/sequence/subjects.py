@@ -29,7 +29,7 @@ limbs) is below ``TrackConfig.ghost_threshold`` in every camera. Ghosts are remo
 first, before tracking, and counted per frame (``Tracking.ghost_voxels``). A ghost joined to a body
 is not a component of its own: the per-subject run's ghost-limb test (``nssjax.run(..., cameras=)``)
 is what removes it, with the other subjects' voxels of the frame counted as covering the views
-(``pipeline.HullBeside``): a ghost the two bodies carved together is seen apart from its own body
+(``skeleton.ghosts.HullBeside``): a ghost the two bodies carved together is seen apart from its own body
 alone, not from the whole hull.
 """
 
@@ -49,8 +49,7 @@ from scipy.spatial import cKDTree
 from ..constraints import Integer, Real, validate
 from ..errors import EmptyVolumeError, InvalidInputError, TopologyNotFoundError
 from ..frozenmap import pickles_read_only
-from ..pipeline import HullBeside, footprints
-from ..skeleton.ghosts import find_ghost_limbs
+from ..skeleton.ghosts import HullBeside, find_ghost_limbs, footprints
 from ..types import Volume, frozen
 
 __all__ = ["MIN_BODY_MM3", "Subjects", "TrackConfig", "Tracking", "run_subjects", "split_joined", "track_subjects"]

@@ -30,7 +30,7 @@ from jaxtyping import Float, Int
 
 from ..errors import InvalidInputError
 
-__all__ = ["GhostReport", "limb_exclusivity", "find_ghost_limbs"]
+__all__ = ["GhostReport", "HullBeside", "footprints", "limb_exclusivity", "find_ghost_limbs"]
 
 CELL_PX_MIN = 1.0
 """The splatting grid's cell in pixels at least (the images' own pixels)."""
@@ -139,3 +139,35 @@ def find_ghost_limbs(
             break
         ex = limb_exclusivity(uv, radius_px, labels, n_limbs, keep=keep).max(axis=0)
     return GhostReport(first, tuple(removed), tuple(removed_ex), float(threshold))
+
+
+@dataclass(frozen=True, eq=False)
+class HullBeside:
+    """``cameras`` for a volume that is one body cut out of a larger hull (one subject of several,
+    ``nssjax.sequence.subjects``): the rig it was carved with and the voxel centres ``points``
+    ``(M, 3)`` (mm) of the rest of that frame's hull. The ghost test counts them as covering the
+    views and never removes them: a ghost limb that the other bodies' silhouettes carved beside this
+    body is seen apart from this body alone, not from the whole hull."""
+
+    cameras: object
+    points: Float[np.ndarray, "M 3"]
+
+    def __post_init__(self) -> None:
+        pts = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
+        if not np.all(np.isfinite(pts)):
+            raise InvalidInputError("HullBeside.points must be finite (M, 3) voxel centres in mm")
+        object.__setattr__(self, "points", pts)
+
+
+def footprints(cameras, points: np.ndarray, voxel_mm: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's pixel ``(C, N, 2)`` in each camera and the projected half-size ``(C, N)`` of a
+    voxel of ``voxel_mm`` there (NaN where the camera does not see it); ``cameras`` is a
+    ``nssjax.capture.Rig`` or any sequence of its cameras."""
+    uv = np.full((len(cameras), len(points), 2), np.nan)
+    radius = np.full((len(cameras), len(points)), np.nan)
+    for c, cam in enumerate(cameras):
+        p, seen = cam.project_visible(points)
+        depth = cam.to_camera(points)[:, 2]
+        uv[c, seen] = p[seen]
+        radius[c, seen] = 0.5 * voxel_mm * float(np.sqrt(cam.K[0, 0] * cam.K[1, 1])) / depth[seen]
+    return uv, radius

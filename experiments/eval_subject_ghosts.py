@@ -163,8 +163,8 @@ def balanced(ex, g, th) -> float:
     return float(np.mean(parts)) if parts else float("nan")
 
 
-def tracking_row(sc, rig, carved, truth, threshold) -> dict:
-    cfg = TrackConfig(ghost_threshold=threshold)
+def tracking_row(sc, rig, carved, truth, threshold, both_ways: bool = False) -> dict:
+    cfg = TrackConfig(ghost_threshold=threshold, both_ways=both_ways)
     tr = track_subjects(carved, cfg, cameras=rig if threshold > 0 else None)
     in_subject_ghost = sum(int(np.count_nonzero((a >= 0) & (o < 0))) for a, o in zip(tr.assignment, truth, strict=True))
     body_lost = sum(int(np.count_nonzero((a < 0) & (o >= 0))) for a, o in zip(tr.assignment, truth, strict=True))
@@ -179,7 +179,8 @@ def tracking_row(sc, rig, carved, truth, threshold) -> dict:
                 match[s, t] = int(np.argmax(np.bincount(got)))
     switches = sum(int(np.count_nonzero(np.diff(m[m >= 0]) != 0)) for m in match)
     merges = int(sum(match[0, t] >= 0 and match[0, t] == match[1, t] for t in range(len(carved))))
-    return {"threshold": threshold, "subjects_found": tr.n_subjects, "ghost_voxels": ghost, "body_voxels": body,
+    return {"threshold": threshold, "both_ways": both_ways, "subjects_found": tr.n_subjects, "ghost_voxels": ghost,
+            "body_voxels": body,
             "ghost_voxels_in_subjects": in_subject_ghost, "body_voxels_left_out": body_lost,
             "ghost_voxels_removed_by_test": int(np.sum(tr.ghost_voxels)), "switches": switches,
             "merges": merges}  # fmt: skip
@@ -282,6 +283,7 @@ def main(argv: list[str] | None = None) -> dict:
         sc["tracking"] = [tracking_row(s_, rig, carved, truth, 0.0), tracking_row(s_, rig, carved, truth, th)]
         if abs(th - TrackConfig().ghost_threshold) > 1e-9:
             sc["tracking"].append(tracking_row(s_, rig, carved, truth, TrackConfig().ghost_threshold))
+        sc["tracking"].append(tracking_row(s_, rig, carved, truth, TrackConfig().ghost_threshold, both_ways=True))
         if sc["apart_mm"] in args.motions and sc["pair"] in pair_names[: args.motion_pairs]:
             sc["motions"] = motion_rows(s_, rig, carved, truth, alone)
             print(f"motions {sc['pair']} {sc['layout']} {sc['apart_mm']:g}: {sc['motions']}", file=sys.stderr,
@@ -357,16 +359,19 @@ def markdown(r: dict) -> str:
         "", f"Held-out balanced accuracy, mean over pairs: **{np.nanmean(ho):.3f}**; on all pairs the best threshold "
         f"is {r['threshold_all']:.3f} ({r['accuracy_all']:.3f}); the default `TrackConfig.ghost_threshold` is "
         f"{r['default_threshold']:g}.", "",
-        "## Tracking on the carved frames: without the test, with the held-out threshold (and the default)", "",
-        "| pair | layout | apart mm | threshold | subjects found (truth 2) | ghost voxels in subjects | removed as "
-        "ghosts | body voxels left out | switches | merges |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "## Tracking on the carved frames: without the test, with the held-out threshold (and the default); "
+        "forward, and both ways (`TrackConfig.both_ways`, the default: the backward pass where fewer subjects "
+        "appear after its start)", "",
+        "| pair | layout | apart mm | threshold | passes | subjects found (truth 2) | ghost voxels in subjects | "
+        "removed as ghosts | body voxels left out | switches | merges |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]  # fmt: skip
     for sc in r["scenes"]:
         for t in sc["tracking"]:
             lines.append(
                 f"| {sc['pair']} | {sc['layout']} | {sc['apart_mm']:g} | {t['threshold']:.3f} | "
-                f"{t['subjects_found']} | {t['ghost_voxels_in_subjects']} | {t['ghost_voxels_removed_by_test']} | "
+                f"{'both ways' if t.get('both_ways') else 'forward'} | {t['subjects_found']} | "
+                f"{t['ghost_voxels_in_subjects']} | {t['ghost_voxels_removed_by_test']} | "
                 f"{t['body_voxels_left_out']} | {t['switches']} | {t['merges']} |"
             )
     lines += [

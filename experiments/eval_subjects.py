@@ -36,7 +36,7 @@ from nssjax.evaluation import TARGET_JOINTS, score_motion
 from nssjax.evaluation.subjects import score_subject_motions, score_tracking
 from nssjax.io.atomic import atomic_open
 from nssjax.kinematics.model import JOINT_NAMES
-from nssjax.sequence.subjects import track_subjects
+from nssjax.sequence.subjects import TrackConfig, track_subjects
 from nssjax.synth.bvh_body import bvh_motion
 from nssjax.synth.scenes import excursion, synthesize_scene
 
@@ -149,6 +149,11 @@ def tracking_rows(args) -> list[dict]:
         path = excursion(n, c + [args.touch_from_mm, 0, 0], c + [args.near_mm, 0, 0], n_ramp=args.ramp,
                          n_hold=args.hold)  # fmt: skip
         scenes.append((f"{a_name} + {b_name} touching", synthesize_scene([a, b], [np.zeros(3), path], args.voxel_mm)))
+        # joined from the first frame: near for two frames, then apart in ``ramp`` frames and staying apart
+        w = np.clip((np.arange(n) - 1) / args.ramp, 0.0, 1.0)[:, None]
+        start = c + [args.near_mm, 0, 0] + w * [args.touch_from_mm - args.near_mm, 0, 0]
+        scenes.append((f"{a_name} + {b_name} joined at the start",
+                       synthesize_scene([a, b], [np.zeros(3), start], args.voxel_mm)))  # fmt: skip
     ms = [clip(x, T, args.fps) for x in ("waving", "walking", "jumping_jacks")]
     scenes.append(("three bodies apart", synthesize_scene(ms, [np.zeros(3), [2200.0, 1000, 0], [-2200.0, 0, 0]],
                                                           args.voxel_mm)))  # fmt: skip
@@ -159,15 +164,16 @@ def tracking_rows(args) -> list[dict]:
     scenes.append(("waving + jumping_jacks, B leaves the box and returns",
                    synthesize_scene(two, [np.zeros(3), off], args.voxel_mm, box=box)))  # fmt: skip
     rows = []
-    for name, sc in scenes:
-        tr = track_subjects(sc.volumes)
+    for (name, sc), both in ((x, b) for x in scenes for b in (False, True)):
+        tr = track_subjects(sc.volumes, TrackConfig(both_ways=both))
         ts = score_tracking(tr, sc)
         touch = np.asarray(sc.touching)
         flags = all(
             np.array_equal(tr.joined[ts.owner_of[s]], touch) for s in range(sc.n_subjects) if ts.owner_of[s] >= 0
         )
         rows.append({
-            "scene": name, "frames": sc.n_frames, "subjects": sc.n_subjects, "tracked": tr.n_subjects,
+            "scene": name, "passes": "both ways" if both else "forward", "frames": sc.n_frames,
+            "subjects": sc.n_subjects, "tracked": tr.n_subjects,
             "touching_frames": int(touch.sum()), "touching_at_start": bool(touch[0]),
             "flags_match_touching": bool(flags),
             "identity_switches": ts.identity_switches, "merges": ts.merges,
@@ -215,13 +221,14 @@ def markdown(result: dict) -> str:
         "",
         "Tracking alone (the same settings; every pair of clips touching, three bodies, a subject leaving the box):",
         "",
-        "| scene | frames | subjects / tracked | touching frames | joined flags = touching "
+        "| scene | passes | frames | subjects / tracked | touching frames | joined flags = touching "
         "| split accuracy joined (min) | switches | merges | returns |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in result["tracking"]:
         lines.append(
-            f"| {r['scene']} | {r['frames']} | {r['subjects']} / {r['tracked']} | {r['touching_frames']}"
+            f"| {r['scene']} | {r.get('passes', 'forward')} | {r['frames']} | {r['subjects']} / {r['tracked']} | "
+            f"{r['touching_frames']}"
             f"{' (from frame 0)' if r['touching_at_start'] else ''} | {'yes' if r['flags_match_touching'] else 'no'} | "
             f"{_f(r['split_accuracy_joined_min'], '.3f')} | {r['identity_switches']} | {r['merges']} | {r['returns']} |"
         )
@@ -282,7 +289,11 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--ramp", type=int, default=3, help="frames B takes to walk up to A (and back)")
     ap.add_argument("--hold", type=int, default=2, help="frames B stays near A")
     ap.add_argument("--pairs", nargs="*", default=None, help="A+B names (default: the built-in pairs)")
+    ap.add_argument("--tracking-only", action="store_true",
+                    help="only the tracking scenes (no motions; seconds): --json and --md get their table")
     args = ap.parse_args(argv)
+    if args.tracking_only:
+        return _write_tracking(args, argv)
     if args.collect:
         return _write(collect([json.loads(p.read_text()) for p in args.collect]), args)
     pairs = PAIRS if args.pairs is None else tuple(tuple(p.split("+")) for p in args.pairs)
@@ -319,6 +330,44 @@ def collect(results: list[dict]) -> dict:
     meta["wall_seconds"] = sum(r["meta"]["wall_seconds"] for r in results)
     tracking = results[0].get("tracking") or tracking_rows(argparse.Namespace(**{k: meta[k] for k in keys}))
     return {"meta": meta, "pairs": pairs, "tracking": tracking, "summary": summarize(pairs)}
+
+
+def _write_tracking(args, argv) -> dict:
+    t0 = time.perf_counter()
+    rows = tracking_rows(args)
+    argv_s = " ".join(argv if argv is not None else sys.argv[1:])
+    meta = {"command": f"python experiments/eval_subjects.py {argv_s}", "machine": platform.machine(),
+            "wall_seconds": time.perf_counter() - t0, **{k: getattr(args, k) for k in KEYS}}  # fmt: skip
+    fwd = [r for r in rows if r["passes"] == "forward"]
+    both = [r for r in rows if r["passes"] == "both ways"]
+    lines = [
+        "# Several subjects: tracking alone (issue 26)", "",
+        f"`{meta['command']}` ({meta['machine']}, {meta['wall_seconds']:.0f} s). Capsule bodies directly voxelized "
+        f"at {args.voxel_mm:g} mm, {args.frames} frames at {args.fps:g} Hz; touching: B walks from "
+        f"{args.touch_from_mm:g} to {args.near_mm:g} mm of A's mean pelvis and back; joined at the start: B "
+        f"{args.near_mm:g} mm from A for two frames, then {args.touch_from_mm:g} mm away. Each scene tracked "
+        "from the first frame on only (`TrackConfig(both_ways=False)`) and both ways (the default).", "",
+        "| scene | passes | frames | subjects / tracked | touching frames | joined flags = touching "
+        "| split accuracy joined (min) | switches | merges | returns |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]  # fmt: skip
+    for r in rows:
+        lines.append(
+            f"| {r['scene']} | {r['passes']} | {r['frames']} | {r['subjects']} / {r['tracked']} | "
+            f"{r['touching_frames']}{' (from frame 0)' if r['touching_at_start'] else ''} | "
+            f"{'yes' if r['flags_match_touching'] else 'no'} | {_f(r['split_accuracy_joined_min'], '.3f')} | "
+            f"{r['identity_switches']} | {r['merges']} | {r['returns']} |"
+        )
+    lines += ["", f"Over all scenes, forward only: {sum(r['identity_switches'] for r in fwd)} identity switches, "
+              f"{sum(r['merges'] for r in fwd)} merges; both ways: {sum(r['identity_switches'] for r in both)} "
+              f"switches, {sum(r['merges'] for r in both)} merges (target 0)."]  # fmt: skip
+    result = {"meta": meta, "tracking": rows}
+    with atomic_open(args.json) as f:
+        f.write(json.dumps(result, indent=2))
+    with atomic_open(args.md or args.json.with_suffix(".md")) as f:
+        f.write("\n".join(lines) + "\n")
+    print("\n".join(lines), file=sys.stderr)
+    return result
 
 
 def _write(result: dict, args) -> dict:

@@ -90,6 +90,32 @@ def test_track_touching_bodies_split_and_flagged(start):
     assert np.all(score.split_accuracy[~sc.touching] == 1.0)
 
 
+def test_bodies_joined_at_the_start_are_told_apart_by_tracking_back():
+    """Two bodies touching in the first frames and apart later: from the first frame on they are one
+    subject until they part (a merge); tracked from the last frame back they are two from the start,
+    and the joined frames are split and flagged."""
+    T = 10
+    w = np.clip((np.arange(T) - 1) / 3.0, 0.0, 1.0)  # 650 mm for two frames, then to 1600 mm in three
+    off = np.stack([650.0 + w * 950.0, np.zeros(T), np.zeros(T)], axis=1)
+    sc = synthesize_scene([S.waving(n_frames=T), S.jumping_jacks(n_frames=T)], [np.zeros(3), off], VOX)
+    assert sc.touching[0] and not sc.touching[-3:].any()
+    forward = track_subjects(sc.volumes, TrackConfig(both_ways=False))
+    assert score_tracking(forward, sc).merges > 0
+    tr = track_subjects(sc.volumes)
+    score = score_tracking(tr, sc)
+    assert tr.n_subjects == 2 and score.identity_switches == 0 and score.merges == 0
+    assert tr.events[0].startswith("tracked from the last frame back")
+    for s in range(2):
+        np.testing.assert_array_equal(tr.joined[s], sc.touching)
+    assert np.nanmin(score.split_accuracy[sc.touching]) >= 0.9
+    assert list(np.flatnonzero(tr.present.any(axis=1))) == [0, 1]
+    assert [int(np.flatnonzero(tr.present[s])[0]) for s in range(2)] == [0, 0]  # numbered by first frame
+    # subjects apart all along: tracking back changes nothing
+    apart = synthesize_scene([S.waving(n_frames=T), S.jumping_jacks(n_frames=T)], [np.zeros(3), [2000.0, 0, 0]], VOX)
+    both, one = track_subjects(apart.volumes), track_subjects(apart.volumes, TrackConfig(both_ways=False))
+    assert all(np.array_equal(a, b) for a, b in zip(both.assignment, one.assignment, strict=True))
+
+
 def test_track_subject_leaving_and_coming_back():
     T = 16
     box = np.array([[-700.0, -700, 0], [2500, 700, 2100]])

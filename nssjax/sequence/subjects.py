@@ -46,7 +46,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
-from ..constraints import Integer, Real, validate
+from ..constraints import Integer, OneOf, Real, validate
 from ..errors import EmptyVolumeError, InvalidInputError, TopologyNotFoundError
 from ..frozenmap import pickles_read_only
 from ..skeleton.ghosts import HullBeside, find_ghost_limbs, footprints
@@ -85,6 +85,8 @@ class TrackConfig:
             voxels are within one voxel and every other subject's at least this many voxels further.
         ghost_threshold: with ``cameras``, a component whose exclusivity in its best camera is below
             this is a ghost of the hull between bodies and is removed (0 keeps every component).
+        both_ways: also track from the last frame back, and keep that pass when fewer subjects
+            appear after its start (bodies joined at the start of the capture; ``track_subjects``).
     """
 
     min_body_mm3: float = MIN_BODY_MM3
@@ -94,6 +96,7 @@ class TrackConfig:
     join_overlap: float = 0.5
     seed_margin_voxels: float = 1.0
     ghost_threshold: float = 0.3
+    both_ways: bool = True
 
     _constraints = {
         "min_body_mm3": Real(0.0, lo_open=True),
@@ -103,6 +106,7 @@ class TrackConfig:
         "join_overlap": Real(0.0, 1.0, lo_open=True),
         "seed_margin_voxels": Real(0.0),
         "ghost_threshold": Real(0.0, 1.0),
+        "both_ways": OneOf(True, False),
     }
 
     def __post_init__(self) -> None:
@@ -343,7 +347,7 @@ def _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joi
             joined_at.append((k, t))
         used_c.add(j)
         used_t.update(ks)
-        events.append(f"frame {t}: subjects {', '.join(map(str, ks))} joined in one volume; split between them")
+        events.append((t, "subjects {ks} joined in one volume; split between them", tuple(ks)))
     return used_c, used_t
 
 
@@ -372,7 +376,7 @@ def _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t,
             lab[comp == j] = k
             used_c.add(j)
             if t - tracks[k].last > 1:
-                events.append(f"frame {t}: subject {k} back after {t - tracks[k].last - 1} missing frame(s)")
+                events.append((t, f"subject {{ks}} back after {t - tracks[k].last - 1} missing frame(s)", (k,)))
 
 
 def _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events) -> None:
@@ -384,12 +388,12 @@ def _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events) -> N
             tracks.append(_Track(cent[j], np.zeros(3), pts[comp == j], t))
             lab[comp == j] = k
             if t > 0:
-                events.append(f"frame {t}: a new subject {k} ({int(np.count_nonzero(comp == j))} voxels)")
+                events.append((t, f"a new subject {{ks}} ({int(np.count_nonzero(comp == j))} voxels)", (k,)))
     for k, tr in enumerate(tracks):
         mine = lab == k
         if not mine.any():
             if tr.last == t - 1:
-                events.append(f"frame {t}: subject {k} not seen (left the volume, or too small)")
+                events.append((t, "subject {ks} not seen (outside the volume, or too small)", (k,)))
             continue
         c = pts[mine].mean(axis=0)
         if tr.last < t:
@@ -398,14 +402,10 @@ def _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events) -> N
         tr.centroid, tr.points, tr.last = c, pts[mine], t
 
 
-def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None, *, cameras=None) -> Tracking:
-    """Bodies of every frame, tracked from frame to frame (steps 1-3 of the module docstring);
-    ``cameras`` (the ``nssjax.capture.Rig`` the volumes were carved with) removes the hull's ghosts
-    between bodies first."""
-    cfg = config or TrackConfig()
-    if not isinstance(cfg, TrackConfig):
-        raise InvalidInputError(f"config must be a TrackConfig, got {type(config).__name__}")
-    vols = _check_volumes(volumes)
+def _track(vols: list[Volume], cfg: TrackConfig, cameras):
+    """One pass of steps 1-3 over ``vols`` in the order given: per frame the voxels' subjects, the
+    events ``(step, template, subjects)``, small and ghost voxels, the joins ``(subject, step)`` and
+    the number of subjects."""
     tracks: list[_Track] = []
     assignment, events, small, ghosts = [], [], [], []
     joined_at: list[tuple[int, int]] = []
@@ -415,7 +415,7 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None,
         small.append(n_small)
         ghosts.append(n_ghost)
         if n_ghost:
-            events.append(f"frame {t}: {n_ghost} voxels in ghost piece(s) of the hull no camera sees apart; left out")
+            events.append((t, f"{n_ghost} voxels in ghost piece(s) of the hull no camera sees apart; left out", ()))
         pts = vol.points()
         cent = np.array([pts[comp == j].mean(axis=0) for j in range(n)]).reshape(n, 3)
         lab = np.full(len(pts), -1, dtype=np.int64)
@@ -423,8 +423,60 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None,
         used_c, used_t = _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at, events)
         _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t, events)
         _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events)
-        assignment.append(frozen(lab))
-    S, T = len(tracks), len(vols)
+        assignment.append(lab)
+    return assignment, events, small, ghosts, joined_at, len(tracks)
+
+
+def _appearing(assignment: list[np.ndarray], n_subjects: int) -> int:
+    """Subjects first seen after the pass's first frame: a body that walked in, or one that was
+    part of another's volume until the two came apart."""
+    first = np.full(n_subjects, len(assignment))
+    for t, a in enumerate(assignment):
+        for s in np.unique(a[a >= 0]):
+            first[s] = min(first[s], t)
+    return int(np.count_nonzero(first > 0))
+
+
+def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None, *, cameras=None) -> Tracking:
+    """Bodies of every frame, tracked from frame to frame (steps 1-3 of the module docstring);
+    ``cameras`` (the ``nssjax.capture.Rig`` the volumes were carved with) removes the hull's ghosts
+    between bodies first.
+
+    With ``TrackConfig.both_ways`` the frames are also tracked from the last one back, and that pass
+    is kept when fewer subjects appear after its start: two bodies joined in the first frames and
+    apart later are one subject to the forward pass until they part, and two to the backward pass,
+    which splits the joined frames between them."""
+    cfg = config or TrackConfig()
+    if not isinstance(cfg, TrackConfig):
+        raise InvalidInputError(f"config must be a TrackConfig, got {type(config).__name__}")
+    vols = _check_volumes(volumes)
+    T = len(vols)
+    assignment, events, small, ghosts, joined_at, S = _track(vols, cfg, cameras)
+    frame = list(range(T))
+    note = []
+    if cfg.both_ways and T > 1:
+        ahead = _appearing(assignment, S)
+        if ahead:
+            back = _track(vols[::-1], cfg, cameras)
+            behind = _appearing(back[0], back[5])
+            if behind < ahead:
+                assignment, events, small, ghosts, joined_at, S = back
+                assignment, small, ghosts = assignment[::-1], small[::-1], ghosts[::-1]
+                frame = frame[::-1]
+                note = [f"tracked from the last frame back: {behind} subject(s) appear after the start that way, "
+                        f"{ahead} from the first frame on"]  # fmt: skip
+    # subjects numbered in order of first appearance (frame, then voxels' first index), whichever pass
+    first = np.full(S, T * 10**9, dtype=np.int64)
+    for t, a in enumerate(assignment):
+        for s in np.unique(a[a >= 0]):
+            first[s] = min(first[s], t * 10**9 + int(np.flatnonzero(a == s)[0]))
+    new_id = np.empty(S, dtype=np.int64)
+    new_id[np.argsort(first, kind="stable")] = np.arange(S)
+    assignment = [frozen(np.where(a >= 0, new_id[np.maximum(a, 0)], -1) if S else a) for a in assignment]
+    lines = note + [
+        f"frame {frame[t]}: " + msg.format(ks=", ".join(str(int(new_id[k])) for k in ks))
+        for t, msg, ks in sorted(events, key=lambda e: (frame[e[0]], e[0]))
+    ]
     present = np.zeros((S, T), dtype=bool)
     cents = np.full((S, T, 3), np.nan)
     for t, (a, vol) in enumerate(zip(assignment, vols, strict=True)):
@@ -434,7 +486,7 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None,
             cents[s, t] = pts[a == s].mean(axis=0)
     joined = np.zeros((S, T), dtype=bool)
     for k, t in joined_at:
-        joined[k, t] = True
+        joined[new_id[k], frame[t]] = True
     returns = np.array([int(np.count_nonzero(np.diff(present[s].astype(int)) == 1)) for s in range(S)], dtype=np.int64)
     return Tracking(
         assignment=tuple(assignment),
@@ -444,7 +496,7 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None,
         returns=frozen(returns),
         small_voxels=frozen(np.array(small, dtype=np.int64)),
         ghost_voxels=frozen(np.array(ghosts, dtype=np.int64)),
-        events=tuple(events),
+        events=tuple(lines),
     )
 
 

@@ -38,11 +38,12 @@ from nssjax.io.atomic import atomic_open
 from nssjax.kinematics.model import JOINT_NAMES
 from nssjax.sequence.subjects import TrackConfig, track_subjects
 from nssjax.synth.bvh_body import bvh_motion
+from nssjax.synth.makehuman import load_makehuman, makehuman_motion_frames
 from nssjax.synth.scenes import excursion, synthesize_scene
 
 SHARED = Path(__file__).resolve().parent.parent.parent / "shared" / "data"
 COLS = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
-KEYS = ("voxel_mm", "frames", "fps", "apart_mm", "touch_from_mm", "near_mm", "ramp", "hold")
+KEYS = ("voxel_mm", "frames", "fps", "apart_mm", "touch_from_mm", "near_mm", "ramp", "hold", "body")
 PAIRS = (
     ("waving", "jumping_jacks"),
     ("walking", "waving"),
@@ -69,9 +70,21 @@ def _mean_pelvis_xy(m) -> np.ndarray:
     return np.r_[m.joints[:, S.JOINTS.index("pelvis"), :2].mean(axis=0), 0.0]
 
 
+_BODIES: dict = {}
+
+
+def _body(args):
+    """The MakeHuman body (``--body makehuman``, loaded once) or None (capsules)."""
+    if getattr(args, "body", "capsules") != "makehuman":
+        return None
+    if "makehuman" not in _BODIES:
+        _BODIES["makehuman"] = load_makehuman(SHARED / "bodymodel" / "makehuman")
+    return _BODIES["makehuman"]
+
+
 def scene_row(kind, a, b, offset_b, args, alone) -> dict:
     t = time.perf_counter()
-    sc = synthesize_scene([a, b], [np.zeros(3), offset_b], args.voxel_mm)
+    sc = synthesize_scene([a, b], [np.zeros(3), offset_b], args.voxel_mm, body=_body(args))
     t_synth = time.perf_counter() - t
     t = time.perf_counter()
     res = nssjax.run_sequence(sc.volumes, fps=sc.fps, subjects=2)
@@ -117,7 +130,8 @@ def evaluate_pair(name_a, name_b, args, log) -> dict:
     a, b = a.subset(range(T)), b.subset(range(T))
     alone = []
     for m in (a, b):
-        seq = S.synthesize(m, args.voxel_mm)
+        body = _body(args)
+        seq = S.synthesize(m, args.voxel_mm) if body is None else makehuman_motion_frames(body, m, args.voxel_mm)
         t = time.perf_counter()
         mo = nssjax.run_sequence(seq.volumes, fps=seq.fps)
         alone.append({"mpjpe_mm": mpjpe(mo.joints, seq.joints), "joints": np.asarray(mo.joints), "gt": seq.joints,
@@ -148,12 +162,13 @@ def tracking_rows(args) -> list[dict]:
         c = _mean_pelvis_xy(a) - _mean_pelvis_xy(b)
         path = excursion(n, c + [args.touch_from_mm, 0, 0], c + [args.near_mm, 0, 0], n_ramp=args.ramp,
                          n_hold=args.hold)  # fmt: skip
-        scenes.append((f"{a_name} + {b_name} touching", synthesize_scene([a, b], [np.zeros(3), path], args.voxel_mm)))
+        scenes.append((f"{a_name} + {b_name} touching", synthesize_scene([a, b], [np.zeros(3), path], args.voxel_mm,
+                                                                                 body=_body(args))))
         # joined from the first frame: near for two frames, then apart in ``ramp`` frames and staying apart
         w = np.clip((np.arange(n) - 1) / args.ramp, 0.0, 1.0)[:, None]
         start = c + [args.near_mm, 0, 0] + w * [args.touch_from_mm - args.near_mm, 0, 0]
         scenes.append((f"{a_name} + {b_name} joined at the start",
-                       synthesize_scene([a, b], [np.zeros(3), start], args.voxel_mm)))  # fmt: skip
+                       synthesize_scene([a, b], [np.zeros(3), start], args.voxel_mm, body=_body(args))))  # fmt: skip
     ms = [clip(x, T, args.fps) for x in ("waving", "walking", "jumping_jacks")]
     scenes.append(("three bodies apart", synthesize_scene(ms, [np.zeros(3), [2200.0, 1000, 0], [-2200.0, 0, 0]],
                                                           args.voxel_mm)))  # fmt: skip
@@ -289,6 +304,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--ramp", type=int, default=3, help="frames B takes to walk up to A (and back)")
     ap.add_argument("--hold", type=int, default=2, help="frames B stays near A")
     ap.add_argument("--pairs", nargs="*", default=None, help="A+B names (default: the built-in pairs)")
+    ap.add_argument("--body", choices=("capsules", "makehuman"), default="capsules",
+                    help="the bodies of the scenes (makehuman: the shared MakeHuman body, every subject)")
     ap.add_argument("--tracking-only", action="store_true",
                     help="only the tracking scenes (no motions; seconds): --json and --md get their table")
     args = ap.parse_args(argv)
@@ -322,13 +339,13 @@ def main(argv: list[str] | None = None) -> dict:
 def collect(results: list[dict]) -> dict:
     """One result of several runs made with the same settings (their commands and times kept)."""
     keys = KEYS
-    if len({tuple(r["meta"][k] for k in keys) for r in results}) != 1:
+    if len({tuple(r["meta"].get(k, "capsules" if k == "body" else None) for k in keys) for r in results}) != 1:
         raise SystemExit("--collect: the runs were made with different settings")
     pairs = [p for r in results for p in r["pairs"]]
     meta = dict(results[0]["meta"])
     meta["command"] = "`; `".join(r["meta"]["command"] for r in results)
     meta["wall_seconds"] = sum(r["meta"]["wall_seconds"] for r in results)
-    tracking = results[0].get("tracking") or tracking_rows(argparse.Namespace(**{k: meta[k] for k in keys}))
+    tracking = results[0].get("tracking") or tracking_rows(argparse.Namespace(**{k: meta.get(k) for k in keys}))
     return {"meta": meta, "pairs": pairs, "tracking": tracking, "summary": summarize(pairs)}
 
 

@@ -301,3 +301,27 @@ def test_the_ghost_limb_test_of_a_subject_counts_the_other_subjects_voxels():
         _per_frame([HullBeside(rig, np.zeros((0, 3)))] * 2, 3)
     with pytest.raises(InvalidInputError, match="finite"):
         HullBeside(rig, np.full((1, 3), np.nan))
+
+
+def test_a_scene_of_two_makehuman_bodies(shared_data):
+    """Two MakeHuman bodies on two motions, 2 m apart: each subject is the body that
+    makehuman_motion_frames poses on its motion alone (the same joints, moved by the offset; its voxel
+    count within 3% on the scene's own grid), and the tracker keeps the two apart."""
+    from nssjax.synth.makehuman import load_makehuman, makehuman_motion_frames
+
+    body = load_makehuman(shared_data / "bodymodel" / "makehuman")
+    T = 3
+    motions = [S.waving(n_frames=T), S.jumping_jacks(n_frames=T)]
+    off = np.array([2000.0, 0.0, 0.0])
+    sc = synthesize_scene(motions, [np.zeros(3), off], VOX, body=body)
+    assert sc.n_subjects == 2 and sc.present.all() and not sc.touching.any()
+    for s, m in enumerate(motions):
+        alone = makehuman_motion_frames(body, m, VOX)
+        np.testing.assert_allclose(sc.joints[s], np.stack([f.joints for f in alone.frames]) + s * off, atol=1e-6)
+        counts = np.array([f.volume.n_occupied for f in alone.frames])
+        assert np.all(np.abs(sc.voxels[s] - counts) <= 0.03 * counts)
+    tr = track_subjects(sc.volumes)
+    score = score_tracking(tr, sc)
+    assert tr.n_subjects == 2 and score.identity_switches == 0 and score.merges == 0
+    with pytest.raises(InvalidInputError, match="MakeHumanBody"):
+        synthesize_scene(motions, [np.zeros(3), off], VOX, body="makehuman")

@@ -26,6 +26,7 @@ from ..errors import InvalidInputError
 from ..frozenmap import pickles_read_only
 from ..types import Volume, frozen
 from .body import body_capsules
+from .makehuman import voxelize_mesh
 from .motions import JointMotion
 from .skeleton import JOINTS
 from .voxelize import grid_for_bounds, voxelize_capsules
@@ -118,6 +119,32 @@ def _placed(motions, offsets, yaw_deg, T) -> np.ndarray:
     return np.stack(out)
 
 
+def _makehuman_skins(body, J: np.ndarray) -> tuple[list[list[np.ndarray]], np.ndarray]:
+    """Each subject's posed skin per frame and the posed body's joints ``(S, T, 21, 3)``, retargeted as
+    ``makehuman_motion_frames`` does (root scale from the mean leg length; each subject's lowest skin
+    point over its frames on the floor)."""
+    from .makehuman import MakeHumanBody, _leg_length, pose_makehuman
+
+    if not isinstance(body, MakeHumanBody):
+        raise InvalidInputError(f"body must be a synth.makehuman.MakeHumanBody or None, got {type(body).__name__}")
+    skins, joints = [], np.empty_like(J)
+    for s in range(J.shape[0]):
+        scale = _leg_length(body.joints) / float(np.mean([_leg_length(j) for j in J[s]]))
+        poses = [pose_makehuman(body, j, root_scale=scale) for j in J[s]]
+        lift = np.array([0.0, 0.0, -min(float(p.vertices[:, 2].min()) for p in poses)])
+        skins.append([p.vertices + lift for p in poses])
+        joints[s] = np.stack([p.joints + lift for p in poses])
+    return skins, joints
+
+
+def _largest(occ: np.ndarray) -> np.ndarray:
+    """The largest 26-connected component (fingers thinner than a voxel leave a few voxels apart)."""
+    if not occ.any():
+        return occ
+    lab, n = ndimage.label(occ, structure=_BOX_26)
+    return occ if n == 1 else lab == 1 + int(np.argmax(np.bincount(lab.ravel())[1:]))
+
+
 def synthesize_scene(
     motions: Sequence[JointMotion],
     offsets: Sequence,
@@ -126,6 +153,7 @@ def synthesize_scene(
     yaw_deg: Sequence[float] | None = None,
     box: Float[np.ndarray, "2 3"] | None = None,
     name: str | None = None,
+    body=None,
 ) -> Scene:
     """Voxelize several bodies, each driven by its own motion, into one volume per frame.
 
@@ -138,6 +166,10 @@ def synthesize_scene(
         box: the capture volume ``[[x0, y0, z0], [x1, y1, z1]]`` (mm); voxels outside it are not
             captured. None: a box holding every body in every frame.
         name: the scene's name (default: the motions' names joined by ``+``).
+        body: a ``synth.makehuman.MakeHumanBody`` for every subject (retargeted to each motion's joints
+            as ``makehuman_motion_frames`` does: its own bone lengths, the lowest skin point of each
+            subject's motion on the floor); None: the capsule body of each motion's proportions. The
+            ground-truth joints are then the posed body's own.
     """
     motions = list(motions)
     if len(motions) < 1 or not all(isinstance(m, JointMotion) for m in motions):
@@ -152,9 +184,13 @@ def synthesize_scene(
         raise InvalidInputError(f"yaw_deg needs one angle per motion, got {len(yaw)} for {len(motions)}")
     T = min(m.n_frames for m in motions)
     J = _placed(motions, offsets, yaw, T)
-    caps = [[body_capsules(J[s, t], m.proportions) for t in range(T)] for s, m in enumerate(motions)]
-    if box is None:
+    if body is None:
+        caps = [[body_capsules(J[s, t], m.proportions) for t in range(T)] for s, m in enumerate(motions)]
         b = np.stack([c.bounds() for row in caps for c in row])
+    else:
+        skins, J = _makehuman_skins(body, J)
+        b = np.stack([[v.min(axis=0), v.max(axis=0)] for row in skins for v in row])
+    if box is None:
         bounds, pad = np.stack([b[:, 0].min(axis=0), b[:, 1].max(axis=0)]), 2
     else:
         bounds = np.asarray(box, dtype=np.float64)
@@ -170,8 +206,10 @@ def synthesize_scene(
     for t in range(T):
         own = owners[t]
         for s in range(S):
-            vol, _ = voxelize_capsules(caps[s][t], voxel_mm, grid=grid)
-            occ = vol.occupancy
+            if body is None:
+                occ = voxelize_capsules(caps[s][t], voxel_mm, grid=grid)[0].occupancy
+            else:
+                occ = _largest(voxelize_mesh(skins[s][t], body.triangles, grid))
             voxels[s, t] = int(np.count_nonzero(occ))
             own[occ & (own >= 0)] = SHARED
             own[occ & (own == -1)] = s

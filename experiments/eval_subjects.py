@@ -171,13 +171,13 @@ def tracking_rows(args) -> list[dict]:
                        synthesize_scene([a, b], [np.zeros(3), start], args.voxel_mm, body=_body(args))))  # fmt: skip
     ms = [clip(x, T, args.fps) for x in ("waving", "walking", "jumping_jacks")]
     scenes.append(("three bodies apart", synthesize_scene(ms, [np.zeros(3), [2200.0, 1000, 0], [-2200.0, 0, 0]],
-                                                          args.voxel_mm)))  # fmt: skip
+                                                          args.voxel_mm, body=_body(args))))  # fmt: skip
     n = max(T, 16)
     box = np.array([[-700.0, -700, 0], [2500, 700, 2100]])
     off = excursion(n, [1800.0, 0, 0], [1800.0, 1900, 0], n_ramp=6, n_hold=2)
     two = [S.waving(n_frames=n, fps=args.fps), S.jumping_jacks(n_frames=n, fps=args.fps)]
     scenes.append(("waving + jumping_jacks, B leaves the box and returns",
-                   synthesize_scene(two, [np.zeros(3), off], args.voxel_mm, box=box)))  # fmt: skip
+                   synthesize_scene(two, [np.zeros(3), off], args.voxel_mm, box=box, body=_body(args))))  # fmt: skip
     rows = []
     for (name, sc), both in ((x, b) for x in scenes for b in (False, True)):
         tr = track_subjects(sc.volumes, TrackConfig(both_ways=both))
@@ -207,7 +207,8 @@ def markdown(result: dict) -> str:
     lines = [
         "# Several subjects in one capture (issue 26)",
         "",
-        f"`{m['command']}` ({m['machine']}, jax {m['jax']}, {m['wall_seconds']:.0f} s). Capsule bodies, directly "
+        f"`{m['command']}` ({m['machine']}, jax {m['jax']}, {m['wall_seconds']:.0f} s). "
+        f"{'MakeHuman' if m.get('body') == 'makehuman' else 'Capsule'} bodies, directly "
         f"voxelized at {m['voxel_mm']:g} mm, {m['frames']} frames at {m['fps']:g} Hz per clip; B {m['apart_mm']:g} mm "
         f"beside A (apart), or walking from {m['touch_from_mm']:g} to {m['near_mm']:g} mm in {m['ramp']} frames, "
         f"{m['hold']} frames there and back (touching). MPJPE: head, elbows, "
@@ -259,11 +260,11 @@ def markdown(result: dict) -> str:
         "voxel), so the same motion comes out. Touching, the joined frames are split by geodesic distance from each "
         "subject's registered previous voxels (split accuracy above); voxels of limbs in contact still go to the "
         "wrong body, most joined frames keep a posture of their own but a worse one, and a few have none and are "
-        "filled and fitted (measured frames). Run s: wall seconds on 2 cores shared by six engineers' jobs (not "
-        "timings); the touching runs are slow because those fits compile new shapes. "
+        "filled and fitted (measured frames). Run s: wall seconds of this run, compilation included (not a "
+        "benchmark). "
         "B also moves sideways at 3.2 m/s in the touching scene, which the sequence pass's 3 Hz low-pass filter "
-        "smooths: part of B's extra error is that, not the split (A is not moved). A capture whose subjects are "
-        "joined from its first frame is one body to the tracker (nothing to tell them apart by): not in these scenes.",
+        "smooths: part of B's extra error is that, not the split (A is not moved). Bodies joined from the first "
+        "frame are told apart by tracking from the last frame back (the tracking table's 'joined at the start').",
         "",
     ]
     return "\n".join(lines)

@@ -169,6 +169,9 @@ def tracking_rows(args) -> list[dict]:
         start = c + [args.near_mm, 0, 0] + w * [args.touch_from_mm - args.near_mm, 0, 0]
         scenes.append((f"{a_name} + {b_name} joined at the start",
                        synthesize_scene([a, b], [np.zeros(3), start], args.voxel_mm, body=_body(args))))  # fmt: skip
+        near = np.round((c + [args.near_mm, 0, 0]) / args.voxel_mm) * args.voxel_mm
+        scenes.append((f"{a_name} + {b_name} side by side all along",
+                       synthesize_scene([a, b], [np.zeros(3), near], args.voxel_mm, body=_body(args))))  # fmt: skip
     ms = [clip(x, T, args.fps) for x in ("waving", "walking", "jumping_jacks")]
     scenes.append(("three bodies apart", synthesize_scene(ms, [np.zeros(3), [2200.0, 1000, 0], [-2200.0, 0, 0]],
                                                           args.voxel_mm, body=_body(args))))  # fmt: skip
@@ -179,15 +182,17 @@ def tracking_rows(args) -> list[dict]:
     scenes.append(("waving + jumping_jacks, B leaves the box and returns",
                    synthesize_scene(two, [np.zeros(3), off], args.voxel_mm, box=box, body=_body(args))))  # fmt: skip
     rows = []
-    for (name, sc), both in ((x, b) for x in scenes for b in (False, True)):
-        tr = track_subjects(sc.volumes, TrackConfig(both_ways=both))
+    configs = {"forward": TrackConfig(both_ways=False, core_apart_mm=0.0),
+               "both ways": TrackConfig(core_apart_mm=0.0), "both ways + cores": TrackConfig()}  # fmt: skip
+    for (name, sc), passes in ((x, b) for x in scenes for b in configs):
+        tr = track_subjects(sc.volumes, configs[passes])
         ts = score_tracking(tr, sc)
         touch = np.asarray(sc.touching)
         flags = all(
             np.array_equal(tr.joined[ts.owner_of[s]], touch) for s in range(sc.n_subjects) if ts.owner_of[s] >= 0
         )
         rows.append({
-            "scene": name, "passes": "both ways" if both else "forward", "frames": sc.n_frames,
+            "scene": name, "passes": passes, "frames": sc.n_frames,
             "subjects": sc.n_subjects, "tracked": tr.n_subjects,
             "touching_frames": int(touch.sum()), "touching_at_start": bool(touch[0]),
             "flags_match_touching": bool(flags),
@@ -356,15 +361,17 @@ def _write_tracking(args, argv) -> dict:
     argv_s = " ".join(argv if argv is not None else sys.argv[1:])
     meta = {"command": f"python experiments/eval_subjects.py {argv_s}", "machine": platform.machine(),
             "wall_seconds": time.perf_counter() - t0, **{k: getattr(args, k) for k in KEYS}}  # fmt: skip
-    fwd = [r for r in rows if r["passes"] == "forward"]
-    both = [r for r in rows if r["passes"] == "both ways"]
+    by = {p: [r for r in rows if r["passes"] == p] for p in dict.fromkeys(r["passes"] for r in rows)}
     lines = [
         "# Several subjects: tracking alone (issue 26)", "",
-        f"`{meta['command']}` ({meta['machine']}, {meta['wall_seconds']:.0f} s). Capsule bodies directly voxelized "
+        f"`{meta['command']}` ({meta['machine']}, {meta['wall_seconds']:.0f} s). "
+        f"{'MakeHuman' if args.body == 'makehuman' else 'Capsule'} bodies directly voxelized "
         f"at {args.voxel_mm:g} mm, {args.frames} frames at {args.fps:g} Hz; touching: B walks from "
         f"{args.touch_from_mm:g} to {args.near_mm:g} mm of A's mean pelvis and back; joined at the start: B "
-        f"{args.near_mm:g} mm from A for two frames, then {args.touch_from_mm:g} mm away. Each scene tracked "
-        "from the first frame on only (`TrackConfig(both_ways=False)`) and both ways (the default).", "",
+        f"{args.near_mm:g} mm from A for two frames, then {args.touch_from_mm:g} mm away; side by side all along: "
+        f"B {args.near_mm:g} mm from A in every frame. Each scene tracked from the first frame on only "
+        "(`TrackConfig(both_ways=False, core_apart_mm=0)`), both ways without the torso cores "
+        "(`core_apart_mm=0`), and both ways with them (the default).", "",
         "| scene | passes | frames | subjects / tracked | touching frames | joined flags = touching "
         "| split accuracy joined (min) | switches | merges | returns |",
         "|---|---|---|---|---|---|---|---|---|---|",
@@ -376,9 +383,11 @@ def _write_tracking(args, argv) -> dict:
             f"{'yes' if r['flags_match_touching'] else 'no'} | {_f(r['split_accuracy_joined_min'], '.3f')} | "
             f"{r['identity_switches']} | {r['merges']} | {r['returns']} |"
         )
-    lines += ["", f"Over all scenes, forward only: {sum(r['identity_switches'] for r in fwd)} identity switches, "
-              f"{sum(r['merges'] for r in fwd)} merges; both ways: {sum(r['identity_switches'] for r in both)} "
-              f"switches, {sum(r['merges'] for r in both)} merges (target 0)."]  # fmt: skip
+    lines += ["", "Over all scenes: " + "; ".join(
+        f"{p}: {sum(r['identity_switches'] for r in rs)} identity switches, {sum(r['merges'] for r in rs)} merges, "
+        f"{sum(r['tracked'] == r['subjects'] for r in rs)} of {len(rs)} scenes with as many subjects as bodies"
+        for p, rs in by.items()) + " (target: 0 switches, 0 merges). A merged subject holds both bodies' voxels, "
+        "so their split accuracy reads 1.000: the merges column is what counts there."]  # fmt: skip
     result = {"meta": meta, "tracking": rows}
     with atomic_open(args.json) as f:
         f.write(json.dumps(result, indent=2))

@@ -16,7 +16,7 @@ from nssjax.errors import EmptyVolumeError, InvalidInputError
 from nssjax.evaluation import TARGET_JOINTS, score_motion
 from nssjax.evaluation.subjects import score_subject_motions, score_tracking
 from nssjax.kinematics.model import JOINT_NAMES
-from nssjax.sequence.subjects import Subjects, TrackConfig, split_joined, track_subjects
+from nssjax.sequence.subjects import Subjects, TrackConfig, body_cores, split_joined, track_subjects
 from nssjax.synth.scenes import SHARED, excursion, synthesize_scene
 
 VOX = 50.0
@@ -99,9 +99,10 @@ def test_bodies_joined_at_the_start_are_told_apart_by_tracking_back():
     off = np.stack([650.0 + w * 950.0, np.zeros(T), np.zeros(T)], axis=1)
     sc = synthesize_scene([S.waving(n_frames=T), S.jumping_jacks(n_frames=T)], [np.zeros(3), off], VOX)
     assert sc.touching[0] and not sc.touching[-3:].any()
-    forward = track_subjects(sc.volumes, TrackConfig(both_ways=False))
+    no_cores = TrackConfig(core_apart_mm=0.0)  # the torso cores (next test) would split frame 0 already
+    forward = track_subjects(sc.volumes, TrackConfig(both_ways=False, core_apart_mm=0.0))
     assert score_tracking(forward, sc).merges > 0
-    tr = track_subjects(sc.volumes)
+    tr = track_subjects(sc.volumes, no_cores)
     score = score_tracking(tr, sc)
     assert tr.n_subjects == 2 and score.identity_switches == 0 and score.merges == 0
     assert tr.events[0].startswith("tracked from the last frame back")
@@ -114,6 +115,28 @@ def test_bodies_joined_at_the_start_are_told_apart_by_tracking_back():
     apart = synthesize_scene([S.waving(n_frames=T), S.jumping_jacks(n_frames=T)], [np.zeros(3), [2000.0, 0, 0]], VOX)
     both, one = track_subjects(apart.volumes), track_subjects(apart.volumes, TrackConfig(both_ways=False))
     assert all(np.array_equal(a, b) for a, b in zip(both.assignment, one.assignment, strict=True))
+
+
+def test_bodies_joined_in_every_frame_are_split_at_their_torsos():
+    """Two bodies 650 mm apart whose arms touch in every frame: one volume from the first frame to the
+    last, which no tracking direction has seen apart. Eroded 50 mm deep it keeps one core per torso,
+    0.65 m apart; the volume is split between them and both subjects are tracked. A single body keeps
+    one core (its chest and hips lie one above the other), so it is never split."""
+    T = 6
+    a, b = S.waving(n_frames=T), S.jumping_jacks(n_frames=T)
+    sc = synthesize_scene([a, b], [np.zeros(3), [650.0, 0, 0]], VOX)
+    assert sc.touching.all()
+    merged = track_subjects(sc.volumes, TrackConfig(core_apart_mm=0.0))
+    assert merged.n_subjects == 1
+    tr = track_subjects(sc.volumes)
+    score = score_tracking(tr, sc)
+    assert tr.n_subjects == 2 and score.identity_switches == 0 and score.merges == 0
+    assert tr.joined.all() and any("side by side" in e for e in tr.events)
+    assert np.nanmin(score.split_accuracy) >= 0.9
+    for motion in (S.waving, S.walking, S.jumping_jacks):
+        for f in S.synthesize(motion(n_frames=4), VOX).frames:
+            v = f.volume
+            assert body_cores(v.indices(), v.points(), v.voxel_size, 50.0, 300.0) == []
 
 
 def test_track_subject_leaving_and_coming_back():

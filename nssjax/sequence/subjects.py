@@ -52,7 +52,8 @@ from ..frozenmap import pickles_read_only
 from ..skeleton.ghosts import HullBeside, find_ghost_limbs, footprints
 from ..types import Volume, frozen
 
-__all__ = ["MIN_BODY_MM3", "Subjects", "TrackConfig", "Tracking", "run_subjects", "split_joined", "track_subjects"]
+__all__ = ["MIN_BODY_MM3", "Subjects", "TrackConfig", "Tracking", "body_cores", "run_subjects", "split_joined",
+           "track_subjects"]
 
 MIN_BODY_MM3 = 1.5e7
 """The smallest component (mm^3, 0.015 m^3) taken for a body: a fifth of the capsule body (0.085 m^3,
@@ -62,6 +63,9 @@ bodies, not chosen on the evaluation clips."""
 JOIN_SIZE = 0.75
 """A component nearest to several subjects' predicted centroids is their bodies joined when it has at
 least this share of their last voxels together (two bodies: about 1; one of them: about 0.5). Stated."""
+
+CORE_SHARE = 0.3
+"""A core counts as a body's torso when it is at least this share of the largest core of its component."""
 
 _REGISTER_STEPS = 6
 """Translation-only registration steps of each subject's predicted voxels into a joined component."""
@@ -87,6 +91,11 @@ class TrackConfig:
             this is a ghost of the hull between bodies and is removed (0 keeps every component).
         both_ways: also track from the last frame back, and keep that pass when fewer subjects
             appear after its start (bodies joined at the start of the capture; ``track_subjects``).
+        core_depth_mm: a component that starts a subject is eroded this deep (at least one voxel);
+            its pieces left are *cores* (a torso keeps one, a limb none).
+        core_apart_mm: cores at least this far apart horizontally (Z up), each at least
+            ``CORE_SHARE`` of the largest, are the torsos of bodies standing side by side: the
+            component is split between them (0 turns it off).
     """
 
     min_body_mm3: float = MIN_BODY_MM3
@@ -97,6 +106,8 @@ class TrackConfig:
     seed_margin_voxels: float = 1.0
     ghost_threshold: float = 0.3
     both_ways: bool = True
+    core_depth_mm: float = 50.0
+    core_apart_mm: float = 300.0
 
     _constraints = {
         "min_body_mm3": Real(0.0, lo_open=True),
@@ -107,6 +118,8 @@ class TrackConfig:
         "seed_margin_voxels": Real(0.0),
         "ghost_threshold": Real(0.0, 1.0),
         "both_ways": OneOf(True, False),
+        "core_depth_mm": Real(0.0, lo_open=True),
+        "core_apart_mm": Real(0.0),
     }
 
     def __post_init__(self) -> None:
@@ -283,6 +296,39 @@ def split_joined(
     return np.where(np.isfinite(dist), out, nearest).astype(np.int64)
 
 
+def body_cores(
+    idx: Int[np.ndarray, "N 3"], points: Float[np.ndarray, "N 3"], voxel_mm: np.ndarray, depth_mm: float,
+    apart_mm: float,
+) -> list[np.ndarray]:  # fmt: skip
+    """The torsos of the bodies one component holds side by side: the pieces left after eroding it
+    ``depth_mm`` deep (at least one voxel), largest first, each kept when it is at least
+    ``CORE_SHARE`` of the largest and ``apart_mm`` from every kept one horizontally. Limbs erode away
+    and a body's chest and hips lie one above the other, so a single body keeps one core; two people
+    touching hands or arms keep two, their torsos 0.6 m or more apart. Returns each core's voxel
+    centres (mm), or ``[]`` for fewer than two."""
+    if apart_mm <= 0 or len(idx) == 0:
+        return []
+    vs = np.asarray(voxel_mm, dtype=np.float64)
+    k = max(1, int(round(depth_mm / float(vs.max()))))
+    lo = idx.min(axis=0) - 1
+    occ = np.zeros(tuple(idx.max(axis=0) - lo + 2), dtype=bool)
+    occ[tuple((idx - lo).T)] = True
+    lab, n = ndimage.label(ndimage.binary_erosion(occ, structure=_BOX_26, iterations=k), structure=_BOX_26)
+    if n < 2:
+        return []
+    at = lab[tuple((idx - lo).T)]
+    sizes = np.bincount(at, minlength=n + 1)[1:]
+    kept: list[int] = []
+    cents = {}
+    for c in np.argsort(-sizes, kind="stable") + 1:
+        if sizes[c - 1] < CORE_SHARE * sizes.max():
+            break
+        cents[c] = points[at == c].mean(axis=0)
+        if all(np.hypot(*(cents[c] - cents[o])[:2]) >= apart_mm for o in kept):
+            kept.append(int(c))
+    return [points[at == c] for c in kept] if len(kept) >= 2 else []
+
+
 def _nearest_component(pts, comp, n: int, centres) -> list[int]:
     """Per predicted centroid the body component with the voxel nearest to it (-1: none)."""
     if n == 0 or not len(centres):
@@ -379,16 +425,33 @@ def _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t,
                 events.append((t, f"subject {{ks}} back after {t - tracks[k].last - 1} missing frame(s)", (k,)))
 
 
-def _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events) -> None:
-    """New subjects for the components left over, then every seen subject's centroid, velocity and
-    voxels from its voxels of frame ``t``."""
+def _update_tracks(t, tracks, vol, comp, n, cent, lab, used_c, cfg, joined_at, events) -> None:
+    """New subjects for the components left over (a component holding several bodies side by side,
+    ``body_cores``, split between them and flagged joined), then every seen subject's centroid,
+    velocity and voxels from its voxels of frame ``t``."""
+    idx, pts = vol.indices(), vol.points()
     for j in range(n):
-        if j not in used_c:
+        if j in used_c:
+            continue
+        where = np.flatnonzero(comp == j)
+        cores = body_cores(idx[where], pts[where], vol.voxel_size, cfg.core_depth_mm, cfg.core_apart_mm)
+        part = (split_joined(idx[where], pts[where], cores, vol.voxel_size, cfg.seed_margin_voxels) if cores
+                else np.zeros(len(where), dtype=np.int64))  # fmt: skip
+        ks = []
+        for i in range(max(len(cores), 1)):
             k = len(tracks)
-            tracks.append(_Track(cent[j], np.zeros(3), pts[comp == j], t))
-            lab[comp == j] = k
-            if t > 0:
-                events.append((t, f"a new subject {{ks}} ({int(np.count_nonzero(comp == j))} voxels)", (k,)))
+            mine = where[part == i]
+            tracks.append(_Track(pts[mine].mean(axis=0) if cores else cent[j], np.zeros(3), pts[mine], t))
+            lab[mine] = k
+            ks.append(k)
+            if cores:
+                joined_at.append((k, t))
+        if cores:
+            msg = (f"one volume holds {len(cores)} bodies side by side (torsos at least {cfg.core_apart_mm:g} mm "
+                   "apart): split between new subjects {ks}")  # fmt: skip
+            events.append((t, msg, tuple(ks)))
+        elif t > 0:
+            events.append((t, f"a new subject {{ks}} ({len(where)} voxels)", (ks[0],)))
     for k, tr in enumerate(tracks):
         mine = lab == k
         if not mine.any():
@@ -422,7 +485,7 @@ def _track(vols: list[Volume], cfg: TrackConfig, cameras):
         pred_c, pred_p, overlap = _predict(tracks, t, cfg, comp, n, pts, float(np.max(vol.voxel_size)))
         used_c, used_t = _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at, events)
         _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t, events)
-        _update_tracks(t, tracks, comp, n, cent, pts, lab, used_c, cfg, events)
+        _update_tracks(t, tracks, vol, comp, n, cent, lab, used_c, cfg, joined_at, events)
         assignment.append(lab)
     return assignment, events, small, ghosts, joined_at, len(tracks)
 

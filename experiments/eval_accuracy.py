@@ -51,6 +51,13 @@ the in-sample MPJPE of the default, the value best on all clips, the held-out MP
 values picked. The posture stage's thresholds (``PostureConfig``) are not in the grid: they need
 NSS's curves reposed, which the harness does not do.
 
+``--subjects 2`` (several subjects, issue 26): besides each clip alone, consecutive clips are paired
+(A, B; an odd last clip with the first) into two-body scenes (``synth.synthesize_scene``, the same
+body): B ``--subjects-apart-mm`` beside A's mean pelvis (*apart*) and ``--subjects-near-mm`` beside
+it (*side by side*: arms touch), each through ``nssjax.run_sequence(..., subjects=2)`` (carved:
+``--cameras N`` with capsule bodies, the rig given as ``cameras``). Each body is scored against the
+tracked subject holding most of its voxels, over that subject's frames, beside its clip alone.
+
 A clip whose joint names cannot be mapped (or that fails otherwise before NSS) is listed in
 ``skipped`` with the reason. ``--collect A.json B.json ... --md OUT.md`` writes one table of
 the summaries of earlier runs.
@@ -291,6 +298,76 @@ def _mpjpe(joints, truth) -> float | None:
         return None
     err = score_motion(J, truth).joint_error_mm
     return _f(np.nanmean(err[posed][:, _TARGET_COLS]))
+
+
+def evaluate_subjects(motions: list[tuple[str, object]], args, mh_body, alone: dict, log=print) -> list[dict]:
+    """``--subjects 2``: every pair of consecutive clips in two-body scenes (module docstring); one row
+    per body and scene."""
+    from nssjax.synth.scenes import synthesize_scene
+
+    if args.cameras and mh_body is not None:
+        raise SystemExit("--subjects with --cameras renders capsule bodies only; use --body capsules or --cameras 0")
+    vox = args.voxel_mm
+    n = len(motions)
+    pairs = [(motions[i], motions[(i + 1) % n]) for i in range(0, n, 2)] if n > 1 else []
+    rows = []
+    for (na, a), (nb, b) in pairs:
+        T = min(a.n_frames, b.n_frames)
+        a, b = a.subset(range(T)), b.subset(range(T))
+        pa = a.joints[:, S.JOINTS.index("pelvis"), :2].mean(axis=0)
+        pb = b.joints[:, S.JOINTS.index("pelvis"), :2].mean(axis=0)
+        for kind, d in (("apart", args.subjects_apart_mm), ("side by side", args.subjects_near_mm)):
+            off = np.r_[np.round((pa - pb + [d, 0.0]) / vox) * vox, 0.0]
+            t0 = time.perf_counter()
+            if args.cameras == 0:
+                sc = synthesize_scene([a, b], [np.zeros(3), off], vox, body=mh_body)
+                vols, rig = list(sc.volumes), None
+                truth = [sc.subject_owners(t) for t in range(T)]
+            else:
+                sys.path.insert(0, str(Path(__file__).resolve().parent))
+                from eval_subject_ghosts import carved_scene, truth_of
+
+                sc, rig, vols, _ = carved_scene(a, b, off, argparse.Namespace(voxel_mm=vox, cameras=args.cameras))
+                truth = truth_of(sc, vols)
+            res = nssjax.run_sequence(vols, fps=sc.fps, subjects=2, cameras=rig, throw=False)
+            wall = time.perf_counter() - t0
+            n_tr = max(res.tracking.n_subjects, 1)
+            for s, name in enumerate((na, nb)):
+                votes = np.zeros(n_tr, dtype=np.int64)
+                for asg, own in zip(res.tracking.assignment, truth, strict=True):
+                    votes += np.bincount(asg[(own == s) & (asg >= 0)], minlength=n_tr)[:n_tr]
+                tid = int(np.argmax(votes)) if votes.any() else -1
+                row = {"pair": f"{na}+{nb}", "scene": kind, "subject": "AB"[s], "clip": name, "frames": T,
+                       "touching_frames": int(np.sum(sc.touching)), "subjects_found": res.tracking.n_subjects,
+                       "alone_mpjpe_mm": alone.get(name), "mpjpe_mm": None, "run_s": wall}  # fmt: skip
+                if tid in res.ids:
+                    i = res.ids.index(tid)
+                    m = res.motions[i]
+                    if getattr(m, "ok", True):
+                        fr = np.asarray(res.frames[i])
+                        row.update(mpjpe_mm=_mpjpe(m.joints, np.asarray(sc.joints[s])[fr]),
+                                   tracked_frames=int(len(fr)), measured=int(sum(f is Fill.MEASURED for f in m.fill)))
+                rows.append(row)
+                log(f"  {row['pair']} {kind} {row['subject']}: {row['mpjpe_mm']} mm (alone {row['alone_mpjpe_mm']})")
+    return rows
+
+
+def subjects_table(rows: list[dict]) -> str:
+    lines = ["| pair | scene | touching frames | subjects found | body | MPJPE mm (alone) | frames tracked "
+             "| measured |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for r in rows:
+        lines.append(f"| {r['pair']} | {r['scene']} | {r['touching_frames']} of {r['frames']} | "
+                     f"{r['subjects_found']} | {r['subject']}: {r['clip']} | "
+                     f"{_num(r['mpjpe_mm'])} ({_num(r['alone_mpjpe_mm'])}) | "
+                     f"{r.get('tracked_frames', '-')} | {r.get('measured', '-')} |")  # fmt: skip
+    for kind in dict.fromkeys(r["scene"] for r in rows):
+        got = [r for r in rows
+               if r["scene"] == kind and r["mpjpe_mm"] is not None and r["alone_mpjpe_mm"] is not None]  # fmt: skip
+        if got:
+            lines.append(f"\n{kind}: mean MPJPE {np.mean([r['mpjpe_mm'] for r in got]):.1f} mm against "
+                         f"{np.mean([r['alone_mpjpe_mm'] for r in got]):.1f} alone ({len(got)} bodies; "
+                         f"{sum(r['mpjpe_mm'] is None for r in rows if r['scene'] == kind)} without one)")  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 def _key(v) -> str:
@@ -557,6 +634,8 @@ def markdown(result: dict) -> str:
             + cv_clip_table(result["cv"])
             if result.get("cv") else ""
         )
+        + ("\n## Several subjects (--subjects 2)\n\n" + subjects_table(result["subjects"]) if result.get("subjects")
+           else "")
     )  # fmt: skip
 
 
@@ -634,6 +713,10 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--body-seed", type=int, default=0, help="the first random body's seed")
     ap.add_argument("--cv", action="store_true", help="leave-one-clip-out numbers for the sequence pass's choices")
     ap.add_argument("--cv-grid", choices=sorted(CV_GRIDS), default="default", help="the choices and values of --cv")
+    ap.add_argument("--subjects", type=int, choices=[1, 2], default=1,
+                    help="2: also pair consecutive clips into two-body scenes, each body scored (issue 26)")
+    ap.add_argument("--subjects-apart-mm", type=float, default=2000.0, help="B beside A's pelvis, apart")
+    ap.add_argument("--subjects-near-mm", type=float, default=650.0, help="B beside A's pelvis, side by side")
     ap.add_argument("--quiet", action="store_true")
     return ap
 
@@ -673,7 +756,7 @@ def main(argv: list[str] | None = None) -> dict:
 
         mh_body = load_makehuman(args.makehuman)
     t0 = time.perf_counter()
-    rows, skipped = [], []
+    rows, skipped, motions = [], [], []
     for name, motion, reason in clips(args):
         if motion is None:
             skipped.append({"bvh": name, "reason": reason})
@@ -687,6 +770,7 @@ def main(argv: list[str] | None = None) -> dict:
             log(f"{name}: skipped ({exc})")
             continue
         rows.append(row)
+        motions.append((name, motion))
         log(f"| {name} | " + _cells(row) + f"  [{time.perf_counter() - t0:.0f} s]")
         if args.cv:  # the clips so far, so that a long run cut short still gives its clips to --collect --cv
             with atomic_open(args.json.with_suffix(".partial.json")) as fh:
@@ -694,7 +778,7 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = {
         k: getattr(args, k)
         for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts", "refine",
-                  "silhouette_coverage", "random_bodies", "body_seed", "cv", "cv_grid")
+                  "silhouette_coverage", "random_bodies", "body_seed", "cv", "cv_grid", "subjects")
     }
     argv_s = " ".join(argv if argv is not None else sys.argv[1:])
     meta = {
@@ -707,6 +791,9 @@ def main(argv: list[str] | None = None) -> dict:
     result = {"meta": meta, "config": cfg, "clips": rows, "skipped": skipped, "summary": summary}
     if args.cv:
         result["cv"] = cross_validate(rows, CV_GRIDS[args.cv_grid])
+    if args.subjects == 2:
+        result["subjects"] = evaluate_subjects(motions, args, mh_body, {r["bvh"]: r["mpjpe_mm"] for r in rows}, log)
+        result["meta"]["wall_seconds"] = time.perf_counter() - t0
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1))
     (args.md or args.json.with_suffix(".md")).write_text(markdown(result))

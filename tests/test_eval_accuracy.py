@@ -122,3 +122,24 @@ def test_joints_table_means_per_joint_group(harness):
     target = sum(names.index(j) for j in harness.TARGET_JOINTS) / len(harness.TARGET_JOINTS)
     assert float(row[1]) == round(target)
     assert table[5].count("—") == 10
+
+
+def test_subjects_pairs_clips_and_scores_each_body(harness, tmp_path):
+    """--subjects 2: the two clips side by side in two-body scenes; apart (an offset of whole voxels)
+    each body gets the MPJPE of its clip alone (to float32 rounding: the scene's grid has another
+    origin); side by side both are still tracked."""
+    out = tmp_path / "two.json"
+    argv = ["--motions", "waving", "jumping_jacks", "--voxel-mm", "50", "--max-frames", "4", "--subjects", "2",
+            "--json", str(out), "--quiet"]  # fmt: skip
+    res = harness.main(argv)
+    alone = {c["bvh"]: c["mpjpe_mm"] for c in res["clips"]}
+    rows = res["subjects"]
+    assert [(r["scene"], r["clip"]) for r in rows] == [
+        ("apart", "waving"), ("apart", "jumping_jacks"), ("side by side", "waving"), ("side by side", "jumping_jacks")
+    ]
+    for r in rows:
+        assert r["subjects_found"] == 2 and r["mpjpe_mm"] is not None
+        if r["scene"] == "apart":
+            assert r["touching_frames"] == 0 and math.isclose(r["mpjpe_mm"], alone[r["clip"]], rel_tol=1e-5)
+    assert rows[2]["touching_frames"] > 0
+    assert "Several subjects" in out.with_suffix(".md").read_text()

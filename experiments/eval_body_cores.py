@@ -26,7 +26,8 @@ import numpy as np
 import nssjax.synth as S
 from nssjax.io import load_sequence
 from nssjax.io.atomic import atomic_open
-from nssjax.sequence.subjects import MIN_BODY_MM3, TrackConfig, _components, body_cores
+from nssjax.sequence.bodies import MIN_BODY_MM3, _components, body_cores
+from nssjax.sequence.subjects import TrackConfig
 from nssjax.synth.makehuman import load_makehuman
 from nssjax.synth.scenes import synthesize_scene
 

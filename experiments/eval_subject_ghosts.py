@@ -42,7 +42,8 @@ from nssjax.evaluation import TARGET_JOINTS, score_motion
 from nssjax.io.atomic import atomic_open
 from nssjax.kinematics.model import JOINT_NAMES
 from nssjax.pipeline import footprints
-from nssjax.sequence.subjects import TrackConfig, _components, track_subjects
+from nssjax.sequence.bodies import _components
+from nssjax.sequence.subjects import TrackConfig, track_subjects
 from nssjax.skeleton.ghosts import limb_exclusivity
 from nssjax.synth.body import body_capsules
 from nssjax.synth.scenes import _placed, synthesize_scene

@@ -105,7 +105,7 @@ def _check_subjects(subjects) -> int | None:
 
 def run_subjects(
     run_one: Callable, volumes: Sequence[Volume], subjects, config=None, *, fps: float, throw: bool = True,
-    track: TrackConfig | None = None, **kwargs,
+    track: TrackConfig | None = None, cameras=None, **kwargs,
 ) -> Subjects:  # fmt: skip
     """Track the subjects of ``volumes`` and run ``run_one`` (``nssjax.run_sequence``) on each one's
     voxels. ``subjects``: ``"all"`` or the largest N (by voxels over the frames; fewer found: a
@@ -115,7 +115,7 @@ def run_subjects(
     if not isinstance(throw, (bool, np.bool_)):
         raise InvalidInputError(f"throw must be True or False, got {throw!r}")
     vols = _check_volumes(volumes)
-    tracking = track_subjects(vols, track, cameras=kwargs.get("cameras"))
+    tracking = track_subjects(vols, track, cameras=cameras)
     if tracking.n_subjects == 0:
         raise EmptyVolumeError(
             f"no frame holds a body: no connected component of at least {(track or TrackConfig()).min_body_mm3:g} mm^3 "
@@ -129,12 +129,11 @@ def run_subjects(
     if limit is not None and tracking.n_subjects > limit:
         warnings.append(f"{tracking.n_subjects} subjects found; kept the {limit} largest (subjects={limit})")
     motions, frames, joined = [], [], []
-    rig = kwargs.pop("cameras", None)
     for s in keep:
         f = np.flatnonzero(tracking.present[s])
         sub = [tracking.volume(vols, s, int(t)) for t in f]
         # the ghost-limb test of each subject's frames sees the other subjects' voxels too
-        cams = None if rig is None else [HullBeside(rig, tracking.beside(vols, s, int(t))) for t in f]
+        cams = None if cameras is None else [HullBeside(cameras, tracking.beside(vols, s, int(t))) for t in f]
         m = run_one(sub, config, fps=fps, throw=False, cameras=cams, **kwargs)
         motions.append(m)
         frames.append(frozen(f))

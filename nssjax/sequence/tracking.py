@@ -174,10 +174,9 @@ def _predict(tracks: list[_Track], t: int, cfg: TrackConfig, comp, n: int, pts, 
     return pred_c, pred_p, overlap
 
 
-def _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at, events):
+def _split_joins(t, tracks, idx, pts, vs, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at, events):
     """Step 3: components holding the predicted voxels of several subjects seen in the frame before,
     split between them (``lab`` written); the components and subjects used."""
-    idx, pts = vol.indices(), vol.points()
     used_c: set[int] = set()
     used_t: set[int] = set()
     near = _nearest_component(pts, comp, n, pred_c)
@@ -192,8 +191,7 @@ def _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joi
         if len(ks) < 2:
             continue
         where = np.flatnonzero(comp == j)
-        part = split_joined(idx[where], pts[where], [pred_p[k] for k in ks], vol.voxel_size,
-                            cfg.seed_margin_voxels)  # fmt: skip
+        part = split_joined(idx[where], pts[where], [pred_p[k] for k in ks], vs, cfg.seed_margin_voxels)
         for i, k in enumerate(ks):
             lab[where[part == i]] = k
             joined_at.append((k, t))
@@ -231,17 +229,16 @@ def _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t,
                 events.append((t, f"subject {{ks}} back after {t - tracks[k].last - 1} missing frame(s)", (k,)))
 
 
-def _update_tracks(t, tracks, vol, comp, n, cent, lab, used_c, cfg, joined_at, events) -> None:
+def _update_tracks(t, tracks, idx, pts, vs, comp, n, cent, lab, used_c, cfg, joined_at, events) -> None:
     """New subjects for the components left over (a component holding several bodies side by side,
     ``body_cores``, split between them and flagged joined), then every seen subject's centroid,
     velocity and voxels from its voxels of frame ``t``."""
-    idx, pts = vol.indices(), vol.points()
     for j in range(n):
         if j in used_c:
             continue
         where = np.flatnonzero(comp == j)
-        cores = body_cores(idx[where], pts[where], vol.voxel_size, cfg.core_depth_mm, cfg.core_apart_mm)
-        part = (split_joined(idx[where], pts[where], cores, vol.voxel_size, cfg.seed_margin_voxels) if cores
+        cores = body_cores(idx[where], pts[where], vs, cfg.core_depth_mm, cfg.core_apart_mm)
+        part = (split_joined(idx[where], pts[where], cores, vs, cfg.seed_margin_voxels) if cores
                 else np.zeros(len(where), dtype=np.int64))  # fmt: skip
         ks = []
         for i in range(max(len(cores), 1)):
@@ -285,25 +282,34 @@ def _track(vols: list[Volume], cfg: TrackConfig, cameras):
         ghosts.append(n_ghost)
         if n_ghost:
             events.append((t, f"{n_ghost} voxels in ghost piece(s) of the hull no camera sees apart; left out", ()))
-        pts = vol.points()
+        idx, pts, vs = vol.indices(), vol.points(), vol.voxel_size
         cent = np.array([pts[comp == j].mean(axis=0) for j in range(n)]).reshape(n, 3)
         lab = np.full(len(pts), -1, dtype=np.int64)
-        pred_c, pred_p, overlap = _predict(tracks, t, cfg, comp, n, pts, float(np.max(vol.voxel_size)))
-        used_c, used_t = _split_joins(t, tracks, vol, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at, events)
+        pred_c, pred_p, overlap = _predict(tracks, t, cfg, comp, n, pts, float(np.max(vs)))
+        used_c, used_t = _split_joins(t, tracks, idx, pts, vs, comp, n, pred_c, pred_p, overlap, cfg, lab, joined_at,
+                                      events)  # fmt: skip
         _assign(t, tracks, comp, n, cent, pred_c, overlap, cfg, lab, used_c, used_t, events)
-        _update_tracks(t, tracks, vol, comp, n, cent, lab, used_c, cfg, joined_at, events)
+        _update_tracks(t, tracks, idx, pts, vs, comp, n, cent, lab, used_c, cfg, joined_at, events)
         assignment.append(lab)
     return assignment, events, small, ghosts, joined_at, len(tracks)
+
+
+def _first_seen(assignment: list[np.ndarray], n_subjects: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per subject the first frame it has voxels in and its first voxel's index there (len and 0
+    for a subject never seen)."""
+    frame = np.full(n_subjects, len(assignment), dtype=np.int64)
+    index = np.zeros(n_subjects, dtype=np.int64)
+    for t, a in enumerate(assignment):
+        for s in np.unique(a[a >= 0]):
+            if frame[s] > t:
+                frame[s], index[s] = t, int(np.flatnonzero(a == s)[0])
+    return frame, index
 
 
 def _appearing(assignment: list[np.ndarray], n_subjects: int) -> int:
     """Subjects first seen after the pass's first frame: a body that walked in, or one that was
     part of another's volume until the two came apart."""
-    first = np.full(n_subjects, len(assignment))
-    for t, a in enumerate(assignment):
-        for s in np.unique(a[a >= 0]):
-            first[s] = min(first[s], t)
-    return int(np.count_nonzero(first > 0))
+    return int(np.count_nonzero(_first_seen(assignment, n_subjects)[0] > 0))
 
 
 def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None, *, cameras=None) -> Tracking:
@@ -335,12 +341,9 @@ def track_subjects(volumes: Sequence[Volume], config: TrackConfig | None = None,
                 note = [f"tracked from the last frame back: {behind} subject(s) appear after the start that way, "
                         f"{ahead} from the first frame on"]  # fmt: skip
     # subjects numbered in order of first appearance (frame, then voxels' first index), whichever pass
-    first = np.full(S, T * 10**9, dtype=np.int64)
-    for t, a in enumerate(assignment):
-        for s in np.unique(a[a >= 0]):
-            first[s] = min(first[s], t * 10**9 + int(np.flatnonzero(a == s)[0]))
+    frame0, index0 = _first_seen(assignment, S)
     new_id = np.empty(S, dtype=np.int64)
-    new_id[np.argsort(first, kind="stable")] = np.arange(S)
+    new_id[np.lexsort((index0, frame0))] = np.arange(S)
     assignment = [frozen(np.where(a >= 0, new_id[np.maximum(a, 0)], -1) if S else a) for a in assignment]
     lines = note + [
         f"frame {frame[t]}: " + msg.format(ks=", ".join(str(int(new_id[k])) for k in ks))

@@ -94,5 +94,33 @@ def enable_compilation_cache(path: str | os.PathLike | None = None, *, enabled: 
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_SECONDS)
     if importlib.util.find_spec("filelock") is not None:
+        _mend_orphans(folder)
         jax.config.update("jax_compilation_cache_max_size", MAX_BYTES)
     return folder
+
+
+def _mend_orphans(folder: Path) -> int:
+    """Give every kernel file without its access-time file (``KEY-cache`` without ``KEY-atime``) one
+    that marks it least recently used; returns how many were mended.
+
+    With a size limit, JAX reads every entry's access time before it writes a new kernel; one
+    missing access time makes every write fail (a warning per kernel, jax-ml/jax#39880, fixed after
+    0.10). Such entries are left by a process that shared the folder without a size limit (JAX
+    without ``filelock``, a caller's own configuration) or was killed between the two writes. Done
+    under the folder's lock, the one JAX takes around its reads and writes.
+    """
+    import filelock
+
+    orphans = 0
+    try:
+        with filelock.FileLock(str(folder / ".lockfile"), timeout=10):
+            for entry in folder.glob("*-cache"):
+                atime = folder / (entry.name.removesuffix("-cache") + "-atime")
+                if not atime.exists():
+                    atime.write_bytes((0).to_bytes(8, "little"))
+                    orphans += 1
+    except (OSError, filelock.Timeout) as exc:  # the run goes on; JAX warns per kernel it cannot write
+        warnings.warn(
+            f"nssjax: could not check the compilation cache in {folder} ({exc})", RuntimeWarning, stacklevel=3
+        )
+    return orphans

@@ -118,3 +118,19 @@ def test_enable_sets_the_folder_off_switches_and_an_unusable_folder(monkeypatch,
     assert enable_compilation_cache(tmp_path / "b") == tmp_path / "b"
     assert jax.config.jax_compilation_cache_dir == str(tmp_path / "b") and (tmp_path / "b").is_dir()
     assert jax.config.jax_persistent_cache_min_compile_time_secs == MIN_COMPILE_SECONDS
+
+
+def test_a_kernel_left_without_its_access_time_does_not_stop_the_writes(tmp_path):
+    # a process that shared the folder without a size limit (or died between JAX's two writes)
+    # leaves KEY-cache without KEY-atime; with the limit, JAX's eviction pass then failed every write
+    # (jax-ml/jax#39880): the probe compiled its kernels and wrote none of them
+    pytest.importorskip("filelock")
+    folder = tmp_path / "nssjax-cache"
+    folder.mkdir()
+    (folder / "jit_left_behind-0123-cache").write_bytes(b"x" * 64)
+    first = _probe({"NSSJAX_CACHE_DIR": str(folder)})
+    written = _entries(folder) - {"jit_left_behind-0123-cache"}
+    assert first["counts"].get("/jax/compilation_cache/cache_misses", 0) == len(written) > 0
+    assert (folder / "jit_left_behind-0123-atime").read_bytes() == (0).to_bytes(8, "little")  # least recently used
+    second = _probe({"NSSJAX_CACHE_DIR": str(folder)})
+    assert second["counts"].get("/jax/compilation_cache/cache_hits", 0) == len(written)

@@ -48,8 +48,9 @@ and held-out clip, the value with the lowest frame-weighted MPJPE on the other c
 (the default on a tie) and scored on the held-out clip (a value that gives no motion on a clip counts
 ``NO_MOTION_MM``). The JSON's ``cv`` and the Markdown's cross-validation table give, per choice,
 the in-sample MPJPE of the default, the value best on all clips, the held-out MPJPE and the
-values picked. The posture stage's thresholds (``PostureConfig``) are not in the grid: they need
-NSS's curves reposed, which the harness does not do.
+values picked. ``--cv-grid posture`` varies the posture stage's thresholds (``PostureConfig``):
+every frame's curve reposed with the value (``nssjax.pipeline.repose``; NSS not redone), then the
+sequence pass with it.
 
 ``--subjects 2`` (several subjects, issue 26): besides each clip alone, consecutive clips are paired
 (A, B; an odd last clip with the first) into two-body scenes (``synth.synthesize_scene``, the same
@@ -82,6 +83,8 @@ from nssjax.errors import NssjaxError
 from nssjax.evaluation import BONES, TARGET_JOINTS, score_motion
 from nssjax.io.atomic import atomic_open
 from nssjax.kinematics.model import JOINT_NAMES
+from nssjax.kinematics.settings import PostureConfig
+from nssjax.pipeline import repose
 from nssjax.sequence import SequenceConfig
 from nssjax.sequence.motion import Fill
 from nssjax.sequence.run import sequence_pass
@@ -101,6 +104,7 @@ TARGETS = {
 
 CV_GRIDS = {
     "tiny": {"collapsed_torso": ("auto", False)},
+    "posture_tiny": {"posture.min_arm_to_head": (1.0, 50.0)},
     "torso": {"collapsed_torso": ("auto", True, False)},
     "outlier": {"outlier_tolerance": (0.05, 0.1, 0.15, 0.25, 0.35)},
     "reach": {"reach_tolerance": (0.35, 0.6, 0.9), "outlier_tolerance": (0.15, 0.25, 0.35, 0.5)},
@@ -110,8 +114,21 @@ CV_GRIDS = {
         "reach_tolerance": (0.35, 0.6, 0.9),
         "min_bend_deg": (10.0, 15.0, 20.0, 25.0, 30.0),
     },
+    "posture": {
+        "posture.min_arm_to_head": (0.6, 0.8, 1.0, 1.25),
+        "posture.max_arm_drop": (0.15, 0.25, 0.4),
+    },
 }
-"""The sequence pass's choices made from data that ``--cv`` cross-validates, and their values."""
+"""The choices made from data that ``--cv`` cross-validates, and their values: the sequence pass's
+(``SequenceConfig`` fields) and the posture stage's (``posture.`` + a ``PostureConfig`` field: every
+frame reposed from its curve, ``pipeline.repose``, and the sequence pass run with that setting)."""
+
+
+def _default(choice: str):
+    """A choice's default value: a ``SequenceConfig`` field, or ``posture.`` + a ``PostureConfig`` field."""
+    if choice.startswith("posture."):
+        return getattr(PostureConfig(), choice.removeprefix("posture."))
+    return getattr(SequenceConfig(), choice)
 
 NO_MOTION_MM = 1000.0
 """What a clip scores in ``--cv`` under a setting that gives it no motion at all."""
@@ -205,8 +222,11 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
     if getattr(args, "cv", False):
         frame_results = [nssjax.run(v, cfg, throw=False) for v in vols]  # NSS once, every setting after
 
-        def sequence(sc):
-            return sequence_pass(vols, frame_results, cfg, fps=fps_seq, sequence=sc)
+        def sequence(sc, posture=None):
+            if posture is None:
+                return sequence_pass(vols, frame_results, cfg, fps=fps_seq, sequence=sc)
+            reposed = [repose(r, posture) for r in frame_results]
+            return sequence_pass(vols, reposed, dataclasses.replace(cfg, posture=posture), fps=fps_seq, sequence=sc)
     else:
 
         def sequence(sc):
@@ -382,11 +402,14 @@ def _cv_scores(sequence, truth, grid: dict, default_mpjpe, log) -> dict:
     for choice, values in grid.items():
         out[choice] = {}
         for v in values:
-            if v == getattr(defaults, choice) and type(v) is type(getattr(defaults, choice)):
+            if v == _default(choice) and type(v) is type(_default(choice)):
                 out[choice][_key(v)] = default_mpjpe
                 continue
             try:
-                m = sequence(dataclasses.replace(defaults, **{choice: v}))
+                if choice.startswith("posture."):
+                    m = sequence(defaults, PostureConfig(**{choice.removeprefix("posture."): v}))
+                else:
+                    m = sequence(dataclasses.replace(defaults, **{choice: v}))
                 out[choice][_key(v)] = _mpjpe(m.joints, truth)
             except NssjaxError as exc:
                 log(f"  cv {choice}={v!r}: no motion ({exc})")
@@ -399,7 +422,6 @@ def cross_validate(clips: list[dict], grid: dict) -> dict:
     the default value and of the value best on all clips, and per held-out clip the value best
     on the other clips (frame-weighted MPJPE) and its MPJPE there."""
     rows = [c for c in clips if "cv" in c]
-    defaults = SequenceConfig()
     out: dict = {}
 
     def err(c, choice, key):
@@ -412,7 +434,7 @@ def cross_validate(clips: list[dict], grid: dict) -> dict:
 
     for choice, values in grid.items():
         keys = [_key(v) for v in values]
-        dkey = _key(getattr(defaults, choice))
+        dkey = _key(_default(choice))
         folds = []
         for i, held in enumerate(rows):
             rest = rows[:i] + rows[i + 1 :]

@@ -18,17 +18,21 @@ from .config import Config
 from .errors import DisconnectedVolumeError, EmptyVolumeError, InvalidInputError, NssjaxError, TopologyNotFoundError
 from .frozenmap import FrozenMap, pickles_read_only
 from .kinematics.body import HUMAN_BRANCHING, HUMAN_LIMBS
+from .kinematics.posture import Posture
 from .kinematics.posture import posture as _posture
 from .kinematics.proportions import human_proportions as _human_proportions
+from .kinematics.settings import PostureConfig
 from .manifold.isomap import Embedding, isomap
 from .manifold.neighbours import Graph, Neighbours, neighbour_graph
+from .refine.api import RefineReport
 from .skeleton.ghosts import GhostReport, HullBeside, find_ghost_limbs, footprints
 from .skeleton.nss import nss_skeleton
 from .skeleton.prune import SkeletonCurve
 from .skeleton.tree import ShellTree
 from .types import Volume
 
-__all__ = ["Status", "Result", "HullBeside", "run"]
+__all__ = ["Status", "Result", "HullBeside", "repose", "run"]
+
 
 class Status(Enum):
     """What NSS found; each member carries a message for people."""
@@ -60,11 +64,11 @@ class Result:
     warnings: tuple[str, ...]
     timings: FrozenMap
     error: str | None = None
-    posture: object | None = None  # kinematics.Posture when the curve has a human's five limbs, else None
-    refinement: object | None = None  # refine.RefineReport when run(..., refine=) refined the posture
+    posture: Posture | None = None  # when the curve has a human's five limbs, else None
+    refinement: RefineReport | None = None  # when run(..., refine=) refined the posture
     posture_error: str | None = None  # why a curve (status OK) got no posture
     ghosts: GhostReport | None = None  # run(..., cameras=): the ghost-limb test on the first curve
-    refused_posture: object | None = None  # the posture the proportion rule refused (a start for the sequence's fits)
+    refused_posture: Posture | None = None  # the posture the proportion rule refused (a start for the sequence's fits)
 
     @property
     def ok(self) -> bool:
@@ -97,6 +101,41 @@ def _retry_worthy(curve: SkeletonCurve, nss) -> bool:
     if nss.max_limbs is not None or nss.max_branching is not None:
         return False
     return curve.n_limbs > HUMAN_LIMBS or (curve.n_limbs == HUMAN_LIMBS and len(curve.branching) > HUMAN_BRANCHING)
+
+
+def _posture_step(
+    curve: SkeletonCurve, points, config: PostureConfig
+) -> tuple[Posture | None, str | None, Posture | None]:
+    """The posture stage on one curve: ``(posture, why there is none, the posture the proportion rule
+    refused)``; a curve without a human's five limbs (or a degenerate frame on it) gives no posture, and
+    the sequence pass fills the frame."""
+    try:
+        body = _posture(curve, points, config)
+    except (TopologyNotFoundError, InvalidInputError) as exc:
+        return None, str(exc), None
+    why = _human_proportions(body)
+    if why is not None:
+        return None, f"posture refused: {why}", body
+    return body, None, None
+
+
+def repose(result: Result, posture: PostureConfig) -> Result:
+    """``result`` with the posture stage (Chu et al., step 6) redone on its skeleton curve under other
+    ``PostureConfig`` settings, NSS not redone: a quick way to see what a posture setting changes
+    (``experiments/eval_accuracy.py --cv`` uses it for the posture stage's thresholds).
+
+    The curve is the one the frame ended with: where ``Config.retry_topology`` redid NSS, the retried
+    curve; whether another setting would have asked for that retry is not re-decided. Warnings and
+    timings are the original run's; a refinement (``run(..., refine=)``) is dropped, not redone.
+    """
+    if not isinstance(result, Result):
+        raise InvalidInputError(f"repose needs an nssjax.Result, got {type(result).__name__}")
+    if not isinstance(posture, PostureConfig):
+        raise InvalidInputError(f"posture must be a PostureConfig, got {type(posture).__name__}")
+    if result.status is not Status.OK or result.skeleton is None or result.embedding is None:
+        return result
+    body, why, refused = _posture_step(result.skeleton, result.embedding.points, posture)
+    return dataclasses.replace(result, posture=body, posture_error=why, refused_posture=refused, refinement=None)
 
 
 def _status(curve: SkeletonCurve) -> Status:
@@ -229,14 +268,7 @@ def _run(volume: Volume, cfg: Config, *, throw: bool, refine, prepared=None) -> 
         refused = None
         if status is Status.OK:
             t = time.perf_counter()
-            try:
-                body = _posture(curve, emb.points, cfg.posture)
-                why = _human_proportions(body)
-                if why is not None:
-                    refused, body, why = body, None, f"posture refused: {why}"
-            except (TopologyNotFoundError, InvalidInputError) as exc:
-                # not a human's five limbs (or a degenerate frame on the curve): the sequence pass fills the frame
-                body, why = None, str(exc)
+            body, why, refused = _posture_step(curve, emb.points, cfg.posture)
             if body is None and cfg.retry_topology and _retry_worthy(curve, cfg.nss):
                 tree2, curve2 = skeleton(
                     dataclasses.replace(cfg.nss, max_limbs=HUMAN_LIMBS, max_branching=HUMAN_BRANCHING)

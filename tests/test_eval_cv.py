@@ -57,3 +57,26 @@ def test_cv_on_a_tiny_grid(harness, tmp_path):
     # the same leave-one-clip-out from the file by --collect (runs split across processes)
     again = harness.main(["--collect", str(out), "--cv", "--cv-grid", "tiny", "--md", str(tmp_path / "c.md")])
     assert again["cv"]["collapsed_torso"]["held_out_mpjpe_mm"] == pytest.approx(cv["held_out_mpjpe_mm"])
+
+
+def test_cv_of_a_posture_threshold_equals_a_full_run_with_it(harness, tmp_path):
+    # posture.* choices repose every frame's curve (pipeline.repose) and rerun the sequence pass: the
+    # clip's score under min_arm_to_head 50 (no arm is 50 heads long: every frame's arms unseen, fitted)
+    # must be what run_sequence gives with that PostureConfig from the start
+    import nssjax
+    import nssjax.synth as S
+    from nssjax.kinematics.settings import PostureConfig
+
+    out = tmp_path / "cvp.json"
+    argv = ["--motions", "waving", "--voxel-mm", "50", "--fps", "5", "--max-frames", "4",
+            "--cv", "--cv-grid", "posture_tiny", "--json", str(out), "--quiet"]  # fmt: skip
+    harness.main(argv)
+    clip = json.loads(out.read_text())["clips"][0]
+    scores = clip["cv"]["posture.min_arm_to_head"]
+    assert scores["1.0"] == clip["mpjpe_mm"]  # the default: the main run
+    seq, _ = harness.synthesize(S.PROCEDURAL_MOTIONS["waving"](n_frames=4, fps=5.0), "capsules", 50.0, None)
+    cfg = nssjax.Config(posture=PostureConfig(min_arm_to_head=50.0))
+    full = nssjax.run_sequence(seq.volumes, cfg, fps=5.0)
+    assert not any(P.arms_seen for P in full.postures if P is not None)
+    assert scores["50.0"] == pytest.approx(harness._mpjpe(full.joints, seq.joints), abs=1e-9)
+    assert scores["50.0"] != pytest.approx(scores["1.0"], abs=0.5)

@@ -38,7 +38,7 @@ from typing import Any, Literal
 
 from .capture.carving import CarveSettings
 from .capture.plate_free import PlateFreeSettings
-from .capture.rigfiles import _toml_str
+from .capture.rig_toml import _toml_str
 from .capture.silhouettes import SilhouetteSettings
 from .config import Config
 from .errors import DataNotFoundError, InvalidInputError

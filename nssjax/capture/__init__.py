@@ -32,15 +32,10 @@ from .formats import (
     write_rig,
 )
 from .plate_free import PlateFreeSettings, plate_free_masks
-from .rigfiles import (
-    detect_rig_format,
-    fit_rig_to_videos,
-    read_easymocap,
-    read_qualisys,
-    read_toml_rig,
-    write_easymocap,
-    write_toml_rig,
-)
+from .rig_easymocap import read_easymocap, write_easymocap
+from .rig_qualisys import read_qualisys
+from .rig_toml import read_toml_rig, write_toml_rig
+from .rigfiles import detect_rig_format, fit_rig_to_videos
 from .silhouettes import BackgroundModel, SilhouetteSettings, clean_mask
 from .video import iter_frames, read_frames, video_info
 

@@ -1,5 +1,5 @@
 """OpenCV FileStorage files (XML / YAML / JSON) opened and written in memory: shared by ``formats``
-(nssjax's camera and rig files) and ``rigfiles`` (EasyMocap's), so that neither imports the other."""
+(nssjax's camera and rig files) and ``rig_easymocap`` (EasyMocap's), so that neither imports the other."""
 
 from __future__ import annotations
 

@@ -261,7 +261,7 @@ def main(args: argparse.Namespace) -> int:
     """Run ``nssjax calibrate``; returns the exit status (errors are raised as NssjaxError)."""
     from ..io.atomic import check_output_path
     from .formats import read_rig
-    from .rigfiles import write_toml_rig
+    from .rig_toml import write_toml_rig
 
     if args.out.suffix.lower() != ".toml":
         raise InvalidInputError(f"--out {args.out} must end in .toml (the Pose2Sim / Anipose calibration)")

@@ -43,6 +43,8 @@ _K_KEYS = ("CameraMatrix", "camera_matrix", "cameraMatrix", "K", "intrinsic_matr
 _D_KEYS = ("DistortionCoeffs", "distortion_coefficients", "distCoeffs", "dist", "D")
 _R_KEYS = ("Rotation", "rotation", "rvec", "R", "rotation_vector")
 _T_KEYS = ("Translation", "translation", "tvec", "T", "translation_vector")
+
+
 def _node(fs: cv2.FileStorage, keys) -> cv2.FileNode | None:
     for k in keys:
         n = fs.getNode(k)
@@ -194,7 +196,10 @@ def read_rig(path: str | os.PathLike, *, image_sizes=None, unit: str | None = No
     ``unit`` is the length unit of a TOML or EasyMocap file (default metres); the other
     formats are in mm.
     """
-    from .rigfiles import detect_rig_format, read_easymocap, read_qualisys, read_toml_rig
+    from .rig_easymocap import read_easymocap
+    from .rig_qualisys import read_qualisys
+    from .rig_toml import read_toml_rig
+    from .rigfiles import detect_rig_format
 
     p = Path(path)
     fmt = detect_rig_format(p)
@@ -211,18 +216,14 @@ def read_rig(path: str | os.PathLike, *, image_sizes=None, unit: str | None = No
     if p.is_dir():
         files = sorted(q for q in p.glob("*/config.*") if q.suffix.lower() in _FS_SUFFIXES)
         if not files:
-            raise InvalidInputError(
-                f"{p}: a rig folder needs sub-folders with a config.xml/.yml camera file each"
-            )
+            raise InvalidInputError(f"{p}: a rig folder needs sub-folders with a config.xml/.yml camera file each")
         cams = [read_camera(f) for f in files]
     else:
         p, fs = _open_storage(p)
         try:
             seq = fs.getNode("cameras")
             if seq.empty() or not seq.isSeq():
-                raise InvalidInputError(
-                    f"{p}: a rig file needs a 'cameras' sequence; for one camera use read_camera"
-                )
+                raise InvalidInputError(f"{p}: a rig file needs a 'cameras' sequence; for one camera use read_camera")
             cams = []
             for i in range(seq.size()):
                 n = seq.at(i)

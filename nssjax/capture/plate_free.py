@@ -54,15 +54,22 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from jaxtyping import Bool, UInt8
-from scipy import ndimage as ndi
 
 from ..constraints import Integer, Real, validate
 from ..errors import InvalidInputError
 from .bounds import auto_bounds, scaled_rig
 from .cameras import Rig
 from .carving import Carver, CarveSettings, VoxelGrid
+from .grabcut import _colour_odds as _colour_odds
+from .grabcut import _grabcut as _grabcut
+from .grabcut import _grabcut_camera
+from .grabcut import _scene_match as _scene_match
+from .hull_support import _project, _subject
+from .pixel_foreground import _background, _clean, _disk, _far_foreground, _foreground, _masked_median, _small
+from .pixel_foreground import _quiet as _quiet
 
 __all__ = ["PlateFreeSettings", "PlateFreeResult", "plate_free", "plate_free_masks"]
+# the helpers imported ``as`` themselves are only re-exported: tests and experiments import them from here
 
 
 @dataclass(frozen=True)
@@ -182,157 +189,6 @@ def _check(rig: Rig, frames) -> list[np.ndarray]:
     return out
 
 
-def _disk(r: int) -> np.ndarray:
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-
-
-def _masked_median(stack: np.ndarray, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel median (over frames where ``free``) and median absolute deviation of the
-    colour: ``stack`` (T, N, 3) float32, ``free`` (T, N) bool -> (N, 3), (N,)."""
-    x = np.where(free[..., None], stack, np.nan)
-    with np.errstate(all="ignore"), _quiet():
-        med = np.nanmedian(x, axis=0)
-        dev = np.nanmedian(np.linalg.norm(x - med[None], axis=-1), axis=0)
-    return med, dev
-
-
-class _quiet:
-    def __enter__(self):
-        import warnings
-
-        self._w = warnings.catch_warnings()
-        self._w.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc):
-        self._w.__exit__(*exc)
-
-
-def _background(stack: np.ndarray, cover: np.ndarray, s: PlateFreeSettings):
-    """stack (T, H, W, 3) float32, cover (T, H, W) bool -> background (H, W, 3), noise (H, W),
-    inpainted (H, W) bool (pixels covered in too many frames)."""
-    t, h, w, _ = stack.shape
-    free = ~cover.reshape(t, -1)
-    n_free = free.sum(axis=0)
-    bg, dev = _masked_median(stack.reshape(t, -1, 3), free)
-    hole = n_free < s.min_free_frames
-    bg = bg.reshape(h, w, 3)
-    dev = dev.reshape(h, w)
-    hole = hole.reshape(h, w)
-    if hole.any():
-        fill = np.nan_to_num(bg, nan=0.0)
-        img = np.clip(fill, 0, 255).astype(np.uint8)
-        r = max(3, int(round(0.01 * max(h, w))))
-        bg = cv2.inpaint(img, hole.astype(np.uint8), r, cv2.INPAINT_TELEA).astype(np.float32)
-        dev = np.where(hole, np.nanmedian(dev[~hole]) if (~hole).any() else 0.0, dev)
-    return bg.astype(np.float32), dev.astype(np.float32), hole
-
-
-def _foreground(frame: np.ndarray, bg: np.ndarray, noise: np.ndarray, s: PlateFreeSettings) -> np.ndarray:
-    """Raw foreground of one frame (H, W, 3) float32 against bg (H, W, 3): see the docstring."""
-    bb = np.sum(bg * bg, axis=-1) + 25.0
-    a = np.sum(frame * bg, axis=-1) / bb
-    cd = np.linalg.norm(frame - a[..., None] * bg, axis=-1)
-    dv = np.abs(a - 1.0) * np.sqrt(bb)
-    extra = s.noise_factor * noise
-    shadow = (a >= s.shadow_ratio[0]) & (a <= s.shadow_ratio[1]) & (cd <= s.shadow_chroma + extra)
-    return (cd > s.chroma_threshold + extra) | ((dv > s.value_threshold + extra) & ~shadow)
-
-
-def _clean(mask: np.ndarray, support: np.ndarray | None, s: PlateFreeSettings) -> np.ndarray:
-    """Opening and closing, components too small or off the hull's support dropped, small
-    holes filled."""
-    m = mask.astype(np.uint8)
-    h, w = m.shape
-    if s.kernel_px > 0:
-        k = _disk(max(1, s.kernel_px // 2))
-        m = cv2.morphologyEx(m, cv2.MORPH_OPEN, k)
-        m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, k, iterations=2)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
-    if n > 1:
-        keep = stats[:, cv2.CC_STAT_AREA] >= s.min_area_frac * h * w
-        if support is not None:
-            touched = np.bincount(labels[support], minlength=n) > 0
-            keep &= touched
-        keep[0] = False
-        m = keep[labels]
-    else:
-        m = m > 0
-    if s.hole_area_frac > 0:
-        holes = ~m
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(holes.astype(np.uint8), connectivity=4)
-        small = stats[:, cv2.CC_STAT_AREA] < s.hole_area_frac * h * w
-        border = np.unique(np.r_[labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-        small[border] = False
-        small[0] = False  # label 0: the mask itself
-        m = m | (small[labels] & holes)
-    return m
-
-
-def _subject(occ: np.ndarray, shape, gap: int) -> np.ndarray:
-    """The subject in each frame's occupancy (T, V) -> (T, V): the voxels of the largest
-    26-connected component, where pieces at most ``2 gap`` empty voxels apart count as one (each
-    grown by ``gap`` voxels before labelling; a hull the silhouettes break at a knee or an ankle
-    keeps its legs)."""
-    out = np.zeros_like(occ)
-    cross = ndi.generate_binary_structure(3, 1)
-    for i, o in enumerate(occ):
-        g = o.reshape(shape)
-        joined = ndi.binary_dilation(g, cross, iterations=gap) if gap > 0 else g
-        lab, n = ndi.label(joined, np.ones((3, 3, 3)))
-        if n:
-            lab = np.where(g, lab, 0)
-            sizes = np.bincount(lab.ravel())
-            sizes[0] = 0
-            out[i] = (lab == int(np.argmax(sizes))).ravel()
-    return out
-
-
-def _project(rig: Rig, grid: VoxelGrid, occ: np.ndarray, margin: int, convex: bool) -> list[np.ndarray]:
-    """Per camera the (T, h, w) image of each frame's voxels, each voxel drawn as a disk of its
-    projected radius, dilated by ``margin`` px (or the convex hull of the projections)."""
-    centres = grid.centres()
-    half = 0.87 * float(np.max(grid.voxel_size))
-    out = []
-    for cam in rig:
-        w, h = cam.image_size
-        img = np.zeros((len(occ), h, w), dtype=bool)
-        for i, o in enumerate(occ):
-            pts = centres[o]
-            if len(pts) == 0:
-                continue
-            uv, seen = cam.project_visible(pts)
-            uv = uv[seen]
-            if len(uv) == 0:
-                continue
-            depth = cam.to_camera(pts[seen])[:, 2]
-            r = float(np.median(half * cam.K[0, 0] / depth))
-            canvas = np.zeros((h, w), dtype=np.uint8)
-            if convex:
-                hull = cv2.convexHull(np.round(uv).astype(np.int32))
-                cv2.fillConvexPoly(canvas, hull, 1)
-                rr = int(np.ceil(r)) + margin
-            else:
-                col_row = np.floor(uv + 0.5).astype(int)
-                canvas[col_row[:, 1], col_row[:, 0]] = 1
-                rr = int(np.ceil(r)) + margin
-            if rr > 0:
-                canvas = cv2.dilate(canvas, _disk(rr))
-            img[i] = canvas > 0
-        out.append(img)
-    return out
-
-
-def _small(frames: np.ndarray, size: tuple[int, int], blur: int) -> np.ndarray:
-    out = np.empty((len(frames), size[1], size[0], 3), dtype=np.float32)
-    for i, f in enumerate(frames):
-        g = cv2.resize(f, size, interpolation=cv2.INTER_AREA) if f.shape[1::-1] != size else f
-        if blur > 1:
-            g = cv2.GaussianBlur(g, (blur | 1, blur | 1), 0)
-        out[i] = g
-    return out
-
-
 def plate_free_masks(
     rig: Rig,
     frames: Sequence[UInt8[np.ndarray, "T H W 3"]],
@@ -353,107 +209,6 @@ def plate_free_masks(
     :func:`plate_free` returns the same masks with the backgrounds, bounds and timings.
     """
     return plate_free(rig, frames, bounds=bounds, settings=settings).masks
-
-
-def _far_foreground(stack: np.ndarray, s: PlateFreeSettings) -> np.ndarray:
-    """Per frame the pixels unlike that pixel in every frame where the subject is elsewhere.
-
-    The frames "elsewhere" of frame j are the ``far_fraction`` of the frames most unlike it (the
-    fraction of pixels whose colour differs by more than ``far_threshold``): there the body has
-    moved away, so a pixel the body covers in j shows (mostly) the scene in them, while a pixel
-    of the scene in j shows the same scene in at least ``far_rank`` of them. Foreground: the
-    ``far_rank``-th smallest colour distance to those frames exceeds ``far_threshold``.
-    stack (T, H, W, 3) float32 -> (T, H, W) bool (raw, not cleaned)."""
-    t = len(stack)
-    sub = stack[:, ::4, ::4].reshape(t, -1, 3)
-    unlike = np.empty((t, t))
-    for j in range(t):
-        unlike[j] = np.mean(np.linalg.norm(sub - sub[j][None], axis=-1) > s.far_threshold, axis=1)
-    n_far = min(t - 1, max(s.far_rank + 1, int(round(s.far_fraction * t))))
-    out = np.empty(stack.shape[:3], dtype=bool)
-    for j in range(t):
-        order = np.argsort(-unlike[j], kind="stable")
-        far = order[order != j][:n_far]
-        dist = np.linalg.norm(stack[far] - stack[j][None], axis=-1)
-        out[j] = np.partition(dist, s.far_rank - 1, axis=0)[s.far_rank - 1] > s.far_threshold
-    return out
-
-
-def _scene_match(stack: np.ndarray, unlike: np.ndarray, s: PlateFreeSettings) -> np.ndarray | None:
-    """Per frame the pixels whose colour is within ``scene_match`` of that pixel's scene estimate:
-    the per-pixel median over the frames where the pixel is unlike the subject (``unlike``: colour
-    odds below ``colour_doubt``, or beyond the hull's region), where there are at least
-    ``min_free_frames`` of them. A pixel the held pose covers in most frames but shows the scene in
-    this one matches it (the held pose's ghost). stack (T, H, W, 3) float32 -> (T, H, W) bool."""
-    if s.scene_match <= 0:
-        return None
-    t = len(stack)
-    scene, _ = _masked_median(stack.reshape(t, -1, 3), unlike.reshape(t, -1))
-    scene = scene.reshape(stack.shape[1:])
-    enough = unlike.sum(axis=0) >= s.min_free_frames
-    with np.errstate(invalid="ignore"):
-        return enough[None] & (np.linalg.norm(stack - scene[None], axis=-1) < s.scene_match)
-
-
-def _grabcut(img: np.ndarray, tri: np.ndarray, iterations: int) -> np.ndarray:
-    """``cv2.grabCut`` seeded by the trimap ``tri`` (GC_* labels), run on the box around its
-    non-background labels (plus a margin); -> foreground (H, W) bool."""
-    ys, xs = np.nonzero(tri != cv2.GC_BGD)
-    if len(ys) == 0:
-        return np.zeros(tri.shape, dtype=bool)
-    h, w = tri.shape
-    pad = 10
-    y0, y1 = max(0, ys.min() - pad), min(h, ys.max() + pad + 1)
-    x0, x1 = max(0, xs.min() - pad), min(w, xs.max() + pad + 1)
-    sub = np.ascontiguousarray(tri[y0:y1, x0:x1])
-    fg = (sub == cv2.GC_FGD) | (sub == cv2.GC_PR_FGD)
-    if not fg.any() or fg.all():
-        return (tri == cv2.GC_FGD) | (tri == cv2.GC_PR_FGD)
-    bgd, fgd = np.zeros((1, 65)), np.zeros((1, 65))
-    cv2.grabCut(np.ascontiguousarray(img[y0:y1, x0:x1]), sub, None, bgd, fgd, iterations, cv2.GC_INIT_WITH_MASK)
-    out = np.zeros(tri.shape, dtype=bool)
-    out[y0:y1, x0:x1] = (sub == cv2.GC_FGD) | (sub == cv2.GC_PR_FGD)
-    return out
-
-
-def _grabcut_camera(
-    mm: np.ndarray, ss: np.ndarray, img: np.ndarray, stack: np.ndarray, s: PlateFreeSettings
-) -> np.ndarray:
-    """Step 4 for one camera: each frame's mask ``mm`` (T, h, w) re-segmented by GrabCut from the
-    trimap of the hull's ``support`` ``ss``, the subject's colour odds and the scene match (see the
-    module docstring); ``img`` (T, h, w, 3) uint8, ``stack`` the same frames blurred, float32."""
-    region = np.stack([cv2.dilate(sp.astype(np.uint8), _disk(s.grabcut_margin_px)) > 0 for sp in ss])
-    odds = _colour_odds(img, mm, region & ~mm, s.colour_bins) if s.colour_bins else None
-    scene = _scene_match(stack, (odds < s.colour_doubt) | ~region, s) if odds is not None else None
-    out = []
-    for j in range(len(mm)):
-        m8 = mm[j].astype(np.uint8)
-        tri = np.full(m8.shape, cv2.GC_BGD, dtype=np.uint8)
-        tri[region[j]] = cv2.GC_PR_BGD
-        tri[mm[j]] = cv2.GC_PR_FGD
-        core = cv2.erode(m8, _disk(s.grabcut_erode_px)) > 0
-        if odds is not None:
-            tri[mm[j] & (odds[j] < s.colour_doubt)] = cv2.GC_PR_BGD
-            core &= odds[j] >= 0.5
-        if scene is not None:
-            core &= ~scene[j]
-        tri[core] = cv2.GC_FGD
-        if scene is not None:
-            tri[mm[j] & scene[j]] = cv2.GC_BGD
-        out.append(_grabcut(img[j], tri, s.grabcut_iterations))
-    return np.stack(out)
-
-
-def _colour_odds(img: np.ndarray, masks: np.ndarray, ring: np.ndarray, bins: int) -> np.ndarray:
-    """P(subject | colour) per pixel of ``img`` (T, H, W, 3) uint8 from colour histograms of
-    the masks' pixels over all frames (subject) and of ``ring`` (the scene around them)."""
-    q = (img.astype(np.int32) * bins) >> 8
-    code = (q[..., 0] * bins + q[..., 1]) * bins + q[..., 2]
-    hf = np.bincount(code[masks], minlength=bins**3).astype(np.float64)
-    hb = np.bincount(code[ring], minlength=bins**3).astype(np.float64)
-    hf = ndi.uniform_filter(hf.reshape(bins, bins, bins), 3).ravel() / max(1.0, hf.sum())
-    hb = ndi.uniform_filter(hb.reshape(bins, bins, bins), 3).ravel() / max(1.0, hb.sum())
-    return (hf / (hf + hb + 1e-12))[code]
 
 
 def plate_free(

@@ -342,7 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"nssjax {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    from .batch import add_parser as add_batch_parser
+    from .batch.cli import add_parser as add_batch_parser
     from .capture.calibrate_cli import add_parser as add_calibrate_parser
     from .capture.cli import add_parser as add_capture_parser
     from .sim.cli import add_parser as add_simulate_parser

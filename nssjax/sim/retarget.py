@@ -35,7 +35,8 @@ from jaxtyping import Float
 
 from ..errors import InvalidInputError
 from ..io.bvh import BVH, bvh_forward_kinematics
-from ..io.bvh_map import HumanoidMap, axis_rotation_to_z, map_humanoid, posed_frames, posed_up, side_from_names
+from ..io.bvh_map.measures import axis_rotation_to_z, posed_frames, posed_up
+from ..io.bvh_map.structure import HumanoidMap, map_humanoid, side_from_names
 from ..kinematics.rotations import EULER_ORDERS, matrix_to_euler, matrix_to_quaternion, unwrap_euler
 
 __all__ = [

@@ -23,14 +23,8 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..io.bvh import BVH, bvh_forward_kinematics, read_bvh
-from ..io.bvh_map import (
-    HumanoidMap,
-    axis_rotation_to_z,
-    map_humanoid,
-    posed_frames,
-    posed_up,
-    proportions_problem,
-)
+from ..io.bvh_map.measures import axis_rotation_to_z, posed_frames, posed_up, proportions_problem
+from ..io.bvh_map.structure import HumanoidMap, map_humanoid
 from .motions import JointMotion
 from .skeleton import BVH_NAME_MAPS, JOINTS, Proportions
 

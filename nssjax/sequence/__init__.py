@@ -3,7 +3,8 @@ normalized model, filled frames, zero-phase filtering (``filtering``), and the `
 
 from .filtering import DEFAULT_CUTOFF_HZ, DEFAULT_ORDER, lowpass, lowpass_quaternions, lowpass_rotations, min_frames
 from .motion import Fill, Motion
-from .run import SequenceConfig, SequenceFailure, run_sequence
+from .run import SequenceFailure, run_sequence
+from .settings import SequenceConfig
 
 __all__ = [
     "DEFAULT_CUTOFF_HZ",

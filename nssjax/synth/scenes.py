@@ -26,7 +26,7 @@ from ..errors import InvalidInputError
 from ..frozenmap import pickles_read_only
 from ..types import Volume, frozen
 from .body import body_capsules
-from .makehuman import voxelize_mesh
+from .makehuman_voxels import voxelize_mesh
 from .motions import JointMotion
 from .skeleton import JOINTS
 from .voxelize import grid_for_bounds, voxelize_capsules
@@ -123,7 +123,8 @@ def _makehuman_skins(body, J: np.ndarray) -> tuple[list[list[np.ndarray]], np.nd
     """Each subject's posed skin per frame and the posed body's joints ``(S, T, 21, 3)``, retargeted as
     ``makehuman_motion_frames`` does (root scale from the mean leg length; each subject's lowest skin
     point over its frames on the floor)."""
-    from .makehuman import MakeHumanBody, _leg_length, pose_makehuman
+    from .makehuman_body import MakeHumanBody
+    from .makehuman_pose import _leg_length, pose_makehuman
 
     if not isinstance(body, MakeHumanBody):
         raise InvalidInputError(f"body must be a synth.makehuman.MakeHumanBody or None, got {type(body).__name__}")

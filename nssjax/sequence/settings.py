@@ -1,0 +1,109 @@
+"""``SequenceConfig``: the settings of the sequence pass (``nssjax.sequence.run``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+from ..constraints import Boolean, Integer, OneOf, Real, validate
+from ..errors import InvalidInputError
+from .filtering import DEFAULT_ORDER
+from .normalize import MIN_BEND_DEG, OUTLIER_TOLERANCE, REACH_TOLERANCE
+from .pose import LIMB_POSES
+
+if TYPE_CHECKING:
+    from ..refine import RefineConfig
+
+__all__ = ["SequenceConfig"]
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    """Settings of the sequence pass.
+
+    Args:
+        cutoff_hz: low-pass cutoff; None picks ``min(6, 0.3 x fps)`` (6 Hz is usual for human
+            motion; at the paper's 10 Hz the Nyquist limit is 5 Hz, so 3 Hz). 0 disables filtering.
+        order: Butterworth order (applied forward and backward: zero phase).
+        symmetric: both arms (and both legs) share lengths, radii and mirrored offsets.
+        min_bend_deg: frames where a limb bends at least this much tell where the limb splits
+            (``normalize.MIN_BEND_DEG``, chosen leave-one-clip-out).
+        min_bent_frames, min_bent_share: ... but only when at least ``max(min_bent_frames,
+            min_bent_share x frames)`` such bends are seen (both sides pooled when
+            ``symmetric``); fewer split it at the human proportion (``normalized_model``).
+        outlier_tolerance: frames whose torso or leg lengths differ from the sequence's
+            median by more than this fraction are filled like frames without a posture
+            (``normalize.OUTLIER_TOLERANCE``, chosen leave-one-clip-out).
+        reach_tolerance: the same for the head and the arms, whose measured lengths follow the
+            pose (where the arms leave the torso sets where the chest node falls; see
+            ``normalize.REACH_TOLERANCE``).
+        track_window: earlier frames that each frame's labels are compared with.
+        limb_pose: how the model's limbs are posed in a frame: ``"aim"`` (segments along the
+            measured directions) or ``"ik"`` (two-link IK to the measured tip); see ``pose``.
+        collapsed_torso: what the frames whose torso curve collapsed into one branching node
+            (``Posture.torso_seen`` False: the arms hanging down against the torso, or five limbs
+            at one node) give. ``"auto"`` (the default), per frame: the frame is a measurement of
+            its head, arms and legs; its labels are those of the pose interpolated from the
+            frames with a torso of their own where there are such frames (the four label orders,
+            the nearest kept), else the tracked ones; it gives the model its head (all it
+            measures where no frame has a torso of its own, ``normalize``); and its pose is the
+            model fitted into its voxels from its own posture or from its neighbour's fit,
+            whichever explains the voxels best (``fit.fit_score``; the frame's own pose where no
+            fit is kept; without ``fit_filled``, the better of its own and its interpolated
+            pose). True: used as measured postures; False: filled like frames without a posture
+            (the setting before issue 27: CMU 10_01 39.8 -> 39.2 mm with them, 131_01 81.2 ->
+            112.8 mm: one frame's left and right swapped; a clip whose every frame collapses,
+            jumping jacks with the arms down, then has nothing measured and gets the
+            proportional model). ``experiments/eval_accuracy.py --cv`` scores the three.
+        fit_filled: fit the sequence's model into the voxels of frames without a posture
+            (``Fill.FITTED``; from several starts, ``sequence.fit``), with this
+            ``nssjax.refine.RefineConfig`` (True: its defaults); False or None leaves them
+            interpolated (``Fill.INTERPOLATED`` / ``Fill.HELD``).
+    """
+
+    cutoff_hz: float | None = None
+    order: int = DEFAULT_ORDER
+    symmetric: bool = True
+    min_bend_deg: float = MIN_BEND_DEG
+    min_bent_frames: int = 3
+    min_bent_share: float = 0.1
+    outlier_tolerance: float = OUTLIER_TOLERANCE
+    reach_tolerance: float = REACH_TOLERANCE
+    track_window: int = 3
+    limb_pose: str = "aim"
+    collapsed_torso: bool | Literal["auto"] = "auto"
+    fit_filled: bool | RefineConfig | None = True
+
+    _constraints = {
+        "cutoff_hz": Real(0.0, none=True),
+        "order": Integer(1),
+        "symmetric": Boolean(),
+        "min_bend_deg": Real(0.0, 180.0),
+        "min_bent_frames": Integer(1),
+        "min_bent_share": Real(0.0, 1.0),
+        "outlier_tolerance": Real(0.0, lo_open=True),
+        "reach_tolerance": Real(0.0, lo_open=True),
+        "track_window": Integer(1),
+        "limb_pose": OneOf(*LIMB_POSES),
+        "collapsed_torso": OneOf("auto", True, False),
+    }
+
+    def __post_init__(self) -> None:
+        validate(self)
+        self.fill_fit_config()  # validates
+
+    def fill_fit_config(self):
+        """The ``RefineConfig`` that fits filled frames, or None when they stay interpolated."""
+        from ..refine import RefineConfig
+
+        f = self.fit_filled
+        if f is None or f is False:
+            return None
+        if f is True:
+            return RefineConfig(max_steps=100)  # from an interpolated pose the fit has further to go
+        if isinstance(f, RefineConfig):
+            return f
+        raise InvalidInputError(f"fit_filled must be True, False, None or a nssjax.refine.RefineConfig, got {f!r}")
+
+    def cutoff_for(self, fps: float) -> float:
+        return min(6.0, 0.3 * fps) if self.cutoff_hz is None else float(self.cutoff_hz)

@@ -92,7 +92,7 @@ def _stats(vol: Path, work: Path, variant: str) -> dict:
         "ghost_voxels": [v.n_occupied - r.volume.n_occupied for v, r in zip(vols, res, strict=True)],
         "model": {b: float(x) for b, x in zip(m.bodies, m.lengths, strict=True)},
         "measured_lengths": lengths,
-        "side": m.arm1_side,
+        "side": motion.arm1_side,
         "stage_s": stage,
         "sequence_s": dict(motion.timings),
         "wall_s": wall,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -19,17 +18,17 @@ FPS = 60.0
 
 @dataclass
 class FakeMotion:
-    """What write_trc reads of a Motion: joints (T, J, 3) mm, fps and model.arm1_side."""
+    """What write_trc reads of a Motion: joints (T, J, 3) mm, fps and arm1_side."""
 
     joints: np.ndarray
     fps: float
-    model: SimpleNamespace
+    arm1_side: str | None
 
 
 def _motion(side="left", seed=0):
     rng = np.random.default_rng(seed)
     joints = rng.uniform(-2000.0, 2000.0, (T, len(JOINT_NAMES), 3)) + rng.uniform(0, 1, (T, len(JOINT_NAMES), 3))
-    return FakeMotion(joints, FPS, SimpleNamespace(arm1_side=side))
+    return FakeMotion(joints, FPS, side)
 
 
 def _rows(path):

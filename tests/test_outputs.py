@@ -32,7 +32,7 @@ BVH_UP = {"z": np.eye(3), "y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0,
 MARKER_UP = {"z": [0, 1, 2], "y": [1, 2, 0]}
 
 
-def _model(side="left") -> KinematicModel:
+def _model() -> KinematicModel:
     L = {"torso": 520.0, "head": 250.0, "arm_upper": 290.0, "arm_lower": 420.0, "leg_upper": 430.0, "leg_lower": 470.0}
     lengths, offsets = np.zeros(len(BODIES)), np.zeros((len(BODIES), 3))
     for b, name in enumerate(BODIES):
@@ -48,12 +48,12 @@ def _model(side="left") -> KinematicModel:
         elif kind.endswith("lower"):
             offsets[b] = (0.0, 0.0, L[kind.replace("lower", "upper")])
     radii = np.full(len(BODIES), 50.0)
-    return KinematicModel(lengths, radii, offsets, arm1_side=side, bodies=BODIES, parents=BODY_PARENTS)
+    return KinematicModel(lengths, radii, offsets, bodies=BODIES, parents=BODY_PARENTS)
 
 
 def _motion(side="left", seed=0) -> Motion:
     rng = np.random.default_rng(seed)
-    model = _model(side)
+    model = _model()
     t = np.arange(T)
     axes = rng.normal(size=(len(BODIES), 3))
     amp = rng.uniform(20.0, 70.0, len(BODIES))
@@ -77,7 +77,7 @@ def _motion(side="left", seed=0) -> Motion:
         model=model, fps=FPS, root_positions=root, global_rotations=G,
         local_rotations=local_rotations(G, BODY_PARENTS), segments=segments, fill=fill,
         reasons=reasons, postures=(None,) * T, measured_joints=measured, results=None, warnings=(),
-        timings=MappingProxyType({}), cutoff_hz=None,
+        timings=MappingProxyType({}), cutoff_hz=None, arm1_side=side,
     )  # fmt: skip
 
 
@@ -119,7 +119,7 @@ def test_csv_angles_rebuild_the_rotations(tmp_path, motion, order, up, units):
     values = np.array([[float(v) for v in r[3:]] for r in data])
     root = values[:, :3] / SCALE[units]
     np.testing.assert_allclose(root, motion.root_positions @ BVH_UP[up].T, atol=1e-4, rtol=0)
-    names = bvh_names(motion.model)
+    names = bvh_names(motion.arm1_side)
     expect = _rest_relative(motion, up)
     seen = set()
     for k in range(6, len(head), 3):
@@ -159,7 +159,7 @@ def test_npz_holds_the_motion(tmp_path, motion):
     assert list(d["fill"]) == [f.name.lower() for f in motion.fill]
     assert list(d["reasons"]) == [r or "" for r in motion.reasons]
     assert tuple(d["joint_names"]) == JOINT_NAMES and tuple(d["body_names"]) == BODIES
-    assert tuple(d["parents"]) == BODY_PARENTS and tuple(d["bvh_names"]) == bvh_names(motion.model)
+    assert tuple(d["parents"]) == BODY_PARENTS and tuple(d["bvh_names"]) == bvh_names(motion.arm1_side)
     np.testing.assert_array_equal(d["offsets"], motion.model.offsets)
     np.testing.assert_array_equal(d["lengths"], motion.model.lengths)
     np.testing.assert_array_equal(d["radii"], motion.model.radii)

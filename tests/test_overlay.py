@@ -4,7 +4,6 @@ mask outline, written as a PNG contact sheet and an MP4 per camera."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import cv2
 import numpy as np
@@ -34,7 +33,7 @@ class FakeMotion:
 
     joints: np.ndarray
     fps: float
-    model: SimpleNamespace
+    arm1_side: str | None
     fill: tuple
     joint_names: tuple = JOINT_NAMES
 
@@ -73,7 +72,7 @@ def scene(tmp_path):
         videos.append(str(v))
         masks.append(str(m))
     fill = (Fill.MEASURED, Fill.MEASURED, Fill.INTERPOLATED, Fill.FITTED, Fill.MEASURED)
-    motion = FakeMotion(joints, 10.0, SimpleNamespace(arm1_side="left"), fill)
+    motion = FakeMotion(joints, 10.0, "left", fill)
     rec = CaptureRecord(rig, tuple(videos), np.arange(1, T + 1), tuple(masks))
     return rig, motion, rec, tmp_path / "overlay"
 

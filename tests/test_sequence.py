@@ -58,14 +58,14 @@ def test_walking_labels_are_consistent_and_sided(walking):
         sides.add(gt["arm1"][0])
     assert len(sides) == 1  # the same physical arm is arm1 in all 60 frames
     # knees and feet tell the side without a body model
-    assert motion.model.arm1_side == {"l": "left", "r": "right"}[sides.pop()]
+    assert motion.arm1_side == {"l": "left", "r": "right"}[sides.pop()]
 
 
 def test_walking_accuracy_and_model(walking):
     seq, motion = walking
     gt = np.stack([f.joints for f in seq.frames])
     sc = score_motion(motion.joints, gt)
-    assert sc.arm1_side == motion.model.arm1_side[0]
+    assert sc.arm1_side == motion.arm1_side[0]
     assert sc.target_error_mm() <= 40.0  # measured 18.6 mm
     assert sc.bone_dir_median_deg() <= 5.0  # measured 2.0 degrees
     # one model: the recovered bones keep their lengths in every frame
@@ -292,13 +292,13 @@ def test_bvh_export_reproduces_the_joints(walking, tmp_path):
         bvh = read_bvh(path)
         assert bvh.frame_time == pytest.approx(1 / motion.fps) and bvh.n_frames == motion.n_frames
         # offsets = the model's lengths and offsets
-        for b, name in enumerate(nssjax.kinematics.model.bvh_names(model)):
+        for b, name in enumerate(nssjax.kinematics.model.bvh_names(motion.arm1_side)):
             j = bvh.joints[bvh.index(name)]
             want = np.linalg.norm(model.offsets[b]) * scale
             assert np.linalg.norm(j.offset) == pytest.approx(want, abs=1e-6 + 1e-6 * want)
             assert np.linalg.norm(j.end_site) == pytest.approx(model.lengths[b] * scale, rel=1e-6, abs=2e-6)
         want = np.asarray(motion.segments[:, :, 0]) @ np.asarray(W, float).T * scale  # proximal joints (T, B, 3)
-        names = nssjax.kinematics.model.bvh_names(model)
+        names = nssjax.kinematics.model.bvh_names(motion.arm1_side)
         ours = bvh_fk(bvh).positions[:, [bvh.index(n) for n in names]]
         np.testing.assert_allclose(ours, want, atol=1e-4 * (1.0 if units == "m" else 1e3))
         hierarchy = bvhio.readAsHierarchy(str(path))
@@ -315,7 +315,7 @@ def test_bvh_export_reproduces_the_joints(walking, tmp_path):
 def test_rest_pose_stands_upright(walking):
     _, motion = walking
     bvh = motion.as_bvh()
-    names = nssjax.kinematics.model.bvh_names(motion.model)
+    names = nssjax.kinematics.model.bvh_names(motion.arm1_side)
     rest = dataclasses.replace(bvh, motion=np.zeros_like(bvh.motion[:1]))
     pos = bvh_fk(rest).positions[0]
     z = {n: pos[bvh.index(n)][2] for n in names}

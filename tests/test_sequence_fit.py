@@ -123,9 +123,10 @@ def test_prepared_fields_give_the_same_fit(frames):
         fit_poses(model, np.tile(start, (2, 1)), np.tile(L, (2, 1, 1, 1)), [V, V], cfg, prepared=prepared)
 
 
-def test_the_side_label_does_not_compile_the_fit_again(frames):
-    """``arm1_side`` is pytree metadata of the model (a jit key); the solve never reads it."""
-    import dataclasses
+def test_the_side_label_is_the_motions_not_a_part_of_the_fits_key(frames):
+    """The side of arm1 is ``Motion.arm1_side``: the model's pytree (the fit's jit key) has only
+    the bodies and parents as static data, so a model rebuilt from it fits without compiling again."""
+    import jax
 
     from nssjax.refine.solve import fit_frames
 
@@ -134,10 +135,11 @@ def test_the_side_label_does_not_compile_the_fit_again(frames):
     L = np.asarray(locals_from_globals(G[None], model.parents))
     a = fit_poses(model, root[None], L, [V], cfg)
     n = fit_frames.jitted._cache_size()
-    for side in ("left", "right"):
-        b = fit_poses(dataclasses.replace(model, arm1_side=side), root[None], L, [V], cfg)
-        for x, y in zip(a, b, strict=True):
-            np.testing.assert_array_equal(x, y)
+    leaves, treedef = jax.tree_util.tree_flatten(model)
+    assert len(leaves) == 3 and not hasattr(model, "arm1_side")
+    b = fit_poses(jax.tree_util.tree_unflatten(treedef, [np.array(x) for x in leaves]), root[None], L, [V], cfg)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
     assert fit_frames.jitted._cache_size() == n
 
 

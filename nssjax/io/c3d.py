@@ -53,7 +53,7 @@ def write_c3d(path: str | os.PathLike, motion, *, units: str = "mm", up: str = "
         warnings.warn(warning, UserWarning, stacklevel=2)
     pos = _convert(pos_mm, units, up)  # (T, M, 3)
     T, M = pos.shape[:2]
-    n_right, n_left = (2, 1) if motion.model.arm1_side == "left" else (1, 2)
+    n_right, n_left = (2, 1) if motion.arm1_side == "left" else (1, 2)
     descriptions = [
         _JOINT_OF.get(n) or _SIDED[n[1:]].format(n_right if n[0] == "R" else n_left) for n in names
     ]
@@ -66,7 +66,7 @@ def write_c3d(path: str | os.PathLike, motion, *, units: str = "mm", up: str = "
     points[:3] = np.transpose(pos, (2, 1, 0))
     c["data"]["points"] = points
     c.add_parameter("NSSJAX", "FILL", [f.name.lower() for f in motion.fill])
-    c.add_parameter("NSSJAX", "ARM1_SIDE", [motion.model.arm1_side or "unknown"])
+    c.add_parameter("NSSJAX", "ARM1_SIDE", [motion.arm1_side or "unknown"])
     with atomic_path(path) as tmp:
         c.write(str(tmp))
     return Path(path)

@@ -179,7 +179,7 @@ def _subjects(subjects, outputs) -> list[dict]:
             counts: dict[str, int] = {}
             for fl in m.fill:
                 counts[fl.name.lower()] = counts.get(fl.name.lower(), 0) + 1
-            row.update(counts=counts, arm1_side=m.model.arm1_side, frames=_frames(m, None))
+            row.update(counts=counts, arm1_side=m.arm1_side, frames=_frames(m, None))
         else:
             row["error"] = m.error
         rows.append(row)
@@ -247,7 +247,7 @@ def build_report(
             counts[f.name.lower()] = counts.get(f.name.lower(), 0) + 1
         report.update({
             "summary": motion.summary(), "n_frames": motion.n_frames, "fps": float(motion.fps), "counts": counts,
-            "arm1_side": motion.model.arm1_side, "frames": _frames(motion, volumes), "warnings": list(motion.warnings),
+            "arm1_side": motion.arm1_side, "frames": _frames(motion, volumes), "warnings": list(motion.warnings),
         })  # fmt: skip
     else:
         report.update({"n_frames": None if volumes is None else len(volumes), "fps": jsonable(fps), "frames": [],

@@ -14,7 +14,7 @@ Markers carry Pose2Sim's names (:data:`MARKERS`): ``Head, Neck, RShoulder, RElbo
 RKnee, RAnkle, LShoulder, LElbow, LWrist, LHip, LKnee, LAnkle`` from a :class:`~nssjax.sequence.Motion`'s
 joints (``kinematics.model.JOINT_NAMES``): the head is ``head``, the neck ``chest``, a shoulder
 ``armN_root``, an elbow ``armN_bend``, a wrist ``armN_wrist``, a hip ``legN_root``, a knee
-``legN_bend``, an ankle ``legN_tip``; arm1 and leg1 are on the side ``motion.model.arm1_side``.
+``legN_bend``, an ankle ``legN_tip``; arm1 and leg1 are on the side ``motion.arm1_side``.
 
 Axes: ``up="z"`` keeps the volumes' Z-up world; ``up="y"`` converts as Pose2Sim does
 (``zup2yup``): file ``(X, Y, Z)`` = world ``(Y, Z, X)``, a rotation, so the frame stays right-handed.
@@ -77,7 +77,7 @@ def trc_markers(motion) -> tuple[tuple[str, ...], Float[np.ndarray, "T M 3"], st
     """
     from ..kinematics.model import JOINT_NAMES
 
-    side = motion.model.arm1_side
+    side = motion.arm1_side
     warning = None
     if side is None:
         warning = (

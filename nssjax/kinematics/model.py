@@ -78,14 +78,13 @@ _JOINT_AT: tuple[tuple[int, float], ...] = (
 class KinematicModel:
     """A body model with fixed lengths (mm), radii (mm) and joint offsets (mm, parent frame).
 
-    ``arm1_side`` says which side of the body ``arm1`` (and ``leg1``) is on, ``"left"`` or
-    ``"right"``, when the sequence pass could tell (knees bend forward), else None.
+    Which side of the body arm1 is on is the motion's (``Motion.arm1_side``), not the model's: the
+    model is what the fits and forward kinematics trace, and a label would be a part of their key.
     """
 
     lengths: Float[np.ndarray, " B"]
     radii: Float[np.ndarray, " B"]
     offsets: Float[np.ndarray, "B 3"]
-    arm1_side: str | None = None
     bodies: tuple[str, ...] = BODIES
     parents: tuple[int, ...] = BODY_PARENTS
 
@@ -100,18 +99,16 @@ class KinematicModel:
             object.__setattr__(self, name, frozen(a, np.float64))
         if np.any(self.lengths <= 0) or np.any(self.radii <= 0):
             raise InvalidInputError("KinematicModel lengths and radii must be positive")
-        if self.arm1_side not in (None, "left", "right"):
-            raise InvalidInputError(f"arm1_side must be 'left', 'right' or None, got {self.arm1_side!r}")
 
     def tree_flatten(self):
-        return (self.lengths, self.radii, self.offsets), (self.arm1_side, self.bodies, self.parents)
+        return (self.lengths, self.radii, self.offsets), (self.bodies, self.parents)
 
     @classmethod
     def tree_unflatten(cls, aux, children):
         obj = object.__new__(cls)
         for name, value in zip(("lengths", "radii", "offsets"), children, strict=True):
             object.__setattr__(obj, name, value)
-        for name, value in zip(("arm1_side", "bodies", "parents"), aux, strict=True):
+        for name, value in zip(("bodies", "parents"), aux, strict=True):
             object.__setattr__(obj, name, value)
         return obj
 
@@ -199,15 +196,17 @@ def rest_rotations(model: KinematicModel | None = None) -> Float[np.ndarray, "B 
     return np.stack([np.eye(3) if b in ("torso", "head") else down for b in bodies])
 
 
-def bvh_names(model: KinematicModel) -> tuple[str, ...]:
-    """BVH joint names: ``Hips, Head, LeftArm, LeftForeArm, ...`` when the sides are known,
-    else ``Hips, Head, Arm1, ForeArm1, ...``."""
-    if model.arm1_side is None:
+def bvh_names(arm1_side: str | None) -> tuple[str, ...]:
+    """BVH joint names: ``Hips, Head, LeftArm, LeftForeArm, ...`` when the side of arm1 is known
+    (``"left"`` or ``"right"``), else (None) ``Hips, Head, Arm1, ForeArm1, ...``."""
+    if arm1_side not in (None, "left", "right"):
+        raise InvalidInputError(f"arm1_side must be 'left', 'right' or None, got {arm1_side!r}")
+    if arm1_side is None:
         s1, s2 = "1", "2"
         pre1 = pre2 = ""
     else:
         s1 = s2 = ""
-        pre1, pre2 = ("Left", "Right") if model.arm1_side == "left" else ("Right", "Left")
+        pre1, pre2 = ("Left", "Right") if arm1_side == "left" else ("Right", "Left")
     return (
         "Hips", "Head",
         f"{pre1}Arm{s1}", f"{pre1}ForeArm{s1}", f"{pre2}Arm{s2}", f"{pre2}ForeArm{s2}",

@@ -48,5 +48,5 @@ def apply_shape(model: KinematicModel, s: Float[Array, " 18"]) -> KinematicModel
     off = off.at[a1].add(m * d_arm).at[a2].add(d_arm).at[l1].add(m * d_leg).at[l2].add(d_leg)
     for b in LOWER:  # a lower limb on its bend (its parent, the upper segment, one index before)
         off = off.at[b].set(jnp.concatenate([z, lengths[b - 1 : b]]))
-    aux = (model.arm1_side, model.bodies, model.parents)
+    aux = (model.bodies, model.parents)
     return KinematicModel.tree_unflatten(aux, (lengths, radii, off))

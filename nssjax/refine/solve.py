@@ -41,15 +41,13 @@ def _jaxopt():
 
 
 def _jit_per_setting(fn):
-    """``jit`` with the settings static, compiled once per setting and shape: the model's side
-    label (``arm1_side``, pytree metadata the solve never reads) is dropped before the call, so
-    that sequences whose sides are known and those whose sides are not share a compilation."""
+    """``jit`` with the settings static, compiled once per setting and shape (the model carries no
+    side label, ``Motion.arm1_side``: sequences whose sides are known and those whose sides are not
+    share a compilation)."""
     jitted = jax.jit(fn, static_argnames=("cfg",))
 
     @functools.wraps(fn)
     def call(model: KinematicModel, *args, **kwargs):
-        if model.arm1_side is not None:
-            model = dataclasses.replace(model, arm1_side=None)
         return jitted(model, *args, **kwargs)
 
     call.jitted = jitted  # for ``lower`` / compilation counts
@@ -65,8 +63,6 @@ def _jit_traced_weights(fn):
 
     @functools.wraps(fn)
     def call(model: KinematicModel, frames, cfg: RefineConfig, *args, **kwargs):
-        if model.arm1_side is not None:
-            model = dataclasses.replace(model, arm1_side=None)
         w = jnp.asarray(config_weights(cfg), dtype=frames.points.dtype)
         return jitted(model, frames, dataclasses.replace(cfg, **canonical), *args, weights=w, **kwargs)
 

@@ -65,7 +65,9 @@ class Motion:
     kinematics. ``fill[t]`` says how frame ``t`` got its pose and ``reasons[t]`` why it had
     to be filled (None for measured frames). ``postures[t]`` is the frame's own model-free
     posture with the sequence's labels (None where there was none); ``measured_joints[t]`` its
-    joints (``JOINT_NAMES`` order; NaN where none).
+    joints (``JOINT_NAMES`` order; NaN where none). ``arm1_side`` says which side of the body
+    arm1 (and leg1) is on, ``"left"`` or ``"right"``, when the sequence pass could tell (knees bend
+    forward), else None.
     """
 
     model: KinematicModel
@@ -82,6 +84,11 @@ class Motion:
     warnings: tuple[str, ...]
     timings: FrozenMap
     cutoff_hz: float | None
+    arm1_side: str | None = None  # the side of the body arm1 and leg1 are on ("left", "right"), None: unknown
+
+    def __post_init__(self) -> None:
+        if self.arm1_side not in (None, "left", "right"):
+            raise InvalidInputError(f"Motion.arm1_side must be 'left', 'right' or None, got {self.arm1_side!r}")
 
     ok = True  # ``run_sequence(..., throw=False)`` returns a Motion or a SequenceFailure (ok False)
 
@@ -110,7 +117,7 @@ class Motion:
     def summary(self) -> str:
         counts = {f: sum(1 for g in self.fill if g is f) for f in Fill}
         parts = ", ".join(f"{n} {f.name.lower()}" for f, n in counts.items() if n)
-        side = f", arm1 = {self.model.arm1_side} arm" if self.model.arm1_side else ", sides unknown"
+        side = f", arm1 = {self.arm1_side} arm" if self.arm1_side else ", sides unknown"
         return f"{self.n_frames} frames at {self.fps:g} Hz: {parts}{side}"
 
     def as_bvh(self, *, channel_order: str = "ZXY", units: str = "mm", up: str = "z") -> BVH:
@@ -133,7 +140,7 @@ class Motion:
             else:
                 offsets[b] = s * (Q[p] @ m.offsets[b])
                 local[:, b] = np.swapaxes(G[:, p] @ Q[p].T, -1, -2) @ gb
-        names = bvh_names(m)
+        names = bvh_names(self.arm1_side)
         ends = {names[b]: s * (Q[b] @ np.array([0.0, 0.0, m.lengths[b]])) for b in range(len(m.bodies))}
         root = s * (self.root_positions @ W.T)
         return bvh_from_rotations(names, par, offsets, root, local, 1.0 / self.fps, channel_order, ends)

@@ -179,7 +179,6 @@ def normalized_model(
     *,
     symmetric: bool = True,
     min_bend_deg: float = MIN_BEND_DEG,
-    arm1_side: str | None = None,
     functional_roots: bool = True,
     min_segment_fraction: float = 0.3,
     min_bent_frames: int = 3,
@@ -226,7 +225,7 @@ def normalized_model(
         _proportional_arms(lengths, offsets)
     for u, lo in zip(UPPER, LOWER, strict=True):
         offsets[lo] = (0.0, 0.0, lengths[u])
-    return KinematicModel(lengths=lengths, radii=radii, offsets=offsets, arm1_side=arm1_side), tuple(warnings)
+    return KinematicModel(lengths=lengths, radii=radii, offsets=offsets), tuple(warnings)
 
 
 def _model_frames(good: Sequence[Posture], warnings: list[str]) -> tuple[np.ndarray, np.ndarray, bool, bool]:

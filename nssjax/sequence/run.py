@@ -280,6 +280,7 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
         warnings=tuple(warnings),
         timings=FrozenMap(timings),
         cutoff_hz=used_cutoff,
+        arm1_side=side if measured.any() else None,  # a proportional model (no posture) has no sides
     )
     if refine is None:
         return motion

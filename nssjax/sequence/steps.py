@@ -143,7 +143,7 @@ def _model_and_poses(postures, results, reasons, point_sets, centroids, voxel, f
         ]
         return model, poses, measured_joints, partial
     model, model_warnings = normalized_model(
-        postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg, arm1_side=side,
+        postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg,
         min_bent_frames=seq_cfg.min_bent_frames, min_bent_share=seq_cfg.min_bent_share,
     )  # fmt: skip
     warnings.extend(model_warnings)

@@ -6,7 +6,7 @@ stores it), reads every camera's frames at the recorded frame indices (videos or
 folders), projects the motion's joints with :meth:`Camera.project` and draws per camera
 
 - the bones as lines: the spine and head in white, the left limbs in blue and the right in
-  red when the motion knows its sides (``model.arm1_side``), else the arm1/leg1 side in
+  red when the motion knows its sides (``Motion.arm1_side``), else the arm1/leg1 side in
   yellow and the other in magenta;
 - the joints as filled dots on measured frames (a posture of their own) and as hollow
   circles on filled frames, with the frame's number and how it was posed in the corner;
@@ -161,7 +161,7 @@ def draw_overlays(motion, capture, out_dir: str | os.PathLike, *, max_sheet_fram
     out.mkdir(parents=True, exist_ok=True)
     joints = np.asarray(motion.joints, dtype=np.float64)
     names = tuple(motion.joint_names)
-    side = motion.model.arm1_side
+    side = motion.arm1_side
     fills = motion.fill
     measured = motion.measured
     idx = [int(i) for i in capture.frame_indices]

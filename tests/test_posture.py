@@ -417,6 +417,7 @@ def test_head_and_arm_lengths_that_follow_the_pose_are_not_outliers(frames):
     """Arms held out move the chest node up (a shorter head) and show the whole arm (a longer
     one) against frames with the arms down; a sequence mixing both is not outliers, while a head
     merged with an arm (1.7 x) or a head stub (0.2 x) is, and so is a leg cut short (0.6 x)."""
+    from nssjax.sequence import SequenceConfig
     from nssjax.sequence.normalize import outliers
 
     P = frames[("standing", 0)][2]
@@ -432,7 +433,7 @@ def test_head_and_arm_lengths_that_follow_the_pose_are_not_outliers(frames):
 
     mixed = [moved(P)] * 4 + [moved(P, head=0.6, arm=1.5)] * 3
     assert outliers(mixed) == []
-    assert outliers(mixed, reach_tolerance=0.35) == [4, 5, 6]  # the single tolerance refused them
+    assert outliers(mixed, SequenceConfig(reach_tolerance=0.35)) == [4, 5, 6]  # the single tolerance refused them
     assert outliers([*mixed, moved(P, head=1.7)]) == [7]
     assert outliers([*mixed, moved(P, head=0.2)]) == [7]
     assert outliers([*mixed, moved(P, leg=0.6)]) == [7]

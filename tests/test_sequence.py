@@ -501,7 +501,8 @@ def test_kinks_near_a_limb_root_do_not_set_where_it_splits(walking):
     def arm_fraction(at, n_bent=None, **kw):
         n = len(motion.postures) if n_bent is None else n_bent
         postures = [bent_at(P, at) if t < n else bent_at(P, 0.5, angle=0.0) for t, P in enumerate(motion.postures)]
-        model, warnings = normalized_model(postures, **kw)
+        seq = {k: kw.pop(k) for k in ("min_bent_frames", "min_bent_share", "min_bend_deg", "symmetric") if k in kw}
+        model, warnings = normalized_model(postures, SequenceConfig(**seq), **kw)
         return model.lengths[up] / (model.lengths[up] + model.lengths[lo]), warnings
 
     unknown = f"arm1 is bent by {MIN_BEND_DEG:g} degrees or more (away from its ends) in fewer than"

@@ -36,11 +36,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ..errors import TopologyNotFoundError
+from ..errors import InvalidInputError, TopologyNotFoundError
 from ..kinematics.body import BODIES, HEAD, LOWER, TORSO, UPPER, lower, upper
 from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture, frame_lengths
 from .prior import PROPORTIONS
+from .settings import MIN_BEND_DEG, OUTLIER_TOLERANCE, REACH_TOLERANCE, SequenceConfig
 
 __all__ = [
     "DEFAULT_UPPER_FRACTION",
@@ -60,32 +61,17 @@ runs to the end of the hand, a leg's to the ankle (the foot is cut off as an end
 _LIMBS = ("arm1", "arm2", "leg1", "leg2")
 
 
-MIN_BEND_DEG = 20.0
-"""Frames bent at least this much tell where a limb splits. Chosen leave-one-clip-out over 41
-synthetic clips (29 directly voxelized, 12 carved from 4 cameras): 20 in every fold, held-out
-MPJPE 47.0 mm against 48.0 at the earlier 15 (experiments/results/accuracy_cv.md, round 1; round 2 keeps it)."""
-
-OUTLIER_TOLERANCE = 0.25
-"""``outliers``' tolerance for the torso and the legs. Chosen leave-one-clip-out over the same 41
-clips: 0.25 in every fold, held-out 47.7 mm against 48.0 at the earlier 0.35."""
-
-REACH_TOLERANCE = 0.6
-"""The head's and the arms' share of ``outliers``' tolerance: where the arms leave the torso sets
-where the chest node falls, and how much of each arm the torso's curve swallows, so these lengths
-follow the pose (the shared 4-camera recording: heads of 150-200 mm with the arms held out and
-220-300 with them down, arms of 320-730 mm, all right), while a limb taken for another is off by
-more (a head merged with an arm: 443 mm against the median 259; a head stub: 47 mm). Leave-one-clip-out over
-the 41 clips keeps 0.6 (40 of 41 folds; held-out 48.7 mm, 0.9 ties it in-sample)."""
 
 
-def outliers(
-    postures: Sequence[Posture | None],
-    *,
-    tolerance: float = OUTLIER_TOLERANCE,
-    reach_tolerance: float = REACH_TOLERANCE,
-) -> list[int]:
-    """Frames whose body lengths are off the sequence's medians by more than ``tolerance`` (the
-    torso and the legs) or ``reach_tolerance`` (the head and the arms: ``REACH_TOLERANCE``)."""
+
+def outliers(postures: Sequence[Posture | None], config: SequenceConfig | None = None) -> list[int]:
+    """Frames whose body lengths are off the sequence's medians by more than ``config``'s
+    ``outlier_tolerance`` (the torso and the legs; ``OUTLIER_TOLERANCE``) or ``reach_tolerance``
+    (the head and the arms: ``REACH_TOLERANCE``); None: ``SequenceConfig()``."""
+    cfg = SequenceConfig() if config is None else config
+    if not isinstance(cfg, SequenceConfig):
+        raise InvalidInputError(f"config must be a SequenceConfig, got {type(cfg).__name__}")
+    tolerance, reach_tolerance = cfg.outlier_tolerance, cfg.reach_tolerance
     idx = [t for t, P in enumerate(postures) if P is not None]
     if len(idx) < 3:
         return []
@@ -176,15 +162,14 @@ def _proportional_arms(lengths: np.ndarray, offsets: np.ndarray) -> None:
 
 def normalized_model(
     postures: Sequence[Posture | None],
+    config: SequenceConfig | None = None,
     *,
-    symmetric: bool = True,
-    min_bend_deg: float = MIN_BEND_DEG,
     functional_roots: bool = True,
     min_segment_fraction: float = 0.3,
-    min_bent_frames: int = 3,
-    min_bent_share: float = 0.1,
 ) -> tuple[KinematicModel, tuple[str, ...]]:
-    """The sequence's model from its label-consistent postures, and warnings.
+    """The sequence's model from its label-consistent postures, and warnings; ``config``'s
+    ``symmetric``, ``min_bend_deg``, ``min_bent_frames`` and ``min_bent_share`` (the module
+    docstring; None: ``SequenceConfig()``).
 
     ``functional_roots``: each limb root (shoulder, hip) is the point nearest to the limb's
     upper-segment lines over the sequence, in the torso frame (``_pivot``), with a weak prior
@@ -201,6 +186,11 @@ def normalized_model(
     where the curve starts far down the arm (MakeHuman 10_01: elbows 50-150 mm past the
     curve's root, 0.14-0.31 of it).
     """
+    cfg = SequenceConfig() if config is None else config
+    if not isinstance(cfg, SequenceConfig):
+        raise InvalidInputError(f"config must be a SequenceConfig, got {type(cfg).__name__}")
+    symmetric, min_bend_deg = cfg.symmetric, cfg.min_bend_deg
+    min_bent_frames, min_bent_share = cfg.min_bent_frames, cfg.min_bent_share
     good = [P for P in postures if P is not None]
     if not good:
         raise TopologyNotFoundError(

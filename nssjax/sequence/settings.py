@@ -8,13 +8,29 @@ from typing import TYPE_CHECKING, Literal
 from ..constraints import Boolean, Integer, OneOf, Real, validate
 from ..errors import InvalidInputError
 from .filtering import DEFAULT_ORDER
-from .normalize import MIN_BEND_DEG, OUTLIER_TOLERANCE, REACH_TOLERANCE
 from .pose import LIMB_POSES
 
 if TYPE_CHECKING:
     from ..refine import RefineConfig
 
-__all__ = ["SequenceConfig"]
+__all__ = ["MIN_BEND_DEG", "OUTLIER_TOLERANCE", "REACH_TOLERANCE", "SequenceConfig"]
+
+MIN_BEND_DEG = 20.0
+"""Frames bent at least this much tell where a limb splits. Chosen leave-one-clip-out over 41
+synthetic clips (29 directly voxelized, 12 carved from 4 cameras): 20 in every fold, held-out
+MPJPE 47.0 mm against 48.0 at the earlier 15 (experiments/results/accuracy_cv.md, round 1; round 2 keeps it)."""
+
+OUTLIER_TOLERANCE = 0.25
+"""``outliers``' tolerance for the torso and the legs. Chosen leave-one-clip-out over the same 41
+clips: 0.25 in every fold, held-out 47.7 mm against 48.0 at the earlier 0.35."""
+
+REACH_TOLERANCE = 0.6
+"""The head's and the arms' share of ``outliers``' tolerance: where the arms leave the torso sets
+where the chest node falls, and how much of each arm the torso's curve swallows, so these lengths
+follow the pose (the shared 4-camera recording: heads of 150-200 mm with the arms held out and
+220-300 with them down, arms of 320-730 mm, all right), while a limb taken for another is off by
+more (a head merged with an arm: 443 mm against the median 259; a head stub: 47 mm). Leave-one-clip-out over
+the 41 clips keeps 0.6 (40 of 41 folds; held-out 48.7 mm, 0.9 ties it in-sample)."""
 
 
 @dataclass(frozen=True)

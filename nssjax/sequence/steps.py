@@ -54,7 +54,7 @@ def _correspond(results, cfg: Config, seq_cfg: SequenceConfig, centroids) -> tup
                     "its torso's curve collapsed into one branching node (arms hanging down against it): filled, "
                     "as SequenceConfig.collapsed_torso is off"
                 )
-    for k in outliers(postures, tolerance=seq_cfg.outlier_tolerance, reach_tolerance=seq_cfg.reach_tolerance):
+    for k in outliers(postures, seq_cfg):
         postures[k] = None
         reasons[k] = "rejected: its torso, head or limb lengths disagree with the rest of the sequence"
     swaps = track_labels(postures, window=int(seq_cfg.track_window))
@@ -142,10 +142,7 @@ def _model_and_poses(postures, results, reasons, point_sets, centroids, voxel, f
             (r or "no posture") + "; no frame of the sequence has one: a proportional model was fitted" for r in reasons
         ]
         return model, poses, measured_joints, partial
-    model, model_warnings = normalized_model(
-        postures, symmetric=seq_cfg.symmetric, min_bend_deg=seq_cfg.min_bend_deg,
-        min_bent_frames=seq_cfg.min_bent_frames, min_bent_share=seq_cfg.min_bent_share,
-    )  # fmt: skip
+    model, model_warnings = normalized_model(postures, seq_cfg)
     warnings.extend(model_warnings)
     G = np.tile(np.eye(3), (T, len(model.bodies), 1, 1))
     root = np.zeros((T, 3))

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import Float
 
-__all__ = ["angle_deg", "line_distance", "segment_distance", "unit"]
+__all__ = ["angle_deg", "line_distance", "segment_distance", "unit", "unit_or_none"]
 
 
 def segment_distance(
@@ -28,6 +28,12 @@ def unit(v: Float[np.ndarray, " 3"]) -> Float[np.ndarray, " 3"]:
     """``v`` scaled to length 1 (a near-zero vector is returned as it is)."""
     n = np.linalg.norm(v)
     return v / n if n > 1e-12 else v
+
+
+def unit_or_none(v: Float[np.ndarray, " 3"]) -> Float[np.ndarray, " 3"] | None:
+    """``v`` scaled to length 1, or None for a (near-)zero vector (no direction to follow)."""
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-9 else None
 
 
 def angle_deg(u: Float[np.ndarray, " 3"], v: Float[np.ndarray, "K 3"]) -> Float[np.ndarray, " K"]:

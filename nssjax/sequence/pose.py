@@ -26,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..geometry import unit_or_none
 from ..kinematics.body import TORSO
 from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture
@@ -38,25 +39,20 @@ LIMB_POSES = ("aim", "ik")
 _LIMBS = (("arm1", 2), ("arm2", 4), ("leg1", 6), ("leg2", 8))
 
 
-def _unit(v: np.ndarray) -> np.ndarray | None:
-    n = float(np.linalg.norm(v))
-    return v / n if n > 1e-9 else None
-
-
 def two_link(root, tip, l1: float, l2: float, hint) -> tuple[np.ndarray, np.ndarray]:
     """Bend and end of a two-link chain from ``root`` towards ``tip`` (lengths ``l1``, ``l2``),
     bending towards ``hint``'s side of the root-tip line; the end is ``tip`` when in reach."""
     root, tip, hint = (np.asarray(x, dtype=np.float64) for x in (root, tip, hint))
-    u = _unit(tip - root)
+    u = unit_or_none(tip - root)
     if u is None:
         u = np.array([0.0, 0.0, -1.0])
     d = float(np.clip(np.linalg.norm(tip - root), abs(l1 - l2) + 1e-6, l1 + l2 - 1e-9))
     a = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d)
     h = float(np.sqrt(max(l1 * l1 - a * a, 0.0)))
     side = hint - root
-    n = _unit(side - float(side @ u) * u)
+    n = unit_or_none(side - float(side @ u) * u)
     if n is None:  # the hint is on the line: any side (the bend is tiny then)
-        n = _unit(np.cross(u, [1.0, 0.0, 0.0])) if abs(u[0]) < 0.9 else _unit(np.cross(u, [0.0, 1.0, 0.0]))
+        n = unit_or_none(np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0]))
     bend = root + a * u + h * n
     return bend, root + d * u
 
@@ -79,13 +75,13 @@ def pose_model(model: KinematicModel, P: Posture, limb_pose: str = "aim") -> tup
         elif lp.bent and limb_pose == "ik":
             bend, end = two_link(r, lp.tip, l1, l2, lp.bend)
         elif lp.bent:  # upper segment at the measured bend, lower from there at the tip
-            u = _unit(lp.bend - r)
+            u = unit_or_none(lp.bend - r)
             u = G[up][:, 2] if u is None else u
             bend = r + l1 * u
-            v = _unit(lp.tip - bend)
+            v = unit_or_none(lp.tip - bend)
             end = bend + l2 * (u if v is None else v)
         else:  # straight: aim the whole limb at the tip
-            u = _unit(lp.tip - r)
+            u = unit_or_none(lp.tip - r)
             u = G[up][:, 2] if u is None else u
             bend, end = r + l1 * u, r + (l1 + l2) * u
         for b, z in ((up, bend - r), (up + 1, end - bend)):

@@ -13,6 +13,7 @@ import numpy as np
 from jaxtyping import Float
 
 from ..errors import InvalidInputError
+from ..geometry import unit_or_none
 from ..kinematics.rotations import rotation_between
 from .makehuman_body import MakeHumanBody, MakeHumanPose, skin
 from .skeleton import JOINTS
@@ -38,17 +39,12 @@ _HINGE_BEND_DEG = (10.0, 30.0)
 knee turns about the body's own hinge axis; in between the twist blends smoothly."""
 
 
-def _unit(v: np.ndarray) -> np.ndarray | None:
-    n = float(np.linalg.norm(v))
-    return v / n if n > 1e-9 else None
-
-
 def _frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray | None:
     """Orthonormal columns (e1 along ``primary``, e2 the part of ``secondary`` normal to it)."""
-    e1 = _unit(primary)
+    e1 = unit_or_none(primary)
     if e1 is None:
         return None
-    e2 = _unit(secondary - np.dot(secondary, e1) * e1)
+    e2 = unit_or_none(secondary - np.dot(secondary, e1) * e1)
     if e2 is None:
         return None
     return np.stack([e1, e2, np.cross(e1, e2)], axis=1)
@@ -70,7 +66,7 @@ def _bend(J: np.ndarray, a: str, b: str, c: str) -> tuple[float, np.ndarray | No
     u, v = J[ix(b)] - J[ix(a)], J[ix(c)] - J[ix(b)]
     n = np.cross(u, v)
     angle = float(np.degrees(np.arctan2(np.linalg.norm(n), np.dot(u, v))))
-    return angle, _unit(n)
+    return angle, unit_or_none(n)
 
 
 def _aim(u: np.ndarray, pivot: np.ndarray, start: np.ndarray, d: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -128,7 +124,7 @@ def pose_makehuman(
         return R[b] @ (rest_J[ix(name)] - body.bone_heads[b]) + H[b]
 
     def target_dir(a: str, b: str) -> np.ndarray | None:
-        return _unit(T[ix(b)] - T[ix(a)])
+        return unit_or_none(T[ix(b)] - T[ix(a)])
 
     def rest_frame(J, a, b, c, d):
         return _frame(J[ix(b)] - J[ix(a)], J[ix(d)] - J[ix(c)])

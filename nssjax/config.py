@@ -7,6 +7,7 @@ from typing import Literal
 
 import jax.numpy as jnp
 
+from .constraints import Boolean, InstanceOf, Integer, OneOf, Real, validate
 from .errors import InvalidInputError
 from .kinematics.settings import PostureConfig
 from .skeleton.nss import NSSConfig
@@ -65,37 +66,28 @@ class Config:
     frame_batching: Literal["auto", "loop", "vmap", "map"] = "auto"
     frame_batch_size: int = 8
 
+    _constraints = {
+        "epsilon_mm": Real(0.0, lo_open=True, none=True),
+        "components": OneOf("largest", "raise"),
+        "min_voxels": Integer(4, whole_floats=True),
+        "dtype": OneOf("float32", "float64"),
+        "nss": InstanceOf(NSSConfig),
+        "posture": InstanceOf(PostureConfig),
+        "ghost_threshold": Real(0.0, 1.0),
+        "retry_topology": Boolean(),
+        "frame_batching": OneOf("auto", "loop", "vmap", "map"),
+        "frame_batch_size": Integer(1),
+    }
+
     def __post_init__(self):
+        # the grid's neighbourhoods; only without an epsilon ball (its own radius then)
         if self.epsilon_mm is None and self.connectivity not in (6, 18, 26):
             raise InvalidInputError(f"connectivity must be 6, 18 or 26, got {self.connectivity}")
-        if self.epsilon_mm is not None and not (self.epsilon_mm > 0):
-            raise InvalidInputError(f"epsilon_mm must be positive, got {self.epsilon_mm}")
-        if self.components not in ("largest", "raise"):
-            raise InvalidInputError(f"components must be 'largest' or 'raise', got {self.components!r}")
         if self.n_components != 3:
             raise InvalidInputError(
                 f"n_components must be 3: NSS shells live in a 3-D intrinsic space, got {self.n_components}"
             )
-        if int(self.min_voxels) < 4:
-            raise InvalidInputError(f"min_voxels must be at least 4, got {self.min_voxels}")
-        if self.dtype not in ("float32", "float64"):
-            raise InvalidInputError(f"dtype must be 'float32' or 'float64', got {self.dtype!r}")
-        if not isinstance(self.nss, NSSConfig):
-            raise InvalidInputError(f"nss must be an NSSConfig, got {type(self.nss).__name__}")
-        if not isinstance(self.posture, PostureConfig):
-            raise InvalidInputError(f"posture must be a PostureConfig, got {type(self.posture).__name__}")
-        g = self.ghost_threshold
-        if isinstance(g, bool) or not isinstance(g, int | float) or not 0.0 <= g <= 1.0:
-            raise InvalidInputError(f"ghost_threshold must be a number in [0, 1], got {g!r}")
-        if not isinstance(self.retry_topology, bool):
-            raise InvalidInputError(f"retry_topology must be True or False, got {self.retry_topology!r}")
-        if not isinstance(self.frame_batching, str) or self.frame_batching not in ("auto", "loop", "vmap", "map"):
-            raise InvalidInputError(
-                f"frame_batching must be 'auto', 'loop', 'vmap' or 'map', got {self.frame_batching!r}"
-            )
-        b = self.frame_batch_size
-        if isinstance(b, bool) or not isinstance(b, int) or b < 1:
-            raise InvalidInputError(f"frame_batch_size must be a positive integer, got {b!r}")
+        validate(self)
 
     @property
     def jax_dtype(self):

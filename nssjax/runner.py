@@ -28,8 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-import numpy as np
-
+from .constraints import AnyOf, Boolean, InstanceOf, Integer, OneOf, Real, validate
 from .errors import DataNotFoundError, InvalidInputError, NssjaxError
 
 if TYPE_CHECKING:
@@ -56,16 +55,6 @@ def _path_or_none(value, name: str) -> Path | None:
     if not isinstance(value, (str, os.PathLike)) or not str(value):
         raise InvalidInputError(f"RunOptions.{name} must be a path or None, got {value!r}")
     return Path(value)
-
-
-def _positive_or_none(value, name: str, what: str):
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidInputError(f"RunOptions.{name} must be {what} or None, got {value!r}")
-    if not (np.isfinite(value) and value > 0):
-        raise InvalidInputError(f"RunOptions.{name} (--{name.replace('_', '-')}) must be {what}, got {value!r}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -108,57 +97,46 @@ class RunOptions:
     sequence: SequenceConfig | None = None
     subjects: int | str = 1
 
+    _constraints = {
+        "fps": Real(0.0, lo_open=True, none=True),
+        "voxel_mm": Real(0.0, lo_open=True, none=True),
+        "cutoff_hz": Real(0.0, none=True),  # 0: no filtering
+        "units": OneOf("mm", "cm", "m", None),
+        "up": OneOf(*UP_CHOICES),
+        "channel_order": InstanceOf(str, "a string like 'ZXY'"),
+        "ghosts": Boolean(),
+        "config": InstanceOf("nssjax.config:Config", "an nssjax.Config", none=True),
+        "sequence": InstanceOf("nssjax.sequence:SequenceConfig", "an nssjax.SequenceConfig", none=True),
+        "subjects": AnyOf(OneOf("all"), Integer(1)),
+    }
+    _cli_flags = {
+        "fps": "--fps", "voxel_mm": "--voxel-mm", "cutoff_hz": "--cutoff-hz", "units": "--units", "up": "--up",
+        "channel_order": "--channel-order", "subjects": "--subjects",
+    }  # fmt: skip
+
     def __post_init__(self) -> None:
-        from .config import Config
         from .kinematics.rotations import _order
         from .refine import RefineConfig
-        from .sequence import SequenceConfig
 
-        set_ = object.__setattr__
-        set_(self, "fps", _positive_or_none(self.fps, "fps", "a capture rate in Hz (a positive number)"))
-        set_(self, "voxel_mm", _positive_or_none(self.voxel_mm, "voxel_mm", "a voxel edge in mm (a positive number)"))
-        c = self.cutoff_hz
-        if c is not None:
-            if isinstance(c, bool) or not isinstance(c, (int, float, np.integer, np.floating)) or not (
-                np.isfinite(c) and c >= 0
-            ):
-                raise InvalidInputError(
-                    f"RunOptions.cutoff_hz (--cutoff-hz) must be 0 (no filtering), a positive frequency in Hz or "
-                    f"None, got {c!r}"
-                )
-            set_(self, "cutoff_hz", float(c))
-        r = self.refine
+        validate(self)
+        r = self.refine  # a solver's name or a RefineConfig: the solvers' list is imported late
         if r is not None and not isinstance(r, RefineConfig):
             if not isinstance(r, str) or r not in _solvers():
                 raise InvalidInputError(
                     f"RunOptions.refine (--refine) must be a solver, one of {', '.join(_solvers())}, a "
                     f"nssjax.refine.RefineConfig or None, got {r!r}"
                 )
-        if self.units is not None and self.units not in ("mm", "cm", "m"):
-            raise InvalidInputError(f"RunOptions.units (--units) must be mm, cm, m or None, got {self.units!r}")
-        if self.up not in UP_CHOICES:
-            raise InvalidInputError(f"RunOptions.up (--up) must be one of {', '.join(UP_CHOICES)}, got {self.up!r}")
-        if not isinstance(self.channel_order, str):
-            raise InvalidInputError(f"RunOptions.channel_order must be a string like 'ZXY', got {self.channel_order!r}")
         try:
             _order(self.channel_order)
         except NssjaxError as exc:
             raise InvalidInputError(f"--channel-order {self.channel_order!r}: {exc}") from exc
-        if not isinstance(self.ghosts, (bool, np.bool_)):
-            raise InvalidInputError(f"RunOptions.ghosts must be True or False, got {self.ghosts!r}")
+        set_ = object.__setattr__
+        for name in ("fps", "voxel_mm", "cutoff_hz"):
+            if getattr(self, name) is not None:
+                set_(self, name, float(getattr(self, name)))
         for name in ("overlay", "figures", "report"):
             set_(self, name, _path_or_none(getattr(self, name), name))
-        if self.config is not None and not isinstance(self.config, Config):
-            raise InvalidInputError(f"RunOptions.config must be an nssjax.Config or None, got {self.config!r}")
-        if self.sequence is not None and not isinstance(self.sequence, SequenceConfig):
-            raise InvalidInputError(
-                f"RunOptions.sequence must be an nssjax.SequenceConfig or None, got {self.sequence!r}"
-            )
-        n = self.subjects
-        counted = isinstance(n, (int, np.integer)) and not isinstance(n, bool) and n >= 1
-        if not (counted or (isinstance(n, str) and n == "all")):
-            raise InvalidInputError(f"RunOptions.subjects (--subjects) must be 'all' or a positive number, got {n!r}")
-        set_(self, "subjects", n if isinstance(n, str) else int(n))
+        set_(self, "subjects", self.subjects if isinstance(self.subjects, str) else int(self.subjects))
 
     def refine_config(self):
         """The ``RefineConfig`` of the refinement, or None."""

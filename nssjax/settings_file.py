@@ -41,6 +41,7 @@ from .capture.plate_free import PlateFreeSettings
 from .capture.rig_toml import _toml_str
 from .capture.silhouettes import SilhouetteSettings
 from .config import Config
+from .constraints import Integer, Real, validate
 from .errors import DataNotFoundError, InvalidInputError
 from .refine import RefineConfig
 from .sequence import SequenceConfig
@@ -98,16 +99,17 @@ class CaptureSettings:
     silhouettes: SilhouetteSettings = field(default_factory=SilhouetteSettings)
     plate_free: PlateFreeSettings = field(default_factory=PlateFreeSettings)
 
+    _constraints = {
+        "voxel_mm": Real(0.0, lo_open=True),
+        "bounds_frames": Integer(1, whole_floats=True),
+        "background_frames": Integer(1, whole_floats=True),
+        "plate_free_frames": Integer(0, whole_floats=True),
+        "k": Integer(1, none=True, whole_floats=True),  # None ("none"): every camera that sees the voxel
+        "min_views": Integer(1, none=True, whole_floats=True),  # None ("none"): all but one
+    }
+
     def __post_init__(self):
-        if not (math.isfinite(self.voxel_mm) and self.voxel_mm > 0):
-            raise InvalidInputError(f"voxel_mm must be a positive number of mm, got {self.voxel_mm!r}")
-        for name, lo in (("bounds_frames", 1), ("background_frames", 1), ("plate_free_frames", 0)):
-            if getattr(self, name) < lo:
-                raise InvalidInputError(f"{name} must be at least {lo}, got {getattr(self, name)!r}")
-        if self.k is not None and self.k < 1:
-            raise InvalidInputError(f"k must be >= 1 or none (all cameras), got {self.k!r}")
-        if self.min_views is not None and self.min_views < 1:
-            raise InvalidInputError(f"min_views must be >= 1 or none (all but one), got {self.min_views!r}")
+        validate(self, qualified=False)  # capture.cli reads the field from the message's first word
 
     def carve_settings(self, n_cameras: int) -> CarveSettings:
         """The carving settings for a rig of ``n_cameras``."""

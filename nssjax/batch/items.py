@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..constraints import Real, validate
 from ..errors import InvalidInputError
 
 __all__ = ["CaptureOptions", "Item", "find_items", "input_bytes", "capture_recording"]
@@ -32,12 +33,13 @@ class CaptureOptions:
     frames: str | None = None
     use_masks: bool = True
 
+    _constraints = {"voxel_mm": Real(0.0, lo_open=True)}
+    _cli_flags = {"voxel_mm": "--voxel-mm"}
+
     def __post_init__(self) -> None:
         from ..capture.cli import _slice
 
-        v = self.voxel_mm
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (0 < v < float("inf")):
-            raise InvalidInputError(f"CaptureOptions.voxel_mm (--voxel-mm) must be a positive number of mm, got {v!r}")
+        validate(self)
         if self.frames is not None:
             try:
                 _slice(str(self.frames))

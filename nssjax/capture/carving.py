@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Bool, Float, Int
 
+from ..constraints import Integer, validate
 from ..errors import InvalidInputError
 from ..types import Volume
 from .cameras import Rig
@@ -136,11 +137,10 @@ class CarveSettings:
     k: int | None = None
     min_views: int = 2
 
+    _constraints = {"k": Integer(1, none=True, whole_floats=True), "min_views": Integer(1, whole_floats=True)}
+
     def __post_init__(self):
-        if self.k is not None and self.k < 1:
-            raise InvalidInputError(f"k must be >= 1 or None (all cameras), got {self.k}")
-        if self.min_views < 1:
-            raise InvalidInputError(f"min_views must be >= 1, got {self.min_views}")
+        validate(self)
 
 
 def _pixel_index(uv: np.ndarray) -> np.ndarray:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..constraints import Integer, OneOf, validate
 from ..errors import InvalidInputError
 
 __all__ = ["SilhouetteSettings", "BackgroundModel", "clean_mask"]
@@ -47,9 +48,14 @@ class SilhouetteSettings:
     fill_holes: bool = True
     keep_largest: bool = False
 
+    _constraints = {
+        "method": OneOf(*_METHODS),
+        "kernel_px": Integer(0, whole_floats=True),
+        "min_area_px": Integer(0, whole_floats=True),
+    }
+
     def __post_init__(self):
-        if self.method not in _METHODS:
-            raise InvalidInputError(f"method must be one of {_METHODS}, got {self.method!r}")
+        validate(self)
         lo, hi = self.shadow_ratio
         if not 0 < lo < hi <= 1:
             raise InvalidInputError(f"shadow_ratio must be 0 < lo < hi <= 1, got {self.shadow_ratio}")

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
-from ..errors import InvalidInputError
+from ..constraints import Integer, OneOf, Real, validate
 
 __all__ = ["CAPS", "SOLVERS", "RefineConfig"]
 
@@ -103,27 +101,23 @@ class RefineConfig:
     max_shift_mm: float = 100.0
     seed: int = 0
 
-    def __post_init__(self) -> None:
-        if self.solver not in SOLVERS:
-            raise InvalidInputError(f"RefineConfig.solver must be one of {SOLVERS}, got {self.solver!r}")
-        if self.caps not in CAPS:
-            raise InvalidInputError(f"RefineConfig.caps must be one of {CAPS}, got {self.caps!r}")
-        for name in ("max_steps", "n_points", "min_points", "samples_per_body", "samples_around", "shape_steps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise InvalidInputError(f"RefineConfig.{name} must be a positive integer, got {v!r}")
-        v = self.shape_rounds
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
-            raise InvalidInputError(f"RefineConfig.shape_rounds must be a non-negative integer, got {v!r}")
-        for name in ("rtol", "atol", "tau_mm", "hinge_mm", "max_rotation_deg", "max_shift_mm", "max_shape"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
-                raise InvalidInputError(f"RefineConfig.{name} must be a positive number, got {v!r}")
+    _constraints = {
+        "solver": OneOf(*SOLVERS),
+        "caps": OneOf(*CAPS),
+        **dict.fromkeys(
+            ("max_steps", "n_points", "min_points", "samples_per_body", "samples_around", "shape_steps"), Integer(1)
+        ),
+        "shape_rounds": Integer(0),
+        **dict.fromkeys(
+            ("rtol", "atol", "tau_mm", "hinge_mm", "max_rotation_deg", "max_shift_mm", "max_shape"),
+            Real(0.0, lo_open=True),
+        ),
         # zero allowed: with prior_mm == smoothness_mm == 0 the solver's damping still regularizes unseen directions
-        for name in (
-            "slack_voxels", "robust_mm", "volume_weight", "prior_mm", "trunk_prior_mm", "smoothness_mm",
-            "shape_prior_mm",
-        ):  # fmt: skip
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (np.isfinite(v) and v >= 0):
-                raise InvalidInputError(f"RefineConfig.{name} must be a non-negative number, got {v!r}")
+        **dict.fromkeys(
+            ("slack_voxels", "robust_mm", "volume_weight", "prior_mm", "trunk_prior_mm", "smoothness_mm"), Real(0.0)
+        ),
+        "shape_prior_mm": Real(0.0),
+    }
+
+    def __post_init__(self) -> None:
+        validate(self)

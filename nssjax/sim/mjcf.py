@@ -23,6 +23,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from ..constraints import Real, validate
 from ..errors import InvalidInputError, NssjaxError
 from .retarget import Humanoid, Segment
 
@@ -55,15 +56,13 @@ class SimSettings:
     gravity: float = 9.81  # m/s^2, along -Z
     gravity_compensation: bool | None = None  # default: on for the fixed base, off for the floating body
 
+    _constraints = {
+        **dict.fromkeys(("timestep", "density", "frequency_hz", "damping_ratio"), Real(0.0, lo_open=True)),
+        **dict.fromkeys(("armature", "gravity"), Real(0.0)),
+    }
+
     def __post_init__(self):
-        for name, lo in (("timestep", 0.0), ("density", 0.0), ("frequency_hz", 0.0), ("damping_ratio", 0.0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > lo):
-                raise InvalidInputError(f"SimSettings.{name} must be a positive number, got {v!r}")
-        for name in ("armature", "gravity"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
-                raise InvalidInputError(f"SimSettings.{name} must be a number >= 0, got {v!r}")
+        validate(self)
         if self.timestep > 0.02:
             raise InvalidInputError(f"SimSettings.timestep {self.timestep} s is too coarse for the PD loop (<= 0.02)")
         if 2 * math.pi * self.frequency_hz * self.timestep > 0.5:

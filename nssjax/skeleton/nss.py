@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import dijkstra
 
+from ..constraints import Integer, OneOf, Real, validate
 from ..errors import InvalidInputError
 from ..manifold.isomap import Embedding
 from ..manifold.neighbours import Graph
@@ -87,38 +88,27 @@ class NSSConfig:
     extend_tips: bool = True
     tip_direction_nodes: int = 3
 
+    _constraints = {
+        "n_shells": Integer(2, whole_floats=True),
+        "shell_rule": OneOf("equal_width", "equal_count"),
+        "clustering": OneOf("sweep_and_prune", "graph", "both"),
+        "min_shell_width_scale": Real(0.0),
+        "box_scale": Real(0.0, lo_open=True),
+        "tip_direction_nodes": Integer(1, whole_floats=True),
+        "merge_branch_fraction": Real(0.0, 1.0, hi_open=True),
+        "max_gap": Integer(0, whole_floats=True),
+        "max_loop_shells": Integer(0, whole_floats=True),
+        "min_branch_shells": Integer(0, whole_floats=True),
+        "min_branch_fraction": Real(0.0, 1.0, hi_open=True),
+        "max_limbs": Integer(1, none=True),
+        "max_branching": Integer(1, none=True),
+        "max_pruned_fraction": Real(0.0, 1.0, hi_open=True),
+        "shepard_power": Real(0.0, lo_open=True),
+        "shepard_k": Integer(1, whole_floats=True),
+    }
+
     def __post_init__(self):
-        if int(self.n_shells) != self.n_shells or self.n_shells < 2:
-            raise InvalidInputError(f"n_shells must be an integer >= 2, got {self.n_shells}")
-        if self.shell_rule not in ("equal_width", "equal_count"):
-            raise InvalidInputError(f"shell_rule must be 'equal_width' or 'equal_count', got {self.shell_rule!r}")
-        if self.clustering not in ("sweep_and_prune", "graph", "both"):
-            raise InvalidInputError(
-                f"clustering must be 'sweep_and_prune', 'graph' or 'both', got {self.clustering!r}"
-            )
-        if not (np.isfinite(self.min_shell_width_scale) and self.min_shell_width_scale >= 0):
-            raise InvalidInputError(f"min_shell_width_scale must be >= 0, got {self.min_shell_width_scale}")
-        if not (np.isfinite(self.box_scale) and self.box_scale > 0):
-            raise InvalidInputError(f"box_scale must be positive, got {self.box_scale}")
-        if int(self.tip_direction_nodes) < 1:
-            raise InvalidInputError(f"tip_direction_nodes must be at least 1, got {self.tip_direction_nodes}")
-        if not 0.0 <= self.merge_branch_fraction < 1.0:
-            raise InvalidInputError(f"merge_branch_fraction must be in [0, 1), got {self.merge_branch_fraction}")
-        for name in ("max_gap", "max_loop_shells", "min_branch_shells"):
-            if int(getattr(self, name)) < 0:
-                raise InvalidInputError(f"{name} must not be negative, got {getattr(self, name)}")
-        if not 0.0 <= self.min_branch_fraction < 1.0:
-            raise InvalidInputError(f"min_branch_fraction must be in [0, 1), got {self.min_branch_fraction}")
-        for name in ("max_limbs", "max_branching"):
-            v = getattr(self, name)
-            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
-                raise InvalidInputError(f"{name} must be None or a positive integer, got {v!r}")
-        if not (np.isfinite(self.max_pruned_fraction) and 0.0 <= self.max_pruned_fraction < 1.0):
-            raise InvalidInputError(f"max_pruned_fraction must be in [0, 1), got {self.max_pruned_fraction}")
-        if not (np.isfinite(self.shepard_power) and self.shepard_power > 0):
-            raise InvalidInputError(f"shepard_power must be positive, got {self.shepard_power}")
-        if int(self.shepard_k) < 1:
-            raise InvalidInputError(f"shepard_k must be at least 1, got {self.shepard_k}")
+        validate(self)
 
 
 def _junction(a: int, c: int, point_node, X, neighbours: np.ndarray, mask: np.ndarray) -> np.ndarray | None:

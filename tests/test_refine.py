@@ -266,3 +266,27 @@ def test_cap_term_charges_only_a_model_end_outside_the_volume():
             poles = np.arange(0, len(pts), M + 1)
             assert np.all(ref[poles] > 60.0)
             np.testing.assert_allclose(r_caps[poles], 3.0 * np.log1p(np.exp(ref[poles] / 3.0)), atol=voxel / 2)
+
+
+def test_model_distance_linearized_per_point_equals_jax_own_derivatives():
+    # the custom JVP (each point's gradient once, contracted per tangent) against JAX's own
+    # differentiation of the same function: values, forward and reverse Jacobians in every
+    # argument, and a second derivative (the implicit adjoint differentiates the residuals twice)
+    from nssjax.refine.model import model_distance, model_distance_plain
+
+    rng = np.random.default_rng(11)
+    model = _model()
+    root, G = _pose(rng)
+    seg = jnp.asarray(forward_kinematics(model, root, G))
+    radii = jnp.asarray(model.radii)
+    P = jnp.asarray(_voxels(model, root, G, 60.0)[:64] + rng.normal(scale=20.0, size=(64, 3)))
+    args = (seg, radii, P)
+    np.testing.assert_allclose(model_distance(*args, 5.0), model_distance_plain(*args, 5.0), rtol=1e-12)
+    for argnum in range(3):
+        for jac in (jax.jacfwd, jax.jacrev):
+            a = jac(model_distance, argnums=argnum)(*args, 5.0)
+            b = jac(model_distance_plain, argnums=argnum)(*args, 5.0)
+            np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
+    w = jnp.asarray(rng.normal(size=64))
+    hvp = lambda f: jax.jvp(jax.grad(lambda s: jnp.sum(w * f(s, radii, P, 5.0))), (seg,), (seg * 0.01,))[1]  # noqa: E731
+    np.testing.assert_allclose(hvp(model_distance), hvp(model_distance_plain), rtol=1e-8, atol=1e-9)

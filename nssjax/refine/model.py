@@ -15,9 +15,12 @@ the radius; to the model, the soft minimum over bodies ``-tau log sum_b exp(-d_b
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_derivatives import SymbolicZero
 from jaxtyping import Array, Float
 
 from ..kinematics.body import HEAD
@@ -30,6 +33,7 @@ __all__ = [
     "body_distances_reference",
     "exp_so3",
     "model_distance",
+    "model_distance_plain",
     "pose_from_increment",
     "soft_min",
     "cap_samples",
@@ -111,11 +115,44 @@ def soft_min(d: Float[Array, "... K"], tau: float, axis: int = -1) -> Float[Arra
     return -tau * jax.nn.logsumexp(-d / tau, axis=axis)
 
 
+def model_distance_plain(
+    segments: Float[Array, "B 2 3"], radii: Float[Array, " B"], points: Float[Array, "N 3"], tau: float
+) -> Float[Array, " N"]:
+    """``model_distance`` differentiated the way JAX does by itself (the reference its tests use)."""
+    return soft_min(body_distances(segments, radii, points), tau)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
 def model_distance(
     segments: Float[Array, "B 2 3"], radii: Float[Array, " B"], points: Float[Array, "N 3"], tau: float
 ) -> Float[Array, " N"]:
-    """Smooth signed distance (mm) of each point to the model's surface (soft minimum over bodies)."""
-    return soft_min(body_distances(segments, radii, points), tau)
+    """Smooth signed distance (mm) of each point to the model's surface (soft minimum over bodies).
+
+    Its derivative is linearized through each point's gradient (one reverse pass per point, once
+    per linearization), not pushed forward per parameter: a solver's Jacobian over the pose's
+    3 + 3B parameters then costs a contraction per parameter instead of a pass through the
+    N x B distances (experiments/results/fill_cpu.md: 4.5 -> 0.6 ms on 384 points)."""
+    return model_distance_plain(segments, radii, points, tau)
+
+
+def _point_distance(tau, segments, radii, point):
+    return model_distance_plain(segments, radii, point[None], tau)[0]
+
+
+@functools.partial(model_distance.defjvp, symbolic_zeros=True)
+def _model_distance_jvp(tau, primals, tangents):
+    segments, radii, points = primals
+    d_seg, d_radii, d_points = tangents
+    grad = jax.value_and_grad(functools.partial(_point_distance, tau), argnums=(0, 1, 2))
+    d, (g_seg, g_radii, g_points) = jax.vmap(grad, in_axes=(None, None, 0))(segments, radii, points)
+    dot = jnp.zeros_like(d)
+    if not isinstance(d_seg, SymbolicZero):
+        dot = dot + jnp.einsum("nbij,bij->n", g_seg, d_seg)
+    if not isinstance(d_radii, SymbolicZero):
+        dot = dot + g_radii @ d_radii
+    if not isinstance(d_points, SymbolicZero):
+        dot = dot + jnp.sum(g_points * d_points, axis=-1)
+    return d, dot
 
 
 def surface_samples(

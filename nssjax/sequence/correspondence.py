@@ -41,10 +41,12 @@ def limb_features(P: Posture) -> np.ndarray:
 
 
 def track_labels(
-    postures: Sequence[Posture | None], *, window: int = 3, tip_weight: float = 0.25
+    postures: Sequence[Posture | None], *, window: int | None = None, tip_weight: float = 0.25
 ) -> list[tuple[bool, bool] | None]:
     """For each frame with a posture: whether to swap (arms, legs) so that labels follow the
     sequence; both pairs swap together (the module docstring), so the two flags are equal.
+    ``window``: the frames with a posture each is compared with (None: ``SequenceConfig``'s
+    ``track_window``).
 
     The first frame with a posture keeps its labels; frames without a posture give None. The
     roots (shoulders, hips) count fully and the tips by ``tip_weight``: roots cannot trade
@@ -53,6 +55,10 @@ def track_labels(
     against frames where both are seen from the shoulder (``Posture.arms_seen``): elsewhere an
     arm's root is where its forearm leaves the torso.
     """
+    if window is None:
+        from .settings import SequenceConfig
+
+        window = SequenceConfig().track_window
     history: list[np.ndarray] = []  # tracked features of the last frames with a posture
     seen: list[bool] = []  # ... and whether their arms' roots are the shoulders (``Posture.arms_seen``)
     torso: list[bool] = []  # ... and whether their legs' roots are hips (``Posture.torso_seen``)

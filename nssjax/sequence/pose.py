@@ -57,9 +57,13 @@ def two_link(root, tip, l1: float, l2: float, hint) -> tuple[np.ndarray, np.ndar
     return bend, root + d * u
 
 
-def pose_model(model: KinematicModel, P: Posture, limb_pose: str = "aim") -> tuple[np.ndarray, np.ndarray]:
+def pose_model(model: KinematicModel, P: Posture, limb_pose: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Root position (3,) and global body frames (B, 3, 3) of ``model`` fitted to posture ``P``;
-    ``limb_pose`` is ``"aim"`` or ``"ik"`` (module docstring)."""
+    ``limb_pose`` is ``"aim"`` or ``"ik"`` (module docstring; None: ``SequenceConfig``'s)."""
+    if limb_pose is None:
+        from .settings import SequenceConfig
+
+        limb_pose = SequenceConfig().limb_pose
     if limb_pose not in LIMB_POSES:
         raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {limb_pose!r}")
     G = np.array(P.global_rotations, dtype=np.float64)

@@ -13,7 +13,7 @@ from .pose import LIMB_POSES
 if TYPE_CHECKING:
     from ..refine import RefineConfig
 
-__all__ = ["MIN_BEND_DEG", "OUTLIER_TOLERANCE", "REACH_TOLERANCE", "SequenceConfig"]
+__all__ = ["FILL_FIT_STEPS", "MIN_BEND_DEG", "OUTLIER_TOLERANCE", "REACH_TOLERANCE", "SequenceConfig"]
 
 MIN_BEND_DEG = 20.0
 """Frames bent at least this much tell where a limb splits. Chosen leave-one-clip-out over 41
@@ -31,6 +31,12 @@ follow the pose (the shared 4-camera recording: heads of 150-200 mm with the arm
 220-300 with them down, arms of 320-730 mm, all right), while a limb taken for another is off by
 more (a head merged with an arm: 443 mm against the median 259; a head stub: 47 mm). Leave-one-clip-out over
 the 41 clips keeps 0.6 (40 of 41 folds; held-out 48.7 mm, 0.9 ties it in-sample)."""
+
+
+FILL_FIT_STEPS = 100
+"""``fit_filled=True``'s iteration limit of each fit (``RefineConfig.max_steps``; the refinement's
+default is 40): a filled frame's fit starts from an interpolated or tracked pose, further from its
+voxels than a refinement's start from the frame's own posture."""
 
 
 @dataclass(frozen=True)
@@ -73,8 +79,9 @@ class SequenceConfig:
             proportional model). ``experiments/eval_accuracy.py --cv`` scores the three.
         fit_filled: fit the sequence's model into the voxels of frames without a posture
             (``Fill.FITTED``; from several starts, ``sequence.fit``), with this
-            ``nssjax.refine.RefineConfig`` (True: its defaults); False or None leaves them
-            interpolated (``Fill.INTERPOLATED`` / ``Fill.HELD``).
+            ``nssjax.refine.RefineConfig`` (True: ``FILL_FIT_STEPS`` steps at most, the rest
+            ``RefineConfig``'s defaults); False or None leaves them interpolated
+            (``Fill.INTERPOLATED`` / ``Fill.HELD``).
     """
 
     cutoff_hz: float | None = None
@@ -108,15 +115,16 @@ class SequenceConfig:
         validate(self)
         self.fill_fit_config()  # validates
 
-    def fill_fit_config(self):
-        """The ``RefineConfig`` that fits filled frames, or None when they stay interpolated."""
+    def fill_fit_config(self) -> RefineConfig | None:
+        """The ``RefineConfig`` that fits filled frames (``fit_filled``), or None when they stay
+        interpolated."""
         from ..refine import RefineConfig
 
         f = self.fit_filled
         if f is None or f is False:
             return None
         if f is True:
-            return RefineConfig(max_steps=100)  # from an interpolated pose the fit has further to go
+            return RefineConfig(max_steps=FILL_FIT_STEPS)
         if isinstance(f, RefineConfig):
             return f
         raise InvalidInputError(f"fit_filled must be True, False, None or a nssjax.refine.RefineConfig, got {f!r}")

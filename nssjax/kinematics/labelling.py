@@ -5,37 +5,24 @@ The branching node with three limbs is the *chest*, the one with two the *pelvis
 chest limb is the *head*, the other two are the arms, the pelvis limbs the legs. Labels are
 consistent but not semantic (``arm1`` / ``arm2``, ``leg1`` / ``leg2``).
 
-Arms that lie against the upper torso (hanging at the sides, folded in front) leave it below
-the shoulders, so the chest's branching node sits low and the head's limb holds the upper
-torso. Its nodes show it: wider than the head, then the neck (the narrowest node before the
-head's widest), then the head. The chest moves up to the last of those wide nodes, below the
-neck (``PostureConfig.neck_chest``), and their voxels go to the torso. When the arms then leave
-the torso more than ``max_arm_drop`` of the torso's length below the chest, their upper parts
-are not seen: ``Posture.arms_seen`` is False, the arms' joints are those of the parts that are
-seen (a forearm and hand) and the sequence pass takes only the torso, head, legs and hands from
-such a frame (capsule 10_01 at 25 mm: arms leaving 200-280 mm below the neck gave every such
-frame a chest 250 mm low, and the sequence's model from them a torso of 377 mm, true 639).
+Arms against the upper torso (hanging at the sides, folded in front) leave it below the shoulders:
+the chest's node sits low and the head's limb holds the upper torso, wider than the head, then the
+neck (the narrowest node before the head's widest), then the head. The chest moves up to the last
+of those wide nodes (``PostureConfig.neck_chest``), their voxels go to the torso. Arms leaving the
+torso more than ``max_arm_drop`` of the torso's length below the chest are not seen from the
+shoulder (``Posture.arms_seen`` False: their joints are the seen forearm's and hand's, and the
+sequence pass takes only the torso, head, legs and hands from the frame). Arms hanging straight
+down leave it as low as the legs, and the torso's curve collapses into one node holding all five
+limbs; the torso is then that node (``one_node_torso``): the legs are the two longest limbs, the
+head is found among the other three as at a chest, pelvis and chest are the median of the node's
+voxels within a band at either end of the axis from the legs' first nodes to the head limb's,
+leading leg nodes as wide as a torso go to the torso (``torso_in_leg``), and the arms (leaving the
+torso where their curves begin) are seen from the shoulder only within ``max_arm_drop``.
 
-When the arms hang straight down against the torso, their curves leave it as low as the
-legs', and the torso's own curve collapses into one branching node that holds all five limbs
-(capsule 10_01 at 25 mm: 13 of 30 frames; 131_01: 4, two of them separable). The torso is
-then that node: the legs are the two longest limbs, the head is found among the other three as
-at a chest, the pelvis and chest are the median of the node's voxels within a band at either
-end of the axis from the legs' first nodes to the head limb's (``one_node_torso``), leading leg
-nodes as wide as a torso go to the torso (``torso_in_leg``), and the arms, which leave the
-torso where their curves begin, are seen from the shoulder only if that is within
-``max_arm_drop`` of the torso's length below the chest.
-
-The head is the shortest chest limb, as in the paper, unless one chest limb is
-``head_width_ratio`` (1.4) times wider than both others: with the arms against the torso the
-head's limb holds the upper torso and can be longer than the forearms the arms' limbs are
-(capsule 10_01 at 25 mm: head limbs 660-690 mm, arms 630-680). A head is 1.5-2.5 times as
-wide as an arm's limb in directly voxelized frames and 1.1-1.7 with 8 cameras; the widest
-chest limb that was not the head was at most 1.22 times the next (capsules and MakeHuman,
-10_01, fair1_jumping, fair1_zombie, walking).
-
-Chest and pelvis are the median of their branching node's voxels (the node position itself is
-pulled off the midline by the limbs merged into it).
+The head is the shortest chest limb, as in the paper, unless one is ``head_width_ratio`` (1.4) times
+wider than both others (a head limb holding the upper torso can outreach the arms'). Chest and
+pelvis are the median of their node's voxels (the node itself is pulled off the midline by the
+limbs merged into it). Measured: experiments/results/design_notes.md, "kinematics.labelling".
 """
 
 from __future__ import annotations

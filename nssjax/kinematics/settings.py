@@ -20,10 +20,9 @@ class PostureConfig:
             this (5, not the paper's 10: the limb root sits a few nodes down the limb).
         min_bend_fraction: the bend is sought among the nodes at least this share of the
             root-tip distance from the root.
-        effector_fraction: an end effector (a foot) is a terminal part at most this share of
-            the limb that turns by more than ``effector_turn_deg`` from the
-            ``effector_window_mm`` of curve before it.
-        effector_turn_deg, effector_window_mm: see ``effector_fraction``.
+        effector_fraction, effector_turn_deg, effector_window_mm: an end effector (a foot) is a
+            terminal part at most ``effector_fraction`` of the limb that turns by more than
+            ``effector_turn_deg`` from the ``effector_window_mm`` of curve before it.
         hip_from_crotch: raise the pelvis a thigh radius above the crotch node and move each
             hip to that level along its thigh.
         neck_chest: a chest node below the neck (arms against the upper torso) moves up the head
@@ -32,18 +31,13 @@ class PostureConfig:
             chest are not seen from the shoulder (``Posture.arms_seen`` False).
         head_width_ratio: a chest limb this many times wider than both others is the head,
             whatever its length; else the shortest is (the paper's rule).
-        merged_thighs: legs shorter than ``merged_leg_to_torso`` x the torso, but each thicker
-            than either arm and at least ``kinematics.proportions.LEG_TO_HEAD`` x the head, are
-            legs whose thighs merge in the hull (a few-camera visual hull fills the gap between
-            them), so the legs part below the hips: the pelvis is raised up the torso until the
-            legs are ``hip_leg_to_torso`` x the torso, and ``Posture.hips_seen`` is False
-            (1.63: the median over every clip's postures that see their hips, synthetic and
-            real, by ``experiments/eval_seen_parts.py``; left out of a clip, the others' value
-            puts its pelvis 30 mm off, median over clips, 133 mm on the worst).
-        merged_leg_to_torso, hip_leg_to_torso: see ``merged_thighs``.
-        min_arm_to_head: arms whose curve (root to tip) is shorter than this many times the head
-            (chest to head centre) are forearms and hands only, the upper arms against the body:
-            ``Posture.arms_seen`` is False.
+        merged_thighs: legs shorter than ``merged_leg_to_torso`` x the torso, each thicker than
+            either arm and at least ``proportions.LEG_TO_HEAD`` x the head, have thighs merged in
+            the hull: the pelvis rises until they are ``hip_leg_to_torso`` x the torso (``Posture.hips_seen`` False).
+        merged_leg_to_torso, hip_leg_to_torso: see ``merged_thighs`` (1.63: the median over every
+            clip's postures that see their hips; measured: experiments/results/design_notes.md, "PostureConfig").
+        min_arm_to_head: arms (curve root to tip) shorter than this many heads (chest to head centre)
+            are forearms and hands only, the upper arms against the body (``Posture.arms_seen`` False).
     """
 
     bend_threshold_deg: float = 5.0

@@ -48,35 +48,19 @@ class SequenceConfig:
             motion; at the paper's 10 Hz the Nyquist limit is 5 Hz, so 3 Hz). 0 disables filtering.
         order: Butterworth order (applied forward and backward: zero phase).
         symmetric: both arms (and both legs) share lengths, radii and mirrored offsets.
-        min_bend_deg: frames where a limb bends at least this much tell where the limb splits
-            (``normalize.MIN_BEND_DEG``, chosen leave-one-clip-out).
-        min_bent_frames, min_bent_share: ... but only when at least ``max(min_bent_frames,
-            min_bent_share x frames)`` such bends are seen (both sides pooled when
-            ``symmetric``); fewer split it at the human proportion (``normalized_model``).
-        outlier_tolerance: frames whose torso or leg lengths differ from the sequence's
-            median by more than this fraction are filled like frames without a posture
-            (``normalize.OUTLIER_TOLERANCE``, chosen leave-one-clip-out).
-        reach_tolerance: the same for the head and the arms, whose measured lengths follow the
-            pose (where the arms leave the torso sets where the chest node falls; see
-            ``normalize.REACH_TOLERANCE``).
+        min_bend_deg: frames where a limb bends at least this much tell where it splits (``MIN_BEND_DEG``).
+        min_bent_frames, min_bent_share: ... when ``max(min_bent_frames, min_bent_share x frames)``
+            bends are seen (sides pooled if ``symmetric``); fewer: the human proportion (``normalized_model``).
+        outlier_tolerance, reach_tolerance: frames whose torso or leg lengths (reach: head and arm
+            lengths, which follow the pose) are off the sequence's median by more than this fraction
+            are filled like frames without a posture (``OUTLIER_TOLERANCE``, ``REACH_TOLERANCE``).
         track_window: earlier frames that each frame's labels are compared with.
-        limb_pose: how the model's limbs are posed in a frame: ``"aim"`` (segments along the
-            measured directions) or ``"ik"`` (two-link IK to the measured tip); see ``pose``.
-        collapsed_torso: what the frames whose torso curve collapsed into one branching node
-            (``Posture.torso_seen`` False: the arms hanging down against the torso, or five limbs
-            at one node) give. ``"auto"`` (the default), per frame: the frame is a measurement of
-            its head, arms and legs; its labels are those of the pose interpolated from the
-            frames with a torso of their own where there are such frames (the four label orders,
-            the nearest kept), else the tracked ones; it gives the model its head (all it
-            measures where no frame has a torso of its own, ``normalize``); and its pose is the
-            model fitted into its voxels from its own posture or from its neighbour's fit,
-            whichever explains the voxels best (``fit.fit_score``; the frame's own pose where no
-            fit is kept; without ``fit_filled``, the better of its own and its interpolated
-            pose). True: used as measured postures; False: filled like frames without a posture
-            (the setting before issue 27: CMU 10_01 39.8 -> 39.2 mm with them, 131_01 81.2 ->
-            112.8 mm: one frame's left and right swapped; a clip whose every frame collapses,
-            jumping jacks with the arms down, then has nothing measured and gets the
-            proportional model). ``experiments/eval_accuracy.py --cv`` scores the three.
+        limb_pose: ``"aim"`` (segments along the measured directions) or ``"ik"`` (two-link IK to the
+            measured tip): how the model's limbs are posed in a frame; see ``pose``.
+        collapsed_torso: frames whose torso curve collapsed into one node (``Posture.torso_seen`` False):
+            ``"auto"`` (default) measures their head, arms and legs, labels them from the interpolated
+            pose, poses them by the best-scoring fit; True: measured postures; False: filled like frames
+            without one (measured: experiments/results/design_notes.md, section "collapsed_torso").
         fit_filled: fit the sequence's model into the voxels of frames without a posture
             (``Fill.FITTED``; from several starts, ``sequence.fit``), with this
             ``nssjax.refine.RefineConfig`` (True: ``FILL_FIT_STEPS`` steps at most, the rest

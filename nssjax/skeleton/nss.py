@@ -36,38 +36,26 @@ class NSSConfig:
     Args:
         n_shells: number of concentric shells (the paper: 25).
         shell_rule: ``"equal_width"`` (the paper's) or ``"equal_count"``.
-        clustering: ``"sweep_and_prune"`` (the paper's boxes in intrinsic space), ``"graph"``
-            (components of the voxel neighbourhood graph within a shell) or ``"both"`` (pairs
-            from either: graph neighbours stay together where the embedding stretches them).
-            The default is ``"graph"``: in experiments/results/skeleton_*_clustering.md it finds
-            the topology as often or more often than the others (50 mm: 93% vs 87% of 131_01's
-            separable frames) at about half the time per frame.
-        box_scale: box half-size = ``box_scale`` x the neighbourhood radius / 2, so that boxes
-            of graph neighbours overlap at ``box_scale`` = 1.
-        min_shell_width_scale: shells are at least this many neighbourhood radii thick (fewer
-            shells for a small body).
+        clustering: ``"sweep_and_prune"`` (the paper's boxes in intrinsic space), ``"graph"`` (the
+            default: components of the voxel graph within a shell; as accurate, half the time) or
+            ``"both"`` (pairs from either). Measured: experiments/results/design_notes.md, "NSSConfig".
+        box_scale: box half-size = ``box_scale`` x the neighbourhood radius / 2 (graph neighbours' boxes overlap at 1).
+        min_shell_width_scale: shells are at least this many neighbourhood radii thick (fewer for a small body).
         max_gap: shells a cluster may skip inward to find its parent.
-        max_loop_shells: clusters closing a loop this short (in shells) are merged, longer
-            loops (touching limbs) are broken.
+        max_loop_shells: clusters closing a loop this short (in shells) merge; longer loops (touching limbs) break.
         min_branch_shells: leaf branches spanning fewer shells are noise.
         min_branch_fraction: leaf branches with fewer than this fraction of the points are noise.
-        merge_branch_fraction: branching nodes joined by a trunk shorter than this fraction of
-            the median limb length are one branching node.
-        max_limbs: at most this many limbs: while the tree has more, its smallest side branch
-            is merged into its branching node (None, the default: as many limbs as the volume
-            shows; ``nssjax.run`` sets 5 to retry a frame whose curve is not a human's,
-            ``Config.retry_topology``).
-        max_pruned_fraction: a side branch with more than this fraction of the points is never
-            pruned to reach ``max_limbs`` (a real limb, not a carving ghost or a forked hand).
-        max_branching: at most this many branching nodes: while there are more, a branching
-            node and its nearest branching ancestor joined by the shortest trunk are merged,
-            however long it is (None, the default: only
-            ``merge_branch_fraction`` merges; ``nssjax.run``'s retry sets 2, a human's chest and
-            pelvis).
+        merge_branch_fraction: branching nodes joined by a trunk under this fraction of the median limb length are one.
+        max_limbs: at most this many limbs: the smallest side branch is merged into its branching
+            node while there are more (None, the default: as many as the volume shows; ``nssjax.run``'s
+            retry sets 5, ``Config.retry_topology``).
+        max_pruned_fraction: side branches with more of the points are real limbs, never pruned for ``max_limbs``.
+        max_branching: at most this many branching nodes: the pair (a node and its nearest branching
+            ancestor) joined by the shortest trunk, however long, is merged while there are more (None,
+            the default: only ``merge_branch_fraction`` merges; the retry sets 2, a chest and a pelvis).
         shepard_power, shepard_k: inverse-distance power and number of nearest points.
-        extend_tips: add a tip node at each limb's extremity: its voxels geodesically farthest
-            from the limb's start (without a graph: farthest along the direction from
-            ``tip_direction_nodes`` nodes back to the leaf).
+        extend_tips: add a tip node at each limb's extremity: its voxels geodesically farthest from the
+            limb's start (no graph: along the direction from ``tip_direction_nodes`` nodes back to the leaf).
     """
 
     n_shells: int = 25

@@ -2,6 +2,17 @@
 mask re-segmented by ``cv2.grabCut`` from a trimap of the hull's projection, the subject's colour
 odds across all frames and the pixel's scene estimate.
 
+``max_iterations`` rounds of ``cv2.grabCut`` per frame and camera (``GC_INIT_WITH_MASK``)
+seeded from the masks: background beyond ``grabcut_margin_px`` of the hull's projection,
+probable foreground on the mask, definite foreground on the mask eroded by
+``grabcut_erode_px``, except that mask pixels whose colour the subject's colours across all
+frames explain poorly (``_colour_odds`` below ``colour_doubt``; 16^3-bin histograms of the
+masks and of the ring around them) become probable background and leave the definite seed;
+mask pixels whose colour matches the pixel's scene estimate (:func:`_scene_match`: the median
+over the frames where the pixel's colour is unlike the subject's, within ``scene_match``)
+become definite background (the held pose's ghost); the masks then go through the
+hull (step 3) again.
+
 ``s`` is the :class:`~nssjax.capture.plate_free.PlateFreeSettings` (not imported here:
 :mod:`~nssjax.capture.plate_free` imports this module); "the module docstring" is that module's.
 """

@@ -59,7 +59,13 @@ def _background(stack: np.ndarray, cover: np.ndarray, s):
 
 
 def _foreground(frame: np.ndarray, bg: np.ndarray, noise: np.ndarray, s) -> np.ndarray:
-    """Raw foreground of one frame (H, W, 3) float32 against bg (H, W, 3): see the docstring."""
+    """Raw foreground of one frame (H, W, 3) float32 against bg (H, W, 3) (used by the full-size band).
+
+    The brightness distortion ``a = <I, B> / <B, B>`` and the colour distortion ``cd = |I - a B|``
+    (Horprasert et al., 1999); foreground when ``cd`` exceeds ``chroma_threshold`` or
+    ``|a - 1| |B|`` exceeds ``value_threshold``, unless a shadow (``a`` within ``shadow_ratio``,
+    ``cd <= shadow_chroma``); both thresholds grow by ``noise_factor`` times the pixel's noise.
+    """
     bb = np.sum(bg * bg, axis=-1) + 25.0
     a = np.sum(frame * bg, axis=-1) / bb
     cd = np.linalg.norm(frame - a[..., None] * bg, axis=-1)

@@ -1,10 +1,9 @@
 """Silhouettes without an empty-scene plate: frames where the subject is elsewhere, the hull, colour.
 
 Real recordings rarely have an empty-scene video; the subject is in every frame, so a per-pixel
-temporal median puts whatever he holds still (torso, standing leg; on pose2sim_balancing the
-leaning pose held for most of the clip) into the background, and where he leaves that pose the
-median's ghost becomes false foreground. :func:`plate_free_masks` does without any background
-image:
+temporal median puts whatever he holds still (torso, standing leg, a pose held for most of the
+clip) into the background, and where he leaves that pose the median's ghost becomes false
+foreground. :func:`plate_free_masks` does without any background image:
 
 1. frames are shrunk to ``scale`` of their size (the working resolution);
 2. *far foreground* (:func:`_far_foreground`): for frame j the ``far_fraction`` of the frames
@@ -17,16 +16,10 @@ image:
    that holds still drops out of some views, and the hull breaks at the knee), projected into
    every camera dilated by ``support_margin_px``, and each mask keeps only what that projection
    covers (people and blobs the other cameras do not confirm go);
-4. ``max_iterations`` rounds of ``cv2.grabCut`` per frame and camera (``GC_INIT_WITH_MASK``)
-   seeded from the masks: background beyond ``grabcut_margin_px`` of the hull's projection,
-   probable foreground on the mask, definite foreground on the mask eroded by
-   ``grabcut_erode_px``, except that mask pixels whose colour the subject's colours across all
-   frames explain poorly (``_colour_odds`` below ``colour_doubt``; 16^3-bin histograms of the
-   masks and of the ring around them) become probable background and leave the definite seed;
-   mask pixels whose colour matches the pixel's scene estimate (:func:`_scene_match`: the median
-   over the frames where the pixel's colour is unlike the subject's, within ``scene_match``)
-   become definite background (this removes most of the held pose's ghost in the frames where
-   the subject leaves it); then step 3 again;
+4. ``max_iterations`` rounds of ``cv2.grabCut`` per frame and camera, seeded from a trimap of the
+   masks, the hull's projection (``grabcut_margin_px``, ``grabcut_erode_px``), the subject's colour
+   odds (``colour_doubt``) and the pixel's scene estimate (``scene_match``; :mod:`.grabcut`); then
+   step 3 again;
 5. back to full resolution (optionally a band of ``refine_band_px`` re-segmented against a
    full-size background learnt from the frames the masks leave free).
 
@@ -34,11 +27,9 @@ image:
 by ``cover_margin_px``) leave free, for inspection; ``inpainted`` the fraction of pixels they
 cover in fewer than ``min_free_frames`` frames.
 
-The per-pixel segmentation against a background (:func:`_foreground`, used by the full-size
-band): the brightness distortion ``a = <I, B> / <B, B>`` and the colour distortion
-``cd = |I - a B|`` (Horprasert et al., 1999); foreground when ``cd`` exceeds ``chroma_threshold``
-or ``|a - 1| |B|`` exceeds ``value_threshold``, unless a shadow (``a`` within ``shadow_ratio``,
-``cd <= shadow_chroma``); both thresholds grow by ``noise_factor`` times the pixel's noise.
+The full-size band's per-pixel test against a background (Horprasert et al., 1999; its settings
+``chroma_threshold`` to ``shadow_chroma``, ``noise_factor``) is :func:`_foreground`'s.
+Measured: experiments/results/design_notes.md, section "capture.plate_free".
 
 Shapes: ``frames`` per camera ``(T, H, W, 3)`` uint8 BGR at the camera's image size, the same
 T frames of every camera, best spread over the recording (the subject must be elsewhere in some

@@ -2,34 +2,27 @@
 
 A frame where NSS found no posture (touching limbs) is filled by fitting the sequence's model
 into its voxels (``refine.fit_poses``, Levenberg-Marquardt under the refinement's robust loss).
-Where a fit starts decides where it ends: an arm started 300 mm from its voxels (the arm rose
-between two postures) settles in front of or inside the torso, whose voxels then explain the
-model's surface while the arm's own voxels stay unexplained, at little cost under the robust
-loss. So every fit is judged by how well it explains its frame (``fit_score``) and a frame keeps
-the best of several starts:
+Where a fit starts decides where it ends (a limb started far from its voxels can settle on the
+torso's, cheaply under the robust loss), so every fit is judged by how well it explains its frame
+(``fit_score``) and a frame keeps the best of several starts:
 
 * a frame between two posed frames: the better of its interpolated pose (slerp between them)
   and the pose fitted to the frame before it (tracked forwards), re-aimed (below); then, in a
   second pass, the pose fitted to the frame after it (tracked backwards) where that is better;
-* a frame before the first or after the last posed frame: tracked outwards from its neighbour,
-  re-aimed;
+* a frame before the first or after the last posed frame: tracked outwards from its neighbour, re-aimed;
 * re-aimed: where a fit leaves a cluster of voxels unexplained (``RESEED_FRACTION`` of the
   frame's voxels or more, two voxels or further from the model, connected), it is refitted with
   a limb whose reach the cluster lies in aimed at the cluster's farthest point in reach (the two
   limbs whose roots are nearest, one at a time, up to ``RESEED_ROUNDS`` rounds), and the refit
-  kept where it lowers the score by ``RESEED_GAIN`` or more (smaller gains are within the
-  score's noise: accepting any gain moved the joints away as often as nearer, CMU 131_01).
+  kept where it lowers the score by ``RESEED_GAIN`` or more (smaller gains are the score's noise).
 
-The tracked start is fitted first: where its fit already explains the frame (under
-``RESEED_FRACTION`` of the voxels two voxels or further outside the model and of the model's
-axis points that far from the voxels: nothing left for a re-aimed limb), no other start is
-tried (issue 23).
-
-A fit that still does not match its voxels (``UNEXPLAINED_LIMIT``) is not kept: the frame keeps
-its interpolated pose (a volume that is no body pose, a blob where the segmentation failed), and
-a run of frames tracked outwards ends there. All fits of a sequence run on one field shape, one
-frame a call: one compilation per sequence (the proportional model's plain least-squares pass
-too: the weights it changes are traced, ``refine.solve``).
+The tracked start is fitted first: where its fit already explains the frame (under ``RESEED_FRACTION`` of the
+voxels two voxels or further outside the model and of the model's axis points that far from the voxels), no
+other start is tried. A fit that still does not match its voxels (``UNEXPLAINED_LIMIT``) is not kept: the
+frame keeps its interpolated pose (a volume that is no body pose, a blob where the segmentation failed), and a
+run of frames tracked outwards ends there. All fits of a sequence run on one field shape, one frame a call:
+one compilation per sequence (the proportional model's plain least-squares pass too: the weights it changes
+are traced, ``refine.solve``). Measured: experiments/results/design_notes.md, section "sequence.fit".
 """
 
 from __future__ import annotations

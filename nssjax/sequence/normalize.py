@@ -1,33 +1,31 @@
 """One normalized kinematic model for a sequence (Chu et al., step 7: averaged lengths and radii).
 
-Lengths are medians over the frames with a posture: the torso (pelvis to chest), the head
-(chest to head centre), and each limb's whole length from its root. The limb roots (shoulders,
-hips) are not where the skeleton curve's limbs begin: the branching node swallows the top of
-each limb, so the first limb node lies some 50-130 mm down the arm. Every frame's upper
-segment still points at the joint it turns about, so each root is the *functional joint
-centre*, the point nearest to all frames' upper-segment lines in the torso frame (``_pivot``);
-where the lines hardly differ (a limb that barely moves), a prior decides: for a shoulder, where
-the arm's line meets the torso cylinder or the chest's level (``_shoulder_guess``).
-Where a limb is split is only known in frames where it is bent, so the upper fraction of a
-limb is the median over frames bent by at least ``min_bend_deg``; a limb bent that much in too
-few frames (``min_bent_frames``: a kink of a straight limb's curve in one or two frames is not
-a joint) gets the human proportion (``DEFAULT_UPPER_FRACTION``) and a warning. With ``symmetric=True`` both arms (and
-both legs) share their lengths, radii and mirrored offsets, as a human's do.
+Lengths are medians over the frames with a posture: the torso (pelvis to chest), the head (chest to head
+centre), and each limb's whole length from its root. The limb roots (shoulders, hips) are not where the
+skeleton curve's limbs begin: the branching node swallows the top of each limb, so the first limb node lies
+well down the arm. Every frame's upper segment still points at the joint it turns about, so each root is the
+*functional joint centre*, the point nearest to all frames' upper-segment lines in the torso frame
+(``_pivot``); where the lines hardly differ (a limb that barely moves), a prior decides: for a shoulder,
+where the arm's line meets the torso cylinder or the chest's level (``_shoulder_guess``). Where a limb is
+split is only known in frames where it is bent, so the upper fraction of a limb is the median over frames
+bent by at least ``min_bend_deg``; a limb bent that much in too few frames (``min_bent_frames``: a kink of a
+straight limb's curve in one or two frames is not a joint) gets the human proportion
+(``DEFAULT_UPPER_FRACTION``) and a warning. With ``symmetric=True`` both arms (and legs) share their
+lengths, radii and mirrored offsets.
 
-A frame whose arms leave the torso far below the neck (``Posture.arms_seen`` False: the upper
-arms against the torso) gives its torso, head and legs but not its arms: arm lengths, roots and
-radii come from the frames that see the arms; when none does, the arms' lengths and shoulders
-are a human's proportions of the measured torso, head and legs (``prior.PROPORTIONS``; the
-parts seen, forearms and hands, made arms half their length rooted 400 mm off), with a warning.
-A frame whose torso curve collapsed into one branching node (``Posture.torso_seen`` False:
-chest and pelvis are that node's ends, the hips less sure) gives its head but not the torso's
-length, the hips or the legs' lengths (capsule 131_01 at 25 mm: its leg roots, 100-300 mm off,
-moved the model's hips), unless no frame has a torso of its own.
+A frame whose arms leave the torso far below the neck (``Posture.arms_seen`` False: the upper arms against
+the torso) gives its torso, head and legs but not its arms: arm lengths, roots and radii come from the
+frames that see the arms; when none does, the arms' lengths and shoulders are a human's proportions of the
+measured torso, head and legs (``prior.PROPORTIONS``), with a warning. A frame whose torso curve collapsed
+into one branching node (``Posture.torso_seen`` False: chest and pelvis are that node's ends, the hips less
+sure) gives its head but not the torso's length, the hips or the legs' lengths, unless no frame has a torso
+of its own.
 
-Frames whose torso, head or limb lengths are off the sequence's median by more than
-``outlier_tolerance`` (relative) are outliers (a limb mistaken for another, a leg cut at the
-crotch): ``outliers`` names them so that the sequence pass fills them like fused frames. A
-collapsed torso's length is left out of that comparison (unless every frame's collapsed).
+Frames whose torso, head or limb lengths are off the sequence's median by more than ``outlier_tolerance``
+(relative) are outliers (a limb mistaken for another, a leg cut at the crotch): ``outliers`` names them so
+that the sequence pass fills them like fused frames. A collapsed torso's length is left out of that
+comparison (unless every frame's collapsed). Measured: experiments/results/design_notes.md, section
+"sequence.normalize".
 """
 
 from __future__ import annotations

@@ -31,25 +31,17 @@ class Config:
         dtype: ``"float32"`` (default) or ``"float64"`` (needs JAX's x64 mode).
         nss: settings of the nonlinear spherical shells stage.
         posture: settings of the posture stage (labelling the curve, splitting its limbs).
-        retry_topology: when the curve is not a human's and so gives no posture (more than
-            five limbs: ghost limbs of the visual hull, a forked hand; or five limbs at more than
-            two branching nodes: the head's apart from the arms'), NSS is redone with
-            ``nss.max_limbs = 5`` and ``nss.max_branching = 2`` (the smallest side branches
-            pruned, each at most ``nss.max_pruned_fraction`` of the voxels; the branching nodes
-            joined by the shortest trunk merged) and the posture retried; the result keeps that
-            curve, with a warning, only where a posture comes of it.
-        ghost_threshold: ``nssjax.run(..., cameras=rig)`` removes, least exclusive first, limbs
-            whose exclusivity (the share of their projection, in their best camera, that no other
-            part of the hull covers; ``skeleton.ghosts``) is below this: ghosts of the visual
-            hull. Chosen by leave-one-clip-out (``experiments/eval_ghosts.py``).
-        frame_batching: how ``run_sequence`` runs the geodesics of its frames (the JAX stage that
-            dominates a frame): ``"loop"`` one frame at a time; ``"vmap"`` the frames of one size
-            bucket stacked under ``jax.vmap``, ``frame_batch_size`` at a time; ``"map"`` a bucket's
-            frames in one call of ``lax.map`` with ``batch_size=frame_batch_size``; ``"auto"``
-            (default) ``"vmap"`` on a GPU or TPU backend and ``"loop"`` on the CPU, where the loop
-            measured faster (``experiments/results/batching_cpu.md``). The other stages run per
-            frame; the Results are the loop's (``nssjax.frames_batched``).
+        retry_topology: when the curve gives no posture (ghost limbs, a forked hand: more than five
+            limbs or more than two branching nodes), NSS is redone with ``nss.max_limbs = 5`` and
+            ``nss.max_branching = 2`` and the posture retried; kept, with a warning, if one comes of it.
+        ghost_threshold: with ``cameras=`` limbs whose exclusivity (``skeleton.ghosts``) is below
+            this are removed as ghosts of the visual hull, least exclusive first (leave-one-clip-out).
+        frame_batching: how ``run_sequence`` runs its frames' geodesics: ``"loop"``, ``"vmap"`` or
+            ``"map"`` (``nssjax.frames_batched``); ``"auto"`` (default): ``"vmap"`` on a GPU or TPU,
+            ``"loop"`` on the CPU, where it measured faster (experiments/results/batching_cpu.md).
         frame_batch_size: frames a batched call holds at most (``"vmap"``, ``"map"``).
+
+    The long entries in full: experiments/results/design_notes.md, section "Config".
     """
 
     connectivity: int = 26

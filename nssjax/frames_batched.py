@@ -19,17 +19,15 @@ Vocabulary and shapes (``B`` frames a call, ``n_pad`` padded points, ``k`` intri
 - MDS (classical: LOBPCG; Landmark MDS: its small eigenproblem and rotation on the host) and
   the residual variance then run per frame on its slice of the distances, as ``isomap`` runs
   them: under ``vmap`` LOBPCG converged in other iteration counts (batched products round
-  differently) and flipped or swapped axes of some frames' embeddings (50 mm walking and
-  jumping jacks: 4 of 8 frames), which the loop's results must not depend on;
+  differently) and flipped or swapped axes of some frames' embeddings;
 - everything else (the neighbourhood graph, MaxMin landmarks, NSS, the curve, the posture)
   runs per frame as in the loop, through ``pipeline``'s own stages; a frame that the batched
   path does not cover (too few voxels, a disconnected rule that raises, a non-finite
   embedding) goes through ``nssjax.run`` unchanged, so its Result (and error) is the loop's.
 
 The batched geodesics equal the loop's bit for bit, so the Results are the loop's
-(``tests/test_frames_batched.py``);
-it is the default on a GPU or TPU only: on the CPU the vmapped kernels were 9-29x slower a frame
-(``experiments/results/batching_cpu.md``).
+(``tests/test_frames_batched.py``); it is the default on a GPU or TPU only, slower on the CPU
+(measured: experiments/results/design_notes.md, section "frames_batched").
 """
 
 from __future__ import annotations

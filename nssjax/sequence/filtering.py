@@ -14,11 +14,10 @@ twice the order and no phase:
 which is 1/2 (-6 dB) at the cutoff. (Winter's "4th-order zero-lag" filter of biomechanics is
 ``order=2`` here.) The signal is extended at both ends by odd reflection (which continues a
 straight line exactly) over six periods of the cutoff, ``6 fs / cutoff`` frames, or SciPy's
-default padding if that is longer, but never more than the sequence has; SciPy's default alone
-(15 frames for order 4) leaves start-up transients of ~4% of a frame's step at 100 Hz and 6
-Hz, six periods ~1e-8. A sequence needs more frames than SciPy's padding: ``min_frames(order)``
-(16 for order 4). Shorter ones raise InvalidInputError: with less padding the edge transients
-are as large as the signal (a 2-frame ramp 0, 1 comes out near -1, -1).
+default padding if that is longer, but never more than the sequence has (SciPy's default alone
+leaves start-up transients). A sequence needs more frames than SciPy's padding: ``min_frames(order)``
+(16 for order 4); shorter ones raise InvalidInputError (the edge transients would be as large as
+the signal). Measured: experiments/results/design_notes.md, section "sequence.filtering".
 
 Rotations: quaternions ``(T, ..., 4)`` in (w, x, y, z) order, made sign-continuous along time
 (``nssjax.kinematics.rotations.quaternion_continuity``), are filtered component by component

@@ -23,6 +23,7 @@ from jaxtyping import Float, Int
 
 from ..errors import InvalidInputError, TopologyNotFoundError
 from ..geometry import unit
+from ..skeleton.prune import SkeletonCurve
 from ..types import frozen
 from .assembly import assemble, merged_thighs, raise_hips, raise_merged_hips
 from .body import BODIES, BODY_PARENTS, LIMB_LABELS
@@ -106,7 +107,7 @@ def frame_lengths(P: Posture, *, measured: bool = True) -> np.ndarray:
 
 
 def posture(
-    curve,
+    curve: SkeletonCurve,
     points: Float[np.ndarray, "N 3"],
     config: PostureConfig | None = None,
     *,
@@ -123,7 +124,7 @@ def posture(
     Raises TopologyNotFoundError unless the skeleton curve has five limbs at two branching
     nodes (three at one, two at the other) or at one (the torso's curve collapsed into it).
     """
-    if curve is None or not hasattr(curve, "limbs"):
+    if not isinstance(curve, SkeletonCurve):
         raise TopologyNotFoundError(
             f"posture needs a skeleton curve (Result.skeleton), got {type(curve).__name__}: the frame has no curve"
         )

@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     from nssjax.sequence import fit as F
     from nssjax.sequence.run import sequence_pass
     from nssjax.sequence.settings import SequenceConfig
-    from nssjax.sequence.steps import _points
+    from nssjax.sequence.steps import voxel_points as _points
 
     vols = load_sequence(args.volumes)
     record = load_capture(args.volumes)

@@ -198,7 +198,7 @@ def _run_frame_on(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, 
         seen = np.concatenate([points, cameras.points])
         seen_labels = np.concatenate([labels, np.full(len(cameras.points), -1, dtype=labels.dtype)])
         cameras = cameras.cameras
-    uv, radius = footprints(cameras, seen, float(np.max(volume.voxel_size)))
+    uv, radius = footprints(cameras, seen, volume.voxel_mm)
     report = find_ghost_limbs(uv, radius, seen_labels, curve.n_limbs, cfg.ghost_threshold)
     t_ghosts = time.perf_counter() - t
     if report.removed:

@@ -113,6 +113,12 @@ class Volume:
     def voxel_volume_mm3(self) -> float:
         return float(np.prod(self.voxel_size))
 
+    @property
+    def voxel_mm(self) -> float:
+        """The largest voxel edge (mm): the one length scale the stages measure in voxels (the
+        neighbourhood's radius, the ghost test's footprints, the fits' tolerances)."""
+        return float(np.max(self.voxel_size))
+
     def indices(self) -> Int[np.ndarray, "N 3"]:
         """Grid indices of the occupied voxels, in C (x-major) order."""
         return np.argwhere(self.occupancy)

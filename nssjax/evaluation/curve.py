@@ -167,7 +167,7 @@ def score_curve(
     if len(p) == 0:
         nan = float("nan")
         return CurveScore(nan, nan, nan, (0.0,) * len(LIMBS), nan, covered_fraction)
-    tol = 2.0 * float(frame.volume.voxel_size.max()) if tolerance_mm is None else float(tolerance_mm)
+    tol = 2.0 * frame.volume.voxel_mm if tolerance_mm is None else float(tolerance_mm)
     if len(e):
         pts, w = sample_segments(p[e[:, 0]], p[e[:, 1]], step_mm)
     else:

@@ -289,7 +289,7 @@ def volume_graph(
     radius = (
         float(rule.epsilon_mm)
         if rule.epsilon_mm is not None
-        else float(np.sqrt({6: 1, 18: 2, 26: 3}[rule.connectivity]) * np.max(volume.voxel_size))
+        else float(np.sqrt({6: 1, 18: 2, 26: 3}[rule.connectivity]) * volume.voxel_mm)
     )
     return _finish(volume.points(), nbr, wt, mask, rule.components, "volume", idx, radius)
 

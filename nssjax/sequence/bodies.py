@@ -52,7 +52,7 @@ def _drop_ghosts(vol: Volume, comp: np.ndarray, n: int, cameras, threshold: floa
     if cameras is None or n < 2 or threshold <= 0.0:
         return comp, n, 0
     body = comp >= 0
-    uv, radius = footprints(cameras, vol.points()[body], float(np.max(vol.voxel_size)))
+    uv, radius = footprints(cameras, vol.points()[body], vol.voxel_mm)
     report = find_ghost_limbs(uv, radius, comp[body], n, threshold, min_limbs=1)
     if not report.removed:
         return comp, n, 0

@@ -4,7 +4,7 @@
    ``kinematics.posture`` where the curve has the five limbs. Frames run one at a time: under
    ``jax.vmap`` the geodesic kernels gave the same distances 9-29x slower a frame
    (``experiments/results/batching_cpu.md``); the batched stages are forward kinematics (all
-   frames in one call, step 7) and the refinement (``nssjax.refine``, frames under ``vmap``);
+   frames in one call, step 6) and the refinement (``nssjax.refine``, frames under ``vmap``);
 2. frames whose lengths disagree with the sequence rejected (``normalize.outliers``), then
    labels corresponded between the frames kept (``correspondence.track_labels``: a wrong
    posture would steer the labels of the frames after it; on 131_01 at 25 mm tracking first
@@ -38,22 +38,19 @@ from ..config import Config
 from ..errors import InvalidInputError, NssjaxError
 from ..frames_batched import run_frames
 from ..frozenmap import FrozenMap
-from ..kinematics.model import body_axes, globals_of
-from ..types import Volume
+from ..types import Volume, frozen
 from .filtering import min_frames
-from .fit import fit_filled
-from .motion import Fill, FramePoses, Motion
+from .motion import Fill, Motion
 from .settings import SequenceConfig
 from .steps import (
-    _correspond,
-    _filter,
-    _fit_warnings,
-    _model_and_poses,
-    _points,
-    _refused_starts,
-    _ro,
-    _size_warnings,
-    _why_filled,
+    correspond,
+    fit_filled_frames,
+    low_pass,
+    model_and_poses,
+    pose_frames,
+    size_warnings,
+    voxel_points,
+    why_filled,
 )
 
 if TYPE_CHECKING:
@@ -159,9 +156,9 @@ def run_sequence(
         return SequenceFailure(
             error=f"{type(exc).__name__}: {exc}",
             fps=fps,
-            reasons=tuple(_why_filled(r) for r in results),
+            reasons=tuple(why_filled(r) for r in results),
             results=tuple(results) if keep_results else None,
-            warnings=tuple(_size_warnings(vols)),
+            warnings=tuple(size_warnings(vols)),
             timings=FrozenMap(timings),
         )
 
@@ -226,36 +223,25 @@ class SequenceFailure:
 
 def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timings, t0) -> Motion:
     """Steps 2-6 of the module docstring on the frames' ``results``."""
-    warnings: list[str] = _size_warnings(vols)
-    point_sets = [_points(r) for r in results]
+    warnings: list[str] = size_warnings(vols)
+    point_sets = [voxel_points(r) for r in results]
     centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])
     t = time.perf_counter()
-    postures, reasons, side = _correspond(results, cfg, seq_cfg, centroids)
+    postures, reasons, side = correspond(results, cfg, seq_cfg, centroids)  # step 2
     timings["correspondence"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    voxel = float(np.max(vols[0].voxel_size))
+    voxel = vols[0].voxel_mm
     fit_cfg = seq_cfg.fill_fit_config()
-    model, poses, measured_joints, partial = _model_and_poses(
+    model, poses, measured_joints, partial = model_and_poses(
         postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings
-    )
+    )  # step 3
     timings["model"] = time.perf_counter() - t
-    if fit_cfg is not None:
-        t = time.perf_counter()
-        extra = _refused_starts(model, results, postures, poses, seq_cfg.limb_pose, cfg.posture)
-        poses, report = fit_filled(model, poses, point_sets, centroids, fit_cfg, voxel, extra=extra)
-        # measured frames whose arms are not seen whose fit was not kept: the pose from their own posture
-        fill = [Fill.MEASURED if p and f is Fill.INTERPOLATED else f for p, f in zip(partial, poses.fill, strict=True)]
-        poses = FramePoses(poses.root, poses.rotations, tuple(fill))
-        if report.fitted:
-            timings["fit_filled"] = time.perf_counter() - t
-        warnings.extend(_fit_warnings(report))
-
-    L, root, used_cutoff = _filter(poses, model, fps, seq_cfg, timings, warnings)
-    t = time.perf_counter()
-    G = globals_of(L, model.parents)
-    segments = body_axes(model, root, G)
-    timings["forward_kinematics"] = time.perf_counter() - t
+    poses = fit_filled_frames(
+        model, poses, results, postures, partial, point_sets, centroids, voxel, cfg, seq_cfg, timings, warnings
+    )  # step 4
+    L, root, used_cutoff = low_pass(poses, model, fps, seq_cfg, timings, warnings)  # step 5
+    G, segments = pose_frames(model, L, root, timings)  # step 6
     timings["total"] = time.perf_counter() - t0
     measured = np.array([P is not None for P in postures])
     n_filled = int(np.count_nonzero(~measured))
@@ -268,14 +254,14 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
     motion = Motion(
         model=model,
         fps=fps,
-        root_positions=_ro(root),
-        global_rotations=_ro(G),
-        local_rotations=_ro(L),
-        segments=_ro(segments),
+        root_positions=_frozen(root),
+        global_rotations=_frozen(G),
+        local_rotations=_frozen(L),
+        segments=_frozen(segments),
         fill=poses.fill,
         reasons=tuple(reasons),
         postures=tuple(postures),
-        measured_joints=_ro(measured_joints),
+        measured_joints=_frozen(measured_joints),
         results=tuple(results) if keep_results else None,
         warnings=tuple(warnings),
         timings=FrozenMap(timings),
@@ -287,3 +273,7 @@ def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timin
     from .refinement import refine_motion
 
     return refine_motion(motion, refine, points=[r.volume.points() for r in results])
+
+
+def _frozen(a) -> np.ndarray:
+    return frozen(a, np.float64)

@@ -1,7 +1,8 @@
-"""The steps of the sequence pass (``nssjax.sequence.run``'s module docstring, steps 2-5) on the
-frames' ``nssjax.run`` results: why a frame has no posture, the correspondence of labels between
-frames, the model posed in every frame, the low-pass filter, the fit starts from refused postures,
-and the warnings about volumes of no person's size and about fits."""
+"""The steps of the sequence pass (``nssjax.sequence.run``'s module docstring, steps 2-6) on the
+frames' ``nssjax.run`` results, one function each: ``correspond`` (2), ``model_and_poses`` (3 and
+the gaps filled from neighbours), ``fit_filled_frames`` (4), ``low_pass`` (5), ``pose_frames`` (6);
+and why a frame has no posture, the voxels a frame was posed from, the warnings about volumes of
+no person's size."""
 
 from __future__ import annotations
 
@@ -11,21 +12,25 @@ import numpy as np
 
 from ..config import Config
 from ..errors import InvalidInputError, NssjaxError, TopologyNotFoundError
-from ..kinematics.model import JOINT_NAMES, body_axes, joint_positions, locals_of
+from ..kinematics.model import JOINT_NAMES, body_axes, globals_of, joint_positions, locals_of
 from ..kinematics.posture import posture
-from ..types import frozen
 from .correspondence import arm1_side, track_labels
 from .fill import fill_gaps
 from .filtering import lowpass, lowpass_rotations, min_frames
-from .fit import UNEXPLAINED_LIMIT, fit_score
+from .fit import UNEXPLAINED_LIMIT, fit_filled, fit_score
 from .motion import Fill, FramePoses
 from .normalize import normalized_model, outliers
 from .pose import pose_model
 from .prior import proportional_model, standing_pose
 from .settings import SequenceConfig
 
+__all__ = [
+    "correspond", "fit_filled_frames", "low_pass", "model_and_poses", "pose_frames", "size_warnings", "voxel_points",
+    "why_filled",
+]  # fmt: skip
 
-def _why_filled(res) -> str | None:
+
+def why_filled(res) -> str | None:
     """Why a frame has no posture of its own (None: it has one)."""
     if res.posture is not None:
         return None
@@ -39,13 +44,13 @@ def _why_filled(res) -> str | None:
     )
 
 
-def _correspond(results, cfg: Config, seq_cfg: SequenceConfig, centroids) -> tuple[list, list, str | None]:
+def correspond(results, cfg: Config, seq_cfg: SequenceConfig, centroids) -> tuple[list, list, str | None]:
     """Step 2: the frames' postures with outliers (and, with ``collapsed_torso=False``, collapsed
     torsos) set aside, their labels tracked between frames and the postures rebuilt with them
     (with ``"auto"``, a collapsed frame's labels those of the frames with a torso around it,
     ``_agreeing_orders``); the reason each frame has none; the side of arm1."""
     postures: list = [r.posture for r in results]
-    reasons = [_why_filled(r) for r in results]
+    reasons = [why_filled(r) for r in results]
     if seq_cfg.collapsed_torso is False or seq_cfg.collapsed_torso is np.False_:
         for k, P in enumerate(postures):
             if P is not None and not P.torso_seen:
@@ -112,7 +117,7 @@ def _agreeing_orders(postures, centroids) -> dict[int, tuple]:
     return out
 
 
-def _model_and_poses(postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings):
+def model_and_poses(postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings):
     """Steps 3 and the first half of 4: the sequence's model, posed in each measured frame, the
     other frames filled from their neighbours (``fill_gaps``). ``(model, poses, measured joints,
     partial)``: ``partial`` marks measured frames whose arms are not seen, given to the fit as
@@ -199,7 +204,7 @@ def _fit_warnings(report) -> list[str]:
     return out
 
 
-def _filter(poses: FramePoses, model, fps: float, seq_cfg: SequenceConfig, timings: dict, warnings: list):
+def low_pass(poses: FramePoses, model, fps: float, seq_cfg: SequenceConfig, timings: dict, warnings: list):
     """Step 5: joint angles (relative to the parent) and the root low-pass filtered.
     ``(local rotations, root, the cutoff used or None)``."""
     t = time.perf_counter()
@@ -232,7 +237,7 @@ BODY_EXTENT_MM = (300.0, 5000.0)
 likely in another unit (metres given as mm: a 1.8 mm person) or the volume is no person's."""
 
 
-def _size_warnings(vols) -> list[str]:
+def size_warnings(vols) -> list[str]:
     """Warnings for volumes whose size is not a person's, or whose voxel sizes differ."""
     out = []
     sizes = {tuple(np.round(np.asarray(v.voxel_size, dtype=float), 6)) for v in vols}
@@ -245,7 +250,7 @@ def _size_warnings(vols) -> list[str]:
             ext.append(float(np.max((idx.max(0) - idx.min(0) + 1) * np.asarray(v.voxel_size))))
     if ext and not BODY_EXTENT_MM[0] <= float(np.median(ext)) <= BODY_EXTENT_MM[1]:
         out.append(
-            f"the volumes are {np.median(ext):.4g} mm across at {float(np.max(vols[0].voxel_size)):g} mm voxels, not a "
+            f"the volumes are {np.median(ext):.4g} mm across at {vols[0].voxel_mm:g} mm voxels, not a "
             f"person's {BODY_EXTENT_MM[0]:g}-{BODY_EXTENT_MM[1]:g} mm: is the voxel size in mm? (the pipeline's "
             "lengths are in mm)"
         )
@@ -278,7 +283,7 @@ def _refused_starts(model, results, postures, poses: FramePoses, limb_pose, post
     return out
 
 
-def _points(res) -> np.ndarray:
+def voxel_points(res) -> np.ndarray:
     """The voxel centres (mm) NSS used (the largest component), else the volume's."""
     p = res.volume.points()
     if res.embedding is not None:
@@ -286,5 +291,32 @@ def _points(res) -> np.ndarray:
     return p
 
 
-def _ro(a) -> np.ndarray:
-    return frozen(a, np.float64)
+def fit_filled_frames(
+    model, poses: FramePoses, results, postures, partial, point_sets, centroids, voxel, cfg: Config,
+    seq_cfg: SequenceConfig, timings: dict, warnings: list,
+) -> FramePoses:
+    """Step 4: the model fitted into the voxels of the frames without a posture of their own, and
+    of those whose arms are not seen (``partial``), from the starts ``fit.fit_filled`` tries plus
+    the refused postures (``_refused_starts``); a partial frame whose fit is not kept stays
+    ``Fill.MEASURED`` (its own pose). ``timings["fit_filled"]`` where a frame was fitted."""
+    fit_cfg = seq_cfg.fill_fit_config()
+    if fit_cfg is None:
+        return poses
+    t = time.perf_counter()
+    extra = _refused_starts(model, results, postures, poses, seq_cfg.limb_pose, cfg.posture)
+    poses, report = fit_filled(model, poses, point_sets, centroids, fit_cfg, voxel, extra=extra)
+    fill = [Fill.MEASURED if p and f is Fill.INTERPOLATED else f for p, f in zip(partial, poses.fill, strict=True)]
+    if report.fitted:
+        timings["fit_filled"] = time.perf_counter() - t
+    warnings.extend(_fit_warnings(report))
+    return FramePoses(poses.root, poses.rotations, tuple(fill))
+
+
+def pose_frames(model, L, root, timings: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Step 6: every frame's global body frames and body axes (forward kinematics of the model,
+    all frames in one call): ``(G (T, B, 3, 3), segments (T, B, 2, 3))``."""
+    t = time.perf_counter()
+    G = globals_of(L, model.parents)
+    segments = body_axes(model, root, G)
+    timings["forward_kinematics"] = time.perf_counter() - t
+    return G, segments

@@ -151,7 +151,7 @@ def animate(
     allp = np.concatenate(everything) if everything else np.zeros((1, 3))
     if not len(allp):
         allp = np.zeros((1, 3))
-    vox = max(float(np.max(v.voxel_size)) for v in volumes)
+    vox = max(v.voxel_mm for v in volumes)
     rmax = float(np.nanmax(r)) if r is not None and np.any(np.isfinite(r)) else 0.0
     lo, hi = allp.min(0), allp.max(0)
     centre, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo)) + max(vox, rmax)

@@ -242,7 +242,7 @@ def figure_cylinders(
     vox = 0.0
     if volume is not None:
         P = np.asarray(volume.points(), dtype=np.float64)
-        vox = float(np.max(volume.voxel_size))
+        vox = volume.voxel_mm
     elif points is not None:
         P = np.asarray(points, dtype=np.float64)
     segs = np.asarray(posture.segments, dtype=np.float64)

@@ -179,7 +179,7 @@ def draw_segments(ax, segs: np.ndarray, colours, lw: float = 2.0, gid: str | Non
 
 
 def voxel_size_of(result) -> float:
-    return float(np.max(result.volume.voxel_size))
+    return result.volume.voxel_mm
 
 
 def procrustes(coords: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -248,13 +248,13 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
         return row
     before = None
     if args.refine:
-        from nssjax.refine import RefineConfig, refine_motion
+        from nssjax.refine import RefineConfig, refine_motion, solver_named
 
         J0 = np.array(motion_out.joints)
         before = score_motion(J0, seq.joints)
         posed0 = np.all(np.isfinite(J0), axis=(1, 2))
         t = time.perf_counter()
-        motion_out = refine_motion(motion_out, RefineConfig(solver=args.refine))
+        motion_out = refine_motion(motion_out, RefineConfig(solver=solver_named(args.refine)))
         row["refine_sec_per_frame"] = (time.perf_counter() - t) / T
         row["mpjpe_mm_before_refine"] = (
             _f(np.nanmean(before.joint_error_mm[posed0][:, _TARGET_COLS])) if posed0.any() else None

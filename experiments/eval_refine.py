@@ -22,8 +22,9 @@ import numpy as np
 import nssjax
 import nssjax.synth as S
 from nssjax.evaluation import TARGET_JOINTS, score_motion
+from nssjax.io.report import _refine_json
 from nssjax.kinematics.model import JOINT_NAMES
-from nssjax.refine import RefineConfig, refine_motion_with_report
+from nssjax.refine import RefineConfig, refine_motion_with_report, solver_named
 
 jax.config.update("jax_enable_x64", True)
 OUT = Path(__file__).resolve().parent / "results"
@@ -63,7 +64,7 @@ def main() -> None:
         s0 = score_motion(m0.joints, gt)
         e0 = np.nanmean(s0.joint_error_mm[:, cols], axis=1)
         for solver in a.solvers.split(","):
-            cfg = RefineConfig(solver=solver)
+            cfg = RefineConfig(solver=solver_named(solver))
             _, first = refine_motion_with_report(m0, cfg)  # compiles when the grid's shape is new
             m1, rep = refine_motion_with_report(m0, cfg)
             s1 = score_motion(m1.joints, gt)
@@ -96,7 +97,7 @@ def main() -> None:
         )  # fmt: skip
     OUT.mkdir(exist_ok=True)
     doc = dict(
-        config=RefineConfig().__dict__, frames=a.frames, voxel_mm=a.voxel,
+        config=_refine_json(RefineConfig()), frames=a.frames, voxel_mm=a.voxel,
         date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), machine=a.machine, clips=rows, summary=summary,
     )  # fmt: skip
     (OUT / "refine.json").write_text(json.dumps(doc, indent=1))

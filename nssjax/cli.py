@@ -217,7 +217,12 @@ def _run_options(args):
         settings = load_settings(path)
         config, sequence, refine = settings.pipeline, settings.sequence, settings.refine
     if args.refine is not None:
-        refine = args.refine if refine is None else dataclasses.replace(refine, solver=args.refine)
+        from .refine.config import solver_named, solver_tolerances
+
+        if refine is None:
+            refine = args.refine
+        else:  # the named solver replaces the file's, with its tolerances
+            refine = dataclasses.replace(refine, solver=solver_named(args.refine, *solver_tolerances(refine.solver)))
     return RunOptions(
         fps=args.fps, voxel_mm=args.voxel_mm, cutoff_hz=args.cutoff_hz, refine=refine, units=args.units,
         up=args.up, channel_order=args.channel_order, ghosts=not args.no_ghosts, overlay=args.overlay,

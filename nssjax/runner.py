@@ -140,11 +140,11 @@ class RunOptions:
 
     def refine_config(self):
         """The ``RefineConfig`` of the refinement, or None."""
-        from .refine import RefineConfig
+        from .refine import RefineConfig, solver_named
 
         if self.refine is None or isinstance(self.refine, RefineConfig):
             return self.refine
-        return RefineConfig(solver=self.refine)
+        return RefineConfig(solver=solver_named(self.refine))
 
     def sequence_config(self):
         """The ``SequenceConfig`` the run uses: ``sequence`` (or the defaults) with ``cutoff_hz`` applied."""

@@ -7,10 +7,15 @@ settings objects are sub-tables)::
     [pipeline.nss]    nssjax.skeleton.nss.NSSConfig  (the nonlinear spherical shells)
     [pipeline.posture] nssjax.config.PostureConfig   (the posture stage)
     [sequence]        nssjax.sequence.SequenceConfig (the sequence pass)
-    [refine]          nssjax.refine.RefineConfig     (absent: no refinement)
+    [refine]          nssjax.refine.RefineConfig     (absent: no refinement; sub-tables problem,
+                                                       solver, sampling)
     [capture]         CaptureSettings                (nssjax capture; sub-tables carve,
                                                        silhouettes, plate_free)
     [simulate]        nssjax.sim.mjcf.SimSettings    (nssjax simulate)
+
+The refinement's solver, an object in Python, is in a file a table of its name (one of
+``nssjax.refine.SOLVERS``) and tolerances (``[refine.solver]`` ``name = "dogleg"``, ``rtol``,
+``atol``; ``lbfgsb``: ``tol``), or just the name (``solver = "dogleg"``, default tolerances).
 
 Keys left out keep their defaults. A setting that may be unset (Python ``None``) takes the
 string ``"none"``. Every key and value is checked against the dataclass's fields: an unknown
@@ -44,6 +49,7 @@ from .config import Config
 from .constraints import Integer, Real, validate
 from .errors import DataNotFoundError, InvalidInputError
 from .refine import RefineConfig
+from .refine.config import SOLVERS, Solver, solver_named, solver_settings
 from .sequence import SequenceConfig
 from .sim.mjcf import SimSettings
 from .skeleton.nss import NSSConfig
@@ -154,6 +160,8 @@ def _options(tp) -> tuple:
 
 def _describe(tp) -> str:
     """A type in words, for error messages."""
+    if tp == Solver:
+        return f"a solver's name (one of {', '.join(SOLVERS)}) or a table of its name and tolerances"
     opts = _options(tp)
     if len(opts) > 1:
         words = [_describe(o) for o in opts if o is not type(None)]
@@ -177,8 +185,45 @@ class _Mismatch(Exception):
     """A value that does not fit a type (caught and turned into the caller's message)."""
 
 
+_SOLVER_KEYS = {"name": str, "rtol": float, "atol": float, "tol": float}
+_SOLVER_DOCS = {
+    "name": f"the solver, one of {', '.join(SOLVERS)}.",
+    "rtol": "relative tolerance of lm, gauss_newton, dogleg (optimistix's meaning).",
+    "atol": "absolute tolerance of lm, gauss_newton, dogleg (optimistix's meaning).",
+    "tol": "lbfgsb's gradient tolerance.",
+}
+
+
+def _solver(value, where: str):
+    """The solver of a name or a ``[...solver]`` table (``name``, ``rtol``, ``atol``; ``lbfgsb``: ``tol``)."""
+    if isinstance(value, str):
+        if value not in SOLVERS:
+            raise _Mismatch
+        return solver_named(value)
+    if not isinstance(value, dict):
+        raise _Mismatch
+    unknown = [k for k in value if k not in _SOLVER_KEYS]
+    if unknown:
+        raise InvalidInputError(
+            f"unknown key {unknown[0]!r} in table [{where}] (the solver); the valid keys are: {', '.join(_SOLVER_KEYS)}"
+        )
+    table = {k: _convert(v, _SOLVER_KEYS[k], f"{where}.{k}") for k, v in value.items()}
+    name = table.pop("name", "lm")
+    wrong = [k for k in table if (k == "tol") != (name == "lbfgsb")]
+    if wrong:
+        raise InvalidInputError(f"[{where}] {wrong[0]}: not a setting of the {name} solver")
+    if "tol" in table:
+        table["atol"] = table.pop("tol")
+    try:
+        return solver_named(name, **table)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"[{where}] {exc}") from None
+
+
 def _convert(value, tp, where: str):
     """``value`` (as tomllib reads it) as an instance of annotation ``tp``."""
+    if tp == Solver:
+        return _solver(value, where)
     opts = _options(tp)
     if len(opts) > 1:
         if value == NONE and type(None) in opts and not any(_accepts_none_string(o) for o in opts):
@@ -398,7 +443,7 @@ def _table(obj, name: str, out: list[str], *, commented: bool = False) -> None:
         if not f.init:
             continue
         v = getattr(obj, f.name)
-        if dataclasses.is_dataclass(v):
+        if dataclasses.is_dataclass(v):  # a solver object too: a table of its name and tolerances
             nested.append(f)
             continue
         note = docs.get(f.name, "")
@@ -410,7 +455,27 @@ def _table(obj, name: str, out: list[str], *, commented: bool = False) -> None:
         out += _comment(" ".join([f"{f.name} ({_describe(tp)}):", note, *extra]).strip())
         out.append(f"{c}{f.name} = {_value(v)}")
     for f in nested:
-        _table(getattr(obj, f.name), f"{name}.{f.name}", out, commented=commented)
+        if hints[f.name] == Solver:
+            _solver_table(getattr(obj, f.name), f"{name}.{f.name}", docs.get(f.name, ""), out, c)
+        else:
+            _table(getattr(obj, f.name), f"{name}.{f.name}", out, commented=commented)
+
+
+def _solver_table(solver, name: str, doc: str, out: list[str], c: str) -> None:
+    """Append table ``[name]`` for a refinement solver (``solver_settings``)."""
+    table = solver_settings(solver)
+    tolerances = (table.get("rtol", 1e-6), table.get("atol", table.get("tol", 1e-6)))
+    if table["name"] not in SOLVERS or solver_named(table["name"], *tolerances) != solver:
+        raise InvalidInputError(
+            f"[{name}]: a solver of type {type(solver).__name__} has no TOML form; a settings file takes one of "
+            f"{', '.join(SOLVERS)} with its tolerances"
+        )
+    out.append("")
+    out += _comment(f"{name}: {doc}")
+    out.append(f"{c}[{name}]")
+    for k, v in table.items():
+        out += _comment(f"{k} ({_describe(_SOLVER_KEYS[k])}): {_SOLVER_DOCS[k]}")
+        out.append(f"{c}{k} = {_value(v)}")
 
 
 def to_toml(settings: Settings) -> str:

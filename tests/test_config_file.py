@@ -9,6 +9,7 @@ import json
 import re
 import tomllib
 
+import optimistix as optx
 import pytest
 
 from nssjax.capture import PlateFreeSettings
@@ -17,7 +18,7 @@ from nssjax.cli import main
 from nssjax.config import Config, NSSConfig
 from nssjax.errors import DataNotFoundError, InvalidInputError
 from nssjax.kinematics.settings import PostureConfig
-from nssjax.refine import RefineConfig
+from nssjax.refine import FitProblem, RefineConfig, Sampling, solver_named
 from nssjax.sequence import SequenceConfig
 from nssjax.settings_file import CaptureSettings, Settings, dump_defaults, load_settings
 from nssjax.sim.mjcf import SimSettings
@@ -39,11 +40,12 @@ CHANGED = {
     SequenceConfig: dict(cutoff_hz=4.5, order=3, symmetric=False, min_bend_deg=25.0, min_bent_frames=4,
                          min_bent_share=0.2, outlier_tolerance=0.5, reach_tolerance=0.8, track_window=5, limb_pose="ik",
                          collapsed_torso=True),  # fit_filled: a table, below
-    RefineConfig: dict(solver="dogleg", max_steps=25, rtol=1e-5, atol=1e-7, n_points=256, min_points=30, tau_mm=4.0,
-                       hinge_mm=2.0, slack_voxels=0.25, robust_mm=12.0, volume_weight=0.5, samples_per_body=8,
-                       samples_around=5, caps="free", prior_mm=12.0, trunk_prior_mm=2000.0, smoothness_mm=1.5,
-                       shape_rounds=1, shape_steps=30, shape_prior_mm=15.0, max_shape=0.2, max_rotation_deg=20.0,
-                       max_shift_mm=80.0, seed=3),
+    RefineConfig: dict(solver=optx.Dogleg(rtol=1e-5, atol=1e-7), max_steps=25, shape_steps=30),  # [refine.solver]
+    FitProblem: dict(tau_mm=4.0, hinge_mm=2.0, slack_voxels=0.25, robust_mm=12.0, volume_weight=0.5,
+                     samples_per_body=8, samples_around=5, caps="free", prior_mm=12.0, trunk_prior_mm=2000.0,
+                     smoothness_mm=1.5, shape_rounds=1, shape_prior_mm=15.0, max_shape=0.2, max_rotation_deg=20.0,
+                     max_shift_mm=80.0),
+    Sampling: dict(n_points=256, min_points=30, seed=3),
     CaptureSettings: dict(voxel_mm=40.0, bounds_frames=7, background_frames=30, plate_free_frames=12, k=3,
                           min_views=2),
     SilhouetteSettings: dict(method="knn", value_threshold=35.0, hue_threshold=12.0, saturation_threshold=55.0,
@@ -61,7 +63,8 @@ CHANGED = {
 }  # fmt: skip
 UNCHANGEABLE = {(Config, "n_components")}  # must be 3 (NSS shells live in a 3-D intrinsic space)
 NESTED = {(Config, "nss"), (Config, "posture"), (SequenceConfig, "fit_filled"), (CaptureSettings, "silhouettes"),
-          (CaptureSettings, "plate_free")}  # fmt: skip
+          (CaptureSettings, "plate_free"), (RefineConfig, "problem"), (RefineConfig, "sampling")}  # fmt: skip
+SOLVER_TOML = '[refine.solver]\nname = "dogleg"\nrtol = 1e-5\natol = 1e-7'  # CHANGED[RefineConfig]["solver"]
 
 
 def _toml(table: dict) -> str:
@@ -70,14 +73,21 @@ def _toml(table: dict) -> str:
     return "\n".join(f"{k} = {json.dumps(v)}" for k, v in table.items())
 
 
+def _refine(**changes) -> RefineConfig:
+    return RefineConfig(
+        **{**CHANGED[RefineConfig], **changes}, problem=FitProblem(**CHANGED[FitProblem]),
+        sampling=Sampling(**CHANGED[Sampling]),
+    )  # fmt: skip
+
+
 def _expected() -> Settings:
-    fill = RefineConfig(**{**CHANGED[RefineConfig], "solver": "gauss_newton", "max_steps": 70})
+    fill = _refine(solver=solver_named("gauss_newton"), max_steps=70)
     return Settings(
         pipeline=Config(
             **CHANGED[Config], nss=NSSConfig(**CHANGED[NSSConfig]), posture=PostureConfig(**CHANGED[PostureConfig])
         ),
         sequence=SequenceConfig(**CHANGED[SequenceConfig], fit_filled=fill),
-        refine=RefineConfig(**CHANGED[RefineConfig]),
+        refine=_refine(),
         capture=CaptureSettings(
             **CHANGED[CaptureSettings],
             silhouettes=SilhouetteSettings(**CHANGED[SilhouetteSettings]),
@@ -98,14 +108,19 @@ def test_the_changes_cover_every_setting():
 
 
 def test_a_file_with_every_setting_changed_gives_the_python_settings(tmp_path):
-    fill = {**CHANGED[RefineConfig], "solver": "gauss_newton", "max_steps": 70}
+    refine = {k: v for k, v in CHANGED[RefineConfig].items() if k != "solver"}
     text = "\n\n".join([
         "[pipeline]\n" + _toml(CHANGED[Config]),
         "[pipeline.nss]\n" + _toml(CHANGED[NSSConfig]),
         "[pipeline.posture]\n" + _toml(CHANGED[PostureConfig]),
         "[sequence]\n" + _toml(CHANGED[SequenceConfig]),
-        "[sequence.fit_filled]\n" + _toml(fill),
-        "[refine]\n" + _toml(CHANGED[RefineConfig]),
+        "[sequence.fit_filled]\n" + _toml({**refine, "max_steps": 70, "solver": "gauss_newton"}),
+        "[sequence.fit_filled.problem]\n" + _toml(CHANGED[FitProblem]),
+        "[sequence.fit_filled.sampling]\n" + _toml(CHANGED[Sampling]),
+        "[refine]\n" + _toml(refine),
+        "[refine.problem]\n" + _toml(CHANGED[FitProblem]),
+        SOLVER_TOML,
+        "[refine.sampling]\n" + _toml(CHANGED[Sampling]),
         "[capture]\n" + _toml(CHANGED[CaptureSettings]),
         "[capture.silhouettes]\n" + _toml(CHANGED[SilhouetteSettings]),
         "[capture.plate_free]\n" + _toml(CHANGED[PlateFreeSettings]),
@@ -156,9 +171,15 @@ def test_nssjax_config_prints_the_defaults_and_they_load_back(tmp_path, capsys):
     assert (tmp_path / "c.toml").read_text() == text and capsys.readouterr().out == ""
     assert main(["config", "-o", str(tmp_path / "c.toml")]) == 1  # never overwritten
     assert "exists" in capsys.readouterr().err
-    keys = "|".join(f.name for f in dataclasses.fields(RefineConfig))
-    uncommented = "\n".join(ln[2:] if re.match(rf"^# (\[refine\]$|({keys}) = )", ln) else ln for ln in lines)
-    path.write_text(uncommented)
+    # (the [refine] table and its sub-tables: every commented key after "# [refine")
+    uncommented, inside = [], False
+    for ln in lines:
+        if ln.startswith("["):
+            inside = False
+        if re.match(r"^# \[refine(\.\w+)?\]$", ln):
+            inside = True
+        uncommented.append(ln[2:] if inside and re.match(r"^# (\[refine|\w+ = )", ln) else ln)
+    path.write_text("\n".join(uncommented))
     assert load_settings(path).refine == RefineConfig()
 
 
@@ -176,6 +197,12 @@ def test_nssjax_config_prints_the_defaults_and_they_load_back(tmp_path, capsys):
         ("[pipeline]\nnss = 3\n", ["nss", "table of NSSConfig", "3"]),
         ("[pipeline]\nconnectivity = 7\n", ["[pipeline]", "connectivity must be 6, 18 or 26"]),  # range: the class's
         ("[pipeline\n", ["not a valid TOML file"]),
+        ("[refine]\nsolver = \"newton\"\n", ["solver", "one of lm, gauss_newton, dogleg, lbfgsb", "'newton'"]),
+        ("[refine.solver]\nname = \"lm\"\nrtl = 1e-5\n", ["'rtl'", "[refine.solver]", "name, rtol, atol, tol"]),
+        ("[refine.solver]\nname = \"lbfgsb\"\nrtol = 1e-5\n", ["[refine.solver] rtol", "lbfgsb"]),
+        ("[refine.solver]\nname = \"lm\"\natol = 0\n", ["[refine.solver]", "atol must be a positive number"]),
+        ("[refine]\nn_points = 3\n", ["'n_points'", "[refine]", "problem, solver, sampling"]),
+        ("[refine.sampling]\nn_points = 0\n", ["[refine.sampling]", "Sampling.n_points"]),
     ],
 )
 def test_unknown_and_mistyped_keys_are_nssjax_errors(tmp_path, text, words):
@@ -187,6 +214,32 @@ def test_unknown_and_mistyped_keys_are_nssjax_errors(tmp_path, text, words):
     assert str(path) in message
     for w in words:
         assert w in message, (w, message)
+
+
+def test_a_solver_by_name_alone_and_one_with_no_file_form(tmp_path):
+    from nssjax.settings_file import to_toml
+
+    path = tmp_path / "s.toml"
+    path.write_text('[refine]\nsolver = "lbfgsb"\n[sequence.fit_filled.solver]\nname = "lbfgsb"\ntol = 1e-4\n')
+    got = load_settings(path)
+    assert got.refine == RefineConfig(solver=solver_named("lbfgsb"))
+    assert got.sequence.fit_filled == RefineConfig(solver=solver_named("lbfgsb", atol=1e-4))
+    path.write_text(to_toml(got))
+    assert load_settings(path) == got
+    own = RefineConfig(solver=optx.IndirectLevenbergMarquardt(rtol=1e-6, atol=1e-6))  # a solver of the user's
+    with pytest.raises(InvalidInputError, match="IndirectLevenbergMarquardt has no TOML form"):
+        to_toml(Settings(refine=own))
+
+
+def test_refine_on_the_command_line_replaces_the_files_solver_keeping_its_tolerances(tmp_path):
+    from nssjax.cli import _run_options, build_parser
+
+    path = tmp_path / "s.toml"
+    path.write_text(SOLVER_TOML + "\n[refine.sampling]\nseed = 3\n")
+    argv = ["run", "x.npz", "-o", "x.bvh", "--config", str(path), "--refine", "gauss_newton"]
+    args = build_parser().parse_args(argv)
+    refine = _run_options(args).refine_config()
+    assert refine == RefineConfig(solver=optx.GaussNewton(rtol=1e-5, atol=1e-7), sampling=Sampling(seed=3))
 
 
 def test_a_missing_file_says_how_to_make_one(tmp_path):

@@ -15,7 +15,7 @@ from nssjax.capture.silhouettes import SilhouetteSettings
 from nssjax.config import Config
 from nssjax.constraints import AnyOf, Boolean, InstanceOf, Integer, OneOf, Real
 from nssjax.errors import InvalidInputError
-from nssjax.refine.config import RefineConfig
+from nssjax.refine.config import LBFGSB, FitProblem, RefineConfig, Sampling
 from nssjax.runner import RunOptions
 from nssjax.settings_file import CaptureSettings
 from nssjax.sim.mjcf import SimSettings
@@ -28,8 +28,12 @@ BAD = {  # class: [(field, value)]: a bool for an int, a negative for a positive
     NSSConfig: [("n_shells", True), ("n_shells", 1), ("shell_rule", "equal"), ("clustering", "knn"),
                 ("box_scale", -1.0), ("max_limbs", True), ("max_branching", 0), ("max_gap", -1),
                 ("shepard_k", 2.5), ("merge_branch_fraction", 1.0)],
-    RefineConfig: [("max_steps", True), ("n_points", -4), ("solver", "newton"), ("caps", "some"),
-                   ("shape_rounds", -1), ("rtol", 0.0), ("prior_mm", -1.0), ("atol", float("nan"))],
+    RefineConfig: [("max_steps", True), ("shape_steps", 0), ("solver", "newton"), ("solver", None),
+                   ("problem", {}), ("sampling", FitProblem())],
+    FitProblem: [("caps", "some"), ("shape_rounds", -1), ("prior_mm", -1.0), ("tau_mm", float("nan")),
+                 ("samples_around", 0)],
+    Sampling: [("n_points", -4), ("min_points", True)],
+    LBFGSB: [("tol", 0.0), ("tol", float("nan"))],
     RunOptions: [("fps", True), ("fps", -10.0), ("voxel_mm", 0), ("cutoff_hz", -1.0), ("units", "inch"),
                  ("up", "x"), ("ghosts", "yes"), ("subjects", True), ("subjects", 0), ("subjects", "some"),
                  ("config", {}), ("sequence", 3), ("channel_order", 3)],
@@ -55,7 +59,7 @@ def test_defaults_construct_and_bad_values_name_the_field(cls):
 
 
 def test_numpy_scalars_and_the_values_that_were_accepted_still_are():
-    assert RefineConfig(n_points=np.int64(128), tau_mm=np.float32(4.0)).n_points == 128
+    assert Sampling(n_points=np.int64(128)).n_points == 128 and FitProblem(tau_mm=np.float32(4.0)).tau_mm == 4.0
     assert NSSConfig(n_shells=25.0, max_limbs=np.int64(5), max_branching=np.int32(2)).n_shells == 25
     assert Config(min_voxels=50.0, epsilon_mm=30.0, connectivity=7).connectivity == 7  # connectivity: the grid's only
     o = RunOptions(fps=np.float64(25), cutoff_hz=0, subjects=np.int64(2), ghosts=np.bool_(False), units=None)

@@ -17,7 +17,10 @@ from nssjax.evaluation import TARGET_JOINTS, score_motion
 from nssjax.kinematics.model import JOINT_NAMES, KinematicModel, forward_kinematics, locals_from_globals
 from nssjax.kinematics.rotations import rotvec_to_matrix
 from nssjax.refine import (
+    LBFGSB,
+    FitProblem,
     RefineConfig,
+    Sampling,
     body_distances,
     body_distances_reference,
     exp_so3,
@@ -26,6 +29,7 @@ from nssjax.refine import (
     refine_frame,
     refine_motion_with_report,
     solve_frame,
+    solver_named,
 )
 from nssjax.refine.model import HEAD, cap_samples, free_ends
 from nssjax.refine.residuals import frame_residuals
@@ -116,7 +120,8 @@ def test_perturbed_pose_converges_back(solver):
     angles[1] = 0.0  # the head is a sphere around its centre: its tilt is seen only through the centre
     G_pert = rotvec_to_matrix(axes * angles[:, None]) @ G  # every body's frame 10-20 degrees off
     # the trunk is perturbed too: its prior (strong by default, see residuals) as weak as the limbs'
-    cfg = RefineConfig(solver=solver, n_points=512, max_steps=100, prior_mm=0.1, trunk_prior_mm=0.1)
+    problem = FitProblem(prior_mm=0.1, trunk_prior_mm=0.1)
+    cfg = RefineConfig(problem, solver_named(solver), Sampling(n_points=512), max_steps=100)
     pose, rep = refine_frame(model, (root + rng.normal(scale=15, size=3), G_pert), P, cfg)
     truth = np.asarray(forward_kinematics(model, root, G))
     before = _angles_deg(np.asarray(forward_kinematics(model, root, G_pert)), truth)
@@ -144,9 +149,13 @@ def test_implicit_gradient_matches_finite_differences():
     # the data term alone (smooth: softplus, soft minimum, smooth norm) and a firm prior: with the
     # volume term, the trilinear field's kinks make the solve's output non-smooth in the points
     # (central differences change sign between h = 1e-2, 1e-3, 1e-4), see refine.md
-    cfg = RefineConfig(n_points=150, max_steps=200, rtol=1e-12, atol=1e-12, prior_mm=30.0, volume_weight=0.0)
+    cfg = RefineConfig(
+        FitProblem(prior_mm=30.0, volume_weight=0.0), solver_named("lm", 1e-12, 1e-12), Sampling(n_points=150),
+        max_steps=200,
+    )
     L = locals_from_globals(G, model.parents) @ rotvec_to_matrix(np.full((10, 3), 0.05))
-    base = jax.tree.map(lambda a: a[0], make_frames((root + 10.0)[None], np.asarray(L)[None], [P], cfg, "test"))
+    frames = make_frames((root + 10.0)[None], np.asarray(L)[None], [P], cfg.sampling, "test")
+    base = jax.tree.map(lambda a: a[0], frames)
     root0, L, w = base.root0, base.local0, jnp.asarray(rng.normal(size=(10, 2, 3)))
 
     def scalar(points):  # the volume's distance field stays that of P: a derivative in the points alone
@@ -178,14 +187,78 @@ def test_degenerate_input_raises_nssjax_errors(points, error):
 
 
 def test_config_is_validated():
-    with pytest.raises(InvalidInputError, match="solver"):
-        RefineConfig(solver="newton")
-    with pytest.raises(InvalidInputError, match="n_points"):
-        RefineConfig(n_points=0)
-    with pytest.raises(InvalidInputError, match="prior_mm"):
-        RefineConfig(prior_mm=-1.0)
+    with pytest.raises(InvalidInputError, match="RefineConfig.solver"):
+        RefineConfig(solver="newton")  # a solver object, not a name
+    with pytest.raises(InvalidInputError, match="lm, gauss_newton, dogleg, lbfgsb"):
+        solver_named("newton")
+    with pytest.raises(InvalidInputError, match="rtol"):
+        solver_named("lm", rtol=0.0)
+    with pytest.raises(InvalidInputError, match="LBFGSB.tol"):
+        LBFGSB(tol=-1.0)
+    with pytest.raises(InvalidInputError, match="Sampling.n_points"):
+        Sampling(n_points=0)
+    with pytest.raises(InvalidInputError, match="FitProblem.prior_mm"):
+        FitProblem(prior_mm=-1.0)
     with pytest.raises(InvalidInputError, match="caps"):
-        RefineConfig(caps="ends")
+        FitProblem(caps="ends")
+    with pytest.raises(InvalidInputError, match="RefineConfig.problem"):
+        RefineConfig(problem=Sampling())
+    with pytest.raises(InvalidInputError, match="RefineConfig.max_steps"):
+        RefineConfig(max_steps=0)
+
+
+def test_solver_names_map_to_solver_objects():
+    # the names users type (--refine, a settings file) and the objects they stand for
+    import optimistix as optx
+
+    from nssjax.refine import SOLVERS, solver_name
+    from nssjax.refine.config import solver_settings
+
+    assert RefineConfig().solver == optx.LevenbergMarquardt(rtol=1e-6, atol=1e-6) == solver_named("lm")
+    assert solver_named("gauss_newton", 1e-5, 1e-7) == optx.GaussNewton(rtol=1e-5, atol=1e-7)
+    assert solver_named("dogleg") == optx.Dogleg(rtol=1e-6, atol=1e-6)
+    assert solver_named("lbfgsb", atol=1e-4) == LBFGSB(tol=1e-4)
+    assert [solver_name(solver_named(n)) for n in SOLVERS] == list(SOLVERS)
+    assert solver_name(optx.IndirectLevenbergMarquardt(rtol=1e-6, atol=1e-6)) == "IndirectLevenbergMarquardt"
+    assert solver_settings(solver_named("dogleg", 1e-5, 1e-7)) == {"name": "dogleg", "rtol": 1e-5, "atol": 1e-7}
+    assert solver_settings(LBFGSB(tol=1e-4)) == {"name": "lbfgsb", "tol": 1e-4}
+
+
+def test_equal_configs_share_a_compilation_and_a_given_solver_is_used():
+    # optimistix's solvers hash and compare by value: equal RefineConfigs (built apart) are one
+    # static jit argument, one compilation; the solver object given is the one that runs
+    import optimistix as optx
+
+    from nssjax.refine import fit_frame
+
+    model, (root, G) = _model(), _pose(None)
+    P = _voxels(model, root, G, 40.0)
+    L0 = np.asarray(locals_from_globals(G, model.parents)) @ rotvec_to_matrix(np.full((10, 3), 0.1))
+
+    def cfg(solver):
+        return RefineConfig(FitProblem(volume_weight=0.0), solver, Sampling(n_points=128), max_steps=30)
+
+    a, b = cfg(optx.Dogleg(rtol=1e-5, atol=1e-5)), cfg(optx.Dogleg(rtol=1e-5, atol=1e-5))
+    assert a == b and hash(a) == hash(b) and a.solver is not b.solver
+    frame = jax.tree.map(lambda x: x[0], make_frames(root[None], L0[None], [P], a.sampling, "test"))
+    n = fit_frame.jitted._cache_size()
+    out_a = fit_frame(model, frame, a)
+    assert fit_frame.jitted._cache_size() == n + 1
+    out_b = fit_frame(model, frame, b)
+    assert fit_frame.jitted._cache_size() == n + 1  # b is a's compilation
+    np.testing.assert_array_equal(np.asarray(out_a[0]), np.asarray(out_b[0]))
+    # the dogleg's own result: what optimistix's least_squares gives with that solver object
+    from nssjax.refine.solve import _frame_fn
+
+    fn = lambda y, args: _frame_fn(y, (args[0], args[1], a.problem))  # noqa: E731
+    sol = optx.least_squares(
+        fn, optx.Dogleg(rtol=1e-5, atol=1e-5), jnp.zeros(33), args=(model, frame), max_steps=30, throw=False,
+    )  # fmt: skip
+    np.testing.assert_allclose(np.asarray(out_a[0]), np.asarray(sol.value), rtol=1e-9, atol=1e-9)
+    assert int(out_a[1]) == int(sol.stats["num_steps"])
+    lm = fit_frame(model, frame, cfg(optx.LevenbergMarquardt(rtol=1e-5, atol=1e-5)))  # another solver: another fit
+    assert fit_frame.jitted._cache_size() == n + 2
+    assert not np.allclose(np.asarray(lm[0]), np.asarray(out_a[0]), rtol=0, atol=1e-9)
 
 
 @pytest.fixture(scope="module")
@@ -197,7 +270,7 @@ def walking_25mm():
 
 def test_refinement_lowers_joint_error_on_synthetic_frames(walking_25mm):
     motion, gt = walking_25mm
-    refined, rep = refine_motion_with_report(motion, RefineConfig(n_points=384, max_steps=40))
+    refined, rep = refine_motion_with_report(motion, RefineConfig(sampling=Sampling(n_points=384), max_steps=40))
     cols = [JOINT_NAMES.index(j) for j in TARGET_JOINTS]
     before = np.nanmean(score_motion(motion.joints, gt).joint_error_mm[:, cols], axis=1)
     after = np.nanmean(score_motion(refined.joints, gt).joint_error_mm[:, cols], axis=1)
@@ -208,7 +281,7 @@ def test_refinement_lowers_joint_error_on_synthetic_frames(walking_25mm):
 
 
 def test_run_refines_the_single_frame_posture():
-    cfg = RefineConfig(n_points=256, max_steps=10)
+    cfg = RefineConfig(sampling=Sampling(n_points=256), max_steps=10)
     res = nssjax.run(S.demo_volume(50.0), refine=cfg)
     assert res.posture is not None  # the demo body's five limbs at a chest and a pelvis
     assert res.refinement is not None and res.refinement.cost_after[0] <= res.refinement.cost_before[0]
@@ -242,12 +315,12 @@ def test_cap_term_charges_only_a_model_end_outside_the_volume():
     # brute-force distance to the voxels
     model, (root, G) = _model(), _pose(None)
     voxel, M = 25.0, 6
-    cfg = RefineConfig(caps="free", samples_around=M, n_points=256)
+    cfg = RefineConfig(FitProblem(caps="free", samples_around=M), sampling=Sampling(n_points=256))
     seg = jnp.asarray(forward_kinematics(model, root, G))
     caps = tuple((b, 1) for b in free_ends(model.parents))
     pts = np.asarray(cap_samples(seg, jnp.asarray(G), jnp.asarray(model.radii), caps, M))
-    n_surf = 10 * cfg.samples_per_body * (M + 1)
-    w = np.sqrt(cfg.volume_weight / (n_surf + len(pts)))
+    n_surf = 10 * cfg.problem.samples_per_body * (M + 1)
+    w = np.sqrt(cfg.problem.volume_weight / (n_surf + len(pts)))
     L0 = np.asarray(locals_from_globals(G, model.parents))
     lower = np.isin(np.arange(10), [3, 5, 7, 9])
     for grow in (80.0, -80.0):
@@ -255,10 +328,11 @@ def test_cap_term_charges_only_a_model_end_outside_the_volume():
             model.lengths + np.where(lower, grow, 0.0), model.radii + max(grow, 0.0) / 2, model.offsets
         )
         V = _voxels(other, root, G, voxel)
-        frame = jax.tree.map(lambda a: a[0], make_frames(root[None], L0[None], [V], cfg, "test"))
-        r = np.asarray(jax.jit(frame_residuals, static_argnames="cfg")(jnp.zeros(33), model, frame, cfg))
-        assert len(r) == cfg.n_points + n_surf + len(pts) + 33
-        r_caps = r[cfg.n_points + n_surf : cfg.n_points + n_surf + len(pts)] / w
+        frame = jax.tree.map(lambda a: a[0], make_frames(root[None], L0[None], [V], cfg.sampling, "test"))
+        r = np.asarray(jax.jit(frame_residuals, static_argnames="problem")(jnp.zeros(33), model, frame, cfg.problem))
+        n = cfg.sampling.n_points
+        assert len(r) == n + n_surf + len(pts) + 33
+        r_caps = r[n + n_surf : n + n_surf + len(pts)] / w
         if grow > 0:
             assert r_caps.max() < 0.01  # every cap sample well inside the volume
         else:

@@ -220,7 +220,19 @@ def test_run_options_refuse_bad_values(kwargs, message):
 
 def test_run_options_paths_and_settings():
     o = RunOptions(figures="figs", refine="gauss_newton", cutoff_hz=0, sequence=NO_FIT)
-    assert o.figures == Path("figs") and o.refine_config().solver == "gauss_newton"
+    from nssjax.refine import FitProblem, RefineConfig, solver_named
+
+    assert o.figures == Path("figs") and o.refine_config().solver == solver_named("gauss_newton")
+    # the report names the solver and its tolerances (not the optimistix object's internals)
+    fill = RefineConfig(FitProblem(smoothness_mm=1.0), solver_named("lbfgsb", atol=1e-4), max_steps=70)
+    o2 = dataclasses.replace(o, sequence=dataclasses.replace(NO_FIT, fit_filled=fill))
+    s = build_report(None, input=Path("missing.npz"), options=o2, error="x")["settings"]
+    json.dumps(s, allow_nan=False)
+    assert s["run"]["refine_solver"] == "gauss_newton"
+    assert s["refine"]["solver"] == {"name": "gauss_newton", "rtol": 1e-6, "atol": 1e-6}
+    assert s["refine"]["max_steps"] == 40 and s["refine"]["sampling"] == {"n_points": 384, "min_points": 20, "seed": 0}
+    assert s["fill_fit"]["solver"] == {"name": "lbfgsb", "tol": 1e-4} == s["sequence"]["fit_filled"]["solver"]
+    assert s["fill_fit"]["problem"]["smoothness_mm"] == 1.0 and s["fill_fit"]["max_steps"] == 70
     seq = o.sequence_config()
     assert seq.cutoff_hz == 0.0 and seq.fit_filled is False
     assert o.report_path([Path("a") / "m.bvh"]) == Path("a") / "report.json"

@@ -101,13 +101,13 @@ def test_prepared_fields_give_the_same_fit(frames):
     start = root[None] + 20.0
     want = fit_poses(model, start, L, [V], cfg)
     eye = np.tile(np.eye(3), (1, len(model.parents), 1, 1))
-    prepared = make_frames(np.zeros((1, 3)), eye, [V], cfg, "test")  # its pose is ignored
+    prepared = make_frames(np.zeros((1, 3)), eye, [V], cfg.sampling, "test")  # its pose is ignored
     got = fit_poses(model, start, L, [V], cfg, prepared=prepared)
     for a, b in zip(want, got, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
     # and the field and points are the prepared ones: prepared from the voxels moved 100 mm,
     # the fit differs (measured: the bodies 12-28 degrees off the fit above, the root held by its prior)
-    moved = make_frames(np.zeros((1, 3)), eye, [V + [100.0, 0.0, 0.0]], cfg, "test")
+    moved = make_frames(np.zeros((1, 3)), eye, [V + [100.0, 0.0, 0.0]], cfg.sampling, "test")
     r, g, _, _ = fit_poses(model, start, L, [V], cfg, prepared=moved)
     fit = np.asarray(forward_kinematics(model, want[0][0], want[1][0]))
     assert _angles_deg(np.asarray(forward_kinematics(model, r[0], g[0])), fit).max() > 10.0
@@ -116,7 +116,8 @@ def test_prepared_fields_give_the_same_fit(frames):
     pts, roots = [V, V0, V], np.stack([root, root + 20.0, root - 20.0])
     L3 = np.asarray(locals_from_globals(np.stack([G, Gr, G]), model.parents))
     want3 = fit_poses(model, roots, L3, pts, cfg)
-    prep3 = make_frames(np.zeros((3, 3)), np.tile(np.eye(3), (3, len(model.parents), 1, 1)), pts, cfg, "test")
+    eye3 = np.tile(np.eye(3), (3, len(model.parents), 1, 1))
+    prep3 = make_frames(np.zeros((3, 3)), eye3, pts, cfg.sampling, "test")
     for a, b in zip(want3, fit_poses(model, roots, L3, pts, cfg, prepared=prep3), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9)
     with pytest.raises(InvalidInputError, match="prepared frames for 1 frames, 2 point sets"):
@@ -231,9 +232,11 @@ def test_weights_are_traced_one_compilation_for_both_passes_and_the_constant_pro
 
     model, root, G, Gr, V = frames
     cfg = RefineConfig(max_steps=100)
-    coarse = dataclasses.replace(cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+    coarse = dataclasses.replace(
+        cfg, problem=dataclasses.replace(cfg.problem, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+    )
     L = np.asarray(locals_from_globals(G[None], model.parents))
-    prepared = make_frames(root[None], L, [V], cfg, "test")
+    prepared = make_frames(root[None], L, [V], cfg.sampling, "test")
     fit_frames(model, prepared, cfg)
     n = fit_frames.jitted._cache_size()
     traced = fit_frames(model, prepared, coarse)

@@ -14,7 +14,8 @@ A JSON object (strict JSON: no NaN; a missing number is ``null``) with the keys:
 - ``warnings`` (the sequence's) and ``messages`` (every diagnostic line the run printed);
 - ``settings``: the run's options and every field of the settings objects it ran with
   (``config``: ``nssjax.Config`` with its ``NSSConfig``; ``sequence``: ``SequenceConfig``; ``refine``:
-  ``RefineConfig`` or null; ``fill_fit``: the ``RefineConfig`` of the filled frames' fits or null);
+  ``RefineConfig`` or null, its ``solver`` as ``{"name", "rtol", "atol"}`` (``lbfgsb``: ``tol``);
+  ``fill_fit``: the ``RefineConfig`` of the filled frames' fits or null);
 - ``versions``: nssjax, JAX, jaxlib, NumPy, Python; ``device``: JAX's backend, device kind and count,
   the platform;
 - ``timings``: seconds per stage of the run (``load``, ``sequence``, ``write``, ``figures``,
@@ -188,6 +189,7 @@ def _subjects(subjects, outputs) -> list[dict]:
 
 def _settings(options, fps) -> dict:
     from ..config import Config
+    from ..refine.config import solver_name
 
     if options is None:
         return {}
@@ -198,14 +200,28 @@ def _settings(options, fps) -> dict:
         if f.name not in ("config", "sequence", "refine")
     }
     run["fps_used"] = jsonable(fps)
-    run["refine_solver"] = None if options.refine is None else options.refine_config().solver
+    refine = options.refine_config()
+    run["refine_solver"] = None if refine is None else solver_name(refine.solver)
+    seq_json = jsonable(seq)
+    if dataclasses.is_dataclass(seq.fit_filled):
+        seq_json["fit_filled"] = _refine_json(seq.fit_filled)
     return {
         "run": run,
         "config": jsonable(options.config or Config()),
-        "sequence": jsonable(seq),
-        "refine": jsonable(options.refine_config()),
-        "fill_fit": jsonable(seq.fill_fit_config()),
+        "sequence": seq_json,
+        "refine": _refine_json(refine),
+        "fill_fit": _refine_json(seq.fill_fit_config()),
     }
+
+
+def _refine_json(cfg):
+    """A ``RefineConfig`` (or None) as JSON data, its solver as its name and tolerances
+    (``refine.config.solver_settings``), not the optimistix object's internals."""
+    if cfg is None:
+        return None
+    from ..refine.config import solver_settings
+
+    return {**jsonable(cfg), "solver": solver_settings(cfg.solver)}
 
 
 def build_report(

@@ -1,8 +1,15 @@
 """Model-based refinement: the model-free pose polished by fitting the articulated model's
 surface to the voxels (least squares with optimistix; bounded with jaxopt).
 
->>> from nssjax.refine import RefineConfig, refine_motion
->>> # motion = refine_motion(nssjax.run_sequence(volumes, fps=10), RefineConfig(solver="lm"))
+>>> import optimistix as optx
+>>> from nssjax.refine import FitProblem, RefineConfig, Sampling, refine_motion, solver_named
+>>> cfg = RefineConfig(FitProblem(smoothness_mm=1.0), optx.Dogleg(rtol=1e-5, atol=1e-5), Sampling(n_points=256))
+>>> bounded = RefineConfig(solver=solver_named("lbfgsb"))  # by the name --refine takes: nssjax.refine.LBFGSB()
+>>> # motion = refine_motion(nssjax.run_sequence(volumes, fps=10), cfg)
+
+``RefineConfig`` holds the problem (``FitProblem``: the objective and its bounds), the solver (any
+optimistix least-squares solver object, or ``LBFGSB``: jaxopt's bounded L-BFGS-B) with its
+iteration limits, and the sampling of the voxels (``Sampling``).
 
 ``refine_posture``, ``refine_motion`` and ``refine_motion_with_report`` refine the sequence stage's
 results and live in ``nssjax.sequence.refinement`` (above this package); they are re-exported
@@ -16,12 +23,14 @@ from .api import (
     make_frames,
     refine_frame,
 )
-from .config import SOLVERS, RefineConfig
+from .config import LBFGSB, SOLVERS, FitProblem, RefineConfig, Sampling, solver_name, solver_named
 from .model import body_distances, body_distances_reference, exp_so3, model_distance, pose_from_increment
 from .solve import fit_frame, fit_frames, fit_sequence, solve_frame
 
 __all__ = [
+    "LBFGSB",
     "SOLVERS",
+    "FitProblem",
     "RefineConfig",
     "RefineReport",
     "RefinedPose",
@@ -39,7 +48,10 @@ __all__ = [
     "refine_motion",
     "refine_motion_with_report",
     "refine_posture",
+    "Sampling",
     "solve_frame",
+    "solver_name",
+    "solver_named",
 ]
 
 _SEQUENCE_LEVEL = ("refine_motion", "refine_motion_with_report", "refine_posture")

@@ -23,7 +23,7 @@ from ..kinematics.model import KinematicModel, joint_positions, locals_from_glob
 from ..kinematics.posture import Posture
 from ..kinematics.rotations import nearest_rotation
 from ..types import frozen
-from .config import RefineConfig
+from .config import RefineConfig, Sampling, solver_name
 from .model import pose_from_increment
 from .residuals import Frame
 from .sdf import lattice_spacing, stack_sdfs
@@ -62,7 +62,8 @@ class RefineReport:
     summed over the shape stage's rounds), cost ``0.5 |r|^2`` (mm^2) before (the sequence pass's
     pose and model) and after, convergence (of the last pose solve); wall time (s, compilation
     included on a first call) and per frame. ``shape``: the fitted shape (``refine.shape``; None
-    without a shape stage) and ``shape_iterations`` its solver's iterations over all rounds."""
+    without a shape stage) and ``shape_iterations`` its solver's iterations over all rounds.
+    ``solver``: the solver's name (``config.solver_name``)."""
 
     solver: str
     iterations: np.ndarray
@@ -87,7 +88,7 @@ class RefineReport:
         )
 
 
-def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False):
+def _points(points, sampling: Sampling, what: str, *, allow_empty: bool = False):
     """(all points or None, fixed-size (n_points, 3) points, their mask); NaN or too few points
     are errors (or, with ``allow_empty``, an all-masked frame)."""
     P = np.asarray(points, dtype=np.float64) if points is not None else np.zeros((0, 3))
@@ -95,26 +96,27 @@ def _points(points, cfg: RefineConfig, what: str, *, allow_empty: bool = False):
         raise InvalidInputError(f"{what}: points must have shape (N, 3), got {P.shape}")
     if not np.all(np.isfinite(P)):
         raise InvalidInputError(f"{what}: points contain NaN or infinite coordinates; pass the volume's voxel centres")
-    n, k = len(P), cfg.n_points
-    if n < cfg.min_points:
+    n, k = len(P), sampling.n_points
+    if n < sampling.min_points:
         if allow_empty:
             return None, np.zeros((k, 3)), np.zeros(k)
         raise EmptyVolumeError(
-            f"{what}: {n} voxel point(s), the refinement needs at least {cfg.min_points} (RefineConfig.min_points)"
+            f"{what}: {n} voxel point(s), the refinement needs at least {sampling.min_points} (Sampling.min_points)"
         )
     if n > k:
-        return P, P[np.sort(np.random.default_rng(cfg.seed).choice(n, k, replace=False))], np.ones(k)
+        return P, P[np.sort(np.random.default_rng(sampling.seed).choice(n, k, replace=False))], np.ones(k)
     mask = np.zeros(k)
     mask[:n] = 1.0
     return P, np.concatenate([P, np.broadcast_to(P[0], (k - n, 3))]), mask
 
 
 def make_frames(
-    root0, local0, point_sets, cfg: RefineConfig, what: str, *, allow_empty: bool = False, grid_at_least=None
+    root0, local0, point_sets, sampling: Sampling, what: str, *, allow_empty: bool = False, grid_at_least=None
 ) -> Frame:
-    """Batched ``Frame`` (leading axis T) of initial poses and point sets, with their fields
-    (on a common grid of at least the shape ``grid_at_least``)."""
-    PM = [_points(p, cfg, f"{what} frame {t}", allow_empty=allow_empty) for t, p in enumerate(point_sets)]
+    """Batched ``Frame`` (leading axis T) of initial poses and point sets (each sampled by
+    ``sampling``: ``RefineConfig.sampling``), with their fields (on a common grid of at least the
+    shape ``grid_at_least``)."""
+    PM = [_points(p, sampling, f"{what} frame {t}", allow_empty=allow_empty) for t, p in enumerate(point_sets)]
     full = [f for f, _, _ in PM]
     spacings = [lattice_spacing(f) if f is not None else 1.0 for f in full]
     grid, origin, spacing = stack_sdfs(full, spacings, at_least=grid_at_least)
@@ -143,23 +145,23 @@ def refine_frame(
     """Polish one pose of ``model`` against one frame's voxel points (mm).
 
     ``pose`` is a ``Posture`` (its pelvis and body frames) or a pair ``(root (3,), global
-    rotations (B, 3, 3))``. Raises ``EmptyVolumeError`` for fewer than ``config.min_points``
+    rotations (B, 3, 3))``. Raises ``EmptyVolumeError`` for fewer than ``config.sampling.min_points``
     points and ``InvalidInputError`` for non-finite ones.
     """
     cfg = config or RefineConfig()
-    if cfg.smoothness_mm > 0:
-        cfg = dataclasses.replace(cfg, smoothness_mm=0.0)  # one frame: nothing to be smooth with
+    if cfg.problem.smoothness_mm > 0:  # one frame: nothing to be smooth with
+        cfg = dataclasses.replace(cfg, problem=dataclasses.replace(cfg.problem, smoothness_mm=0.0))
     root, G = (pose.pelvis, pose.global_rotations) if isinstance(pose, Posture) else pose
     root, G = _check_pose(model, root, G, "refine_frame")
     L0 = np.asarray(locals_from_globals(G, model.parents))
-    frame = jax.tree.map(lambda a: a[0], make_frames(root[None], L0[None], [points], cfg, "refine_frame"))
+    frame = jax.tree.map(lambda a: a[0], make_frames(root[None], L0[None], [points], cfg.sampling, "refine_frame"))
     t = time.perf_counter()
     y, steps, ok, c0, c1 = jax.block_until_ready(fit_frame(model, frame, cfg))
     seconds = time.perf_counter() - t
     r, Gr, seg = (np.asarray(a, dtype=np.float64) for a in pose_from_increment(model, frame.root0, frame.local0, y))
     out = RefinedPose(r, Gr, np.asarray(locals_from_globals(Gr, model.parents)), seg)
     rep = RefineReport(
-        cfg.solver, np.array([int(steps)]), np.array([float(c0)]), np.array([float(c1)]),
+        solver_name(cfg.solver), np.array([int(steps)]), np.array([float(c0)]), np.array([float(c1)]),
         np.array([bool(ok)]), seconds, np.array([True]),
     )  # fmt: skip
     return out, rep
@@ -181,7 +183,7 @@ def fit_poses(
     The frames are padded to a power of two (copies of the first, dropped after), so that a
     sequence pass fitting a varying number of frames compiles a few times, not once per count;
     ``grid_at_least`` (``sdf.grid_shape``) gives calls on different frames one field shape.
-    Every point set needs ``config.min_points`` points (else ``EmptyVolumeError``).
+    Every point set needs ``config.sampling.min_points`` points (else ``EmptyVolumeError``).
 
     ``prepared``: these point sets' ``make_frames`` (leading axis T; its poses are ignored), for
     callers that fit the same frames from several starts: the fields are built once, not per
@@ -199,7 +201,7 @@ def fit_poses(
     root0, local0 = np.concatenate([root0, root0[pad]]), np.concatenate([local0, local0[pad]])
     if prepared is None:
         pts = list(point_sets) + [point_sets[0]] * len(pad)
-        frames = make_frames(root0, local0, pts, cfg, "fit", grid_at_least=grid_at_least)
+        frames = make_frames(root0, local0, pts, cfg.sampling, "fit", grid_at_least=grid_at_least)
     else:
         if prepared.points.shape[0] != T:
             raise InvalidInputError(f"fit_poses: prepared frames for {prepared.points.shape[0]} frames, {T} point sets")

@@ -1,33 +1,123 @@
-"""``RefineConfig``: the settings of the model-based refinement, validated in one place."""
+"""The settings of the model-based refinement, validated in one place: ``RefineConfig`` holds what
+is fitted (``FitProblem``: the objective and its bounds), how (``solver``: an optimistix
+least-squares solver object, or ``LBFGSB`` for jaxopt's bounded L-BFGS-B; with the iteration
+limits ``max_steps`` and ``shape_steps``) and on which voxels (``Sampling``).
+
+>>> import optimistix as optx
+>>> cfg = RefineConfig(FitProblem(smoothness_mm=1.0), optx.Dogleg(rtol=1e-5, atol=1e-5), Sampling(n_points=256))
+
+Every piece is frozen and hashable (optimistix's solvers hash and compare by value): a
+``RefineConfig`` is the static argument of one compilation per setting and shape.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
-from ..constraints import Integer, OneOf, Real, validate
+import optimistix as optx
 
-__all__ = ["CAPS", "SOLVERS", "RefineConfig"]
+from ..constraints import InstanceOf, Integer, OneOf, Real, validate
+from ..errors import InvalidInputError
+
+__all__ = [
+    "CAPS",
+    "LBFGSB",
+    "SOLVERS",
+    "FitProblem",
+    "RefineConfig",
+    "Sampling",
+    "Solver",
+    "solver_name",
+    "solver_named",
+    "solver_settings",
+    "solver_tolerances",
+]
 
 CAPS = ("none", "free", "all")
 
 SOLVERS = ("lm", "gauss_newton", "dogleg", "lbfgsb")
-"""``lm``, ``gauss_newton``, ``dogleg``: ``optimistix.least_squares`` (unbounded);
-``lbfgsb``: jaxopt's bounded L-BFGS-B on the sum of squares, with the box of
-``max_rotation_deg`` / ``max_shift_mm`` around the model-free pose (optimistix has no bounds)."""
+"""The solvers by the names users type (``--refine``, a settings file's ``[refine.solver] name``;
+``solver_named``): ``lm``, ``gauss_newton``, ``dogleg``: ``optimistix.least_squares`` with
+``optx.LevenbergMarquardt``, ``optx.GaussNewton``, ``optx.Dogleg`` (unbounded); ``lbfgsb``:
+jaxopt's bounded L-BFGS-B (``LBFGSB``) on the sum of squares, with the box of
+``FitProblem.max_rotation_deg`` / ``max_shift_mm`` around the model-free pose (optimistix has no
+bounds)."""
+
+_OPTX = {"lm": optx.LevenbergMarquardt, "gauss_newton": optx.GaussNewton, "dogleg": optx.Dogleg}
 
 
 @dataclass(frozen=True)
-class RefineConfig:
-    """Settings of the refinement (hashable: one compilation per setting and shape).
+class LBFGSB:
+    """jaxopt's bounded L-BFGS-B as the refinement's solver (on the sum of squares, boxed by
+    ``FitProblem.max_rotation_deg``, ``max_shift_mm`` and ``max_shape``).
 
     Args:
-        solver: one of ``SOLVERS``.
-        max_steps: iterations at most (per frame, or for the whole sequence when solved jointly).
-        rtol, atol: the solver's convergence tolerances (optimistix's meaning; for ``lbfgsb`` the
-            gradient tolerance is ``atol``).
-        n_points: voxels used per frame: more are subsampled (fixed seed), fewer padded and masked,
-            so one compilation serves every frame.
-        min_points: fewer voxels than this in a frame is an ``EmptyVolumeError``.
+        tol: the gradient tolerance: converged when the projected gradient's norm is at most this.
+    """
+
+    tol: float = 1e-6
+
+    _constraints = {"tol": Real(0.0, lo_open=True)}
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+Solver = optx.AbstractLeastSquaresSolver | LBFGSB
+"""What ``RefineConfig.solver`` takes: any optimistix least-squares solver object, or ``LBFGSB``."""
+
+_TOLERANCE = Real(0.0, lo_open=True)
+
+
+def solver_named(name: str, rtol: float = 1e-6, atol: float = 1e-6) -> Solver:
+    """The solver object of a name in ``SOLVERS`` (what ``--refine`` and a settings file type):
+    ``optx.LevenbergMarquardt(rtol, atol)``, ``optx.GaussNewton``, ``optx.Dogleg``, or
+    ``LBFGSB(tol=atol)``."""
+    if not (isinstance(name, str) and name in SOLVERS):
+        raise InvalidInputError(f"the refinement's solver must be one of {', '.join(SOLVERS)}, got {name!r}")
+    for what, v in (("rtol", rtol), ("atol", atol)):
+        if not _TOLERANCE.ok(v):
+            raise InvalidInputError(f"the solver's {what} must be {_TOLERANCE.describe()}, got {v!r}")
+    if name == "lbfgsb":
+        return LBFGSB(tol=float(atol))
+    return _OPTX[name](rtol=float(rtol), atol=float(atol))
+
+
+def solver_name(solver: Solver) -> str:
+    """The name in ``SOLVERS`` of a solver object (of the class ``solver_named`` makes), else its
+    class's name (a user's own optimistix solver): what reports and summaries print."""
+    if isinstance(solver, LBFGSB):
+        return "lbfgsb"
+    return next((n for n, cls in _OPTX.items() if type(solver) is cls), type(solver).__name__)
+
+
+def solver_settings(solver: Solver) -> dict:
+    """A solver as plain data: its ``name`` (``solver_name``) and tolerances (``rtol``, ``atol``;
+    ``LBFGSB``: ``tol``), what the run report and a settings file's ``[refine.solver]`` table hold;
+    ``solver_named(**it)`` (``tol`` as ``atol``) gives back a solver ``solver_named`` made."""
+    if isinstance(solver, LBFGSB):
+        return {"name": "lbfgsb", "tol": solver.tol}
+    out: dict = {"name": solver_name(solver)}
+    for k in ("rtol", "atol"):
+        if hasattr(solver, k):
+            out[k] = float(getattr(solver, k))
+    return out
+
+
+def solver_tolerances(solver: Solver) -> tuple[float, float]:
+    """``(rtol, atol)`` of a solver (``LBFGSB``: its ``tol`` for both): what a solver named instead
+    of it (``--refine`` over a settings file) keeps."""
+    if isinstance(solver, LBFGSB):
+        return solver.tol, solver.tol
+    return float(getattr(solver, "rtol", 1e-6)), float(getattr(solver, "atol", 1e-6))
+
+
+@dataclass(frozen=True)
+class FitProblem:
+    """What the refinement fits: the objective (its terms and weights) and the bounds of the
+    bounded solver.
+
+    Args:
         tau_mm: softness of the minimum over bodies (and over voxels in the coverage term).
         hinge_mm: softness of the outside-only data term ``h softplus(d / h)``: a voxel inside the
             model costs (almost) nothing, one outside costs its distance to the surface.
@@ -67,21 +157,13 @@ class RefineConfig:
             experiments/results/refine.md, mean per-clip reduction 27% -> 23% after one round: the
             capsules' best surface fit, the torso's radius 14-17% thinner, is not the joints'
             best). ``refine_frame`` (one frame) never fits a shape.
-        shape_steps: iterations at most of each shape fit.
         shape_prior_mm: weight (mm per unit of log-scale, per 100 mm of offset, per frame) of the
             closeness to the sequence pass's model.
-        max_shape: the box of ``lbfgsb`` on each shape component (log-scale; 100 mm of offset).
-        max_rotation_deg, max_shift_mm: the box of ``lbfgsb`` (per rotation-vector component of each
+        max_shape: the box of ``LBFGSB`` on each shape component (log-scale; 100 mm of offset).
+        max_rotation_deg, max_shift_mm: the box of ``LBFGSB`` (per rotation-vector component of each
             joint's increment, per root coordinate).
-        seed: subsampling seed.
     """
 
-    solver: str = "lm"
-    max_steps: int = 40
-    rtol: float = 1e-6
-    atol: float = 1e-6
-    n_points: int = 384
-    min_points: int = 20
     tau_mm: float = 5.0
     hinge_mm: float = 3.0
     slack_voxels: float = 0.0
@@ -94,29 +176,79 @@ class RefineConfig:
     trunk_prior_mm: float = 3000.0
     smoothness_mm: float = 0.0
     shape_rounds: int = 0
-    shape_steps: int = 40
     shape_prior_mm: float = 20.0
     max_shape: float = 0.3
     max_rotation_deg: float = 30.0
     max_shift_mm: float = 100.0
-    seed: int = 0
 
     _constraints = {
-        "solver": OneOf(*SOLVERS),
         "caps": OneOf(*CAPS),
-        **dict.fromkeys(
-            ("max_steps", "n_points", "min_points", "samples_per_body", "samples_around", "shape_steps"), Integer(1)
-        ),
+        **dict.fromkeys(("samples_per_body", "samples_around"), Integer(1)),
         "shape_rounds": Integer(0),
         **dict.fromkeys(
-            ("rtol", "atol", "tau_mm", "hinge_mm", "max_rotation_deg", "max_shift_mm", "max_shape"),
-            Real(0.0, lo_open=True),
+            ("tau_mm", "hinge_mm", "max_rotation_deg", "max_shift_mm", "max_shape"), Real(0.0, lo_open=True)
         ),
         # zero allowed: with prior_mm == smoothness_mm == 0 the solver's damping still regularizes unseen directions
         **dict.fromkeys(
             ("slack_voxels", "robust_mm", "volume_weight", "prior_mm", "trunk_prior_mm", "smoothness_mm"), Real(0.0)
         ),
         "shape_prior_mm": Real(0.0),
+    }
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """Which voxels of a frame the refinement fits.
+
+    Args:
+        n_points: voxels used per frame: more are subsampled (fixed seed), fewer padded and masked,
+            so one compilation serves every frame.
+        min_points: fewer voxels than this in a frame is an ``EmptyVolumeError``.
+        seed: subsampling seed.
+    """
+
+    n_points: int = 384
+    min_points: int = 20
+    seed: int = 0
+
+    _constraints = dict.fromkeys(("n_points", "min_points"), Integer(1))
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """Settings of the refinement (hashable: one compilation per setting and shape).
+
+    Args:
+        problem: what is fitted (``FitProblem``: the objective's terms, weights and bounds).
+        solver: how: an optimistix least-squares solver object (default
+            ``optx.LevenbergMarquardt(rtol=1e-6, atol=1e-6)``; ``optx.GaussNewton``, ``optx.Dogleg``
+            or any ``optx.AbstractLeastSquaresSolver``: unbounded) or ``LBFGSB`` (jaxopt's bounded
+            L-BFGS-B, boxed by the problem's ``max_rotation_deg``, ``max_shift_mm``, ``max_shape``).
+            ``solver_named`` makes one from its name in ``SOLVERS``.
+        sampling: on which voxels (``Sampling``: how many per frame, the fewest, the seed).
+        max_steps: iterations at most (per frame, or for the whole sequence when solved jointly).
+        shape_steps: iterations at most of each shape fit.
+    """
+
+    problem: FitProblem = field(default_factory=FitProblem)
+    solver: Solver = field(default_factory=lambda: optx.LevenbergMarquardt(rtol=1e-6, atol=1e-6))
+    sampling: Sampling = field(default_factory=Sampling)
+    max_steps: int = 40
+    shape_steps: int = 40
+
+    _constraints = {
+        "problem": InstanceOf(FitProblem, "a nssjax.refine.FitProblem"),
+        "solver": InstanceOf(
+            (optx.AbstractLeastSquaresSolver, LBFGSB), "an optimistix least-squares solver or a nssjax.refine.LBFGSB"
+        ),
+        **dict.fromkeys(("max_steps", "shape_steps"), Integer(1)),
+        "sampling": InstanceOf(Sampling, "a nssjax.refine.Sampling"),
     }
 
     def __post_init__(self) -> None:

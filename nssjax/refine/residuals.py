@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from ..kinematics.model import KinematicModel
-from .config import RefineConfig
+from .config import FitProblem
 from .model import HEAD, cap_samples, free_ends, model_distance, pose_from_increment, surface_samples
 from .sdf import sample_sdf
 from .shape import apply_shape
@@ -44,7 +44,7 @@ def _hinge(d, h):
 
 
 def _caps(parents: tuple[int, ...], which: str) -> tuple[tuple[int, int], ...]:
-    """(body, end) of the capsule caps the volume term samples (``RefineConfig.caps``)."""
+    """(body, end) of the capsule caps the volume term samples (``FitProblem.caps``)."""
     if which == "free":
         return tuple((b, 1) for b in free_ends(parents))
     if which == "all":
@@ -65,12 +65,13 @@ class Frame(NamedTuple):
 
 
 WEIGHTS = ("robust_mm", "prior_mm", "trunk_prior_mm")
-"""The settings ``frame_residuals`` can take as traced values (``weights``) instead of from ``cfg``."""
+"""The ``FitProblem`` settings ``frame_residuals`` can take as traced values (``weights``) instead of
+from ``problem``."""
 
 
-def config_weights(cfg: RefineConfig) -> tuple[float, ...]:
-    """``cfg``'s ``WEIGHTS``, in that order."""
-    return tuple(float(getattr(cfg, n)) for n in WEIGHTS)
+def config_weights(problem: FitProblem) -> tuple[float, ...]:
+    """``problem``'s ``WEIGHTS``, in that order."""
+    return tuple(float(getattr(problem, n)) for n in WEIGHTS)
 
 
 def _cauchy(r, c):
@@ -78,22 +79,22 @@ def _cauchy(r, c):
 
 
 def frame_residuals(
-    y: Float[Array, " P"], model: KinematicModel, frame: Frame, cfg: RefineConfig, weights=None
+    y: Float[Array, " P"], model: KinematicModel, frame: Frame, problem: FitProblem, weights=None
 ) -> Float[Array, " R"]:
     """All residuals of one frame (``R = N + S + P``, ``S`` the model samples when ``volume_weight > 0``).
 
-    ``weights``: the ``WEIGHTS`` as an array (traced), used instead of ``cfg``'s: one compiled fit
+    ``weights``: the ``WEIGHTS`` as an array (traced), used instead of ``problem``'s: one compiled fit
     serves settings that differ only in them (the proportional model's plain least-squares pass
-    and its robust pass, ``sequence.fit``); None reads them from ``cfg`` (constants)."""
+    and its robust pass, ``sequence.fit``); None reads them from ``problem`` (constants)."""
     _, G, seg = pose_from_increment(model, frame.root0, frame.local0, y)
     radii = jnp.asarray(model.radii, dtype=y.dtype)
     mask = frame.mask
     n = jnp.maximum(jnp.sum(mask), 1.0)
-    slack = cfg.slack_voxels * frame.sdf_spacing  # where, within a voxel, the surface is is unknown
-    d = model_distance(seg, radii, frame.points, cfg.tau_mm)
-    r = _hinge(d - slack, cfg.hinge_mm)
+    slack = problem.slack_voxels * frame.sdf_spacing  # where, within a voxel, the surface is is unknown
+    d = model_distance(seg, radii, frame.points, problem.tau_mm)
+    r = _hinge(d - slack, problem.hinge_mm)
     if weights is None:
-        robust, prior, trunk_prior = config_weights(cfg)
+        robust, prior, trunk_prior = config_weights(problem)
         if robust > 0:
             r = _cauchy(r, robust)
     else:
@@ -101,35 +102,35 @@ def frame_residuals(
         r = jnp.where(robust > 0, _cauchy(r, jnp.where(robust > 0, robust, 1.0)), r)
     r_data = jnp.where(mask > 0, r, 0.0) / jnp.sqrt(n)
     parts = [r_data]
-    if cfg.volume_weight > 0:
-        s = surface_samples(seg, G, radii, cfg.samples_per_body, cfg.samples_around)
-        caps = _caps(model.parents, cfg.caps)
+    if problem.volume_weight > 0:
+        s = surface_samples(seg, G, radii, problem.samples_per_body, problem.samples_around)
+        caps = _caps(model.parents, problem.caps)
         if caps:
-            s = jnp.concatenate([s, cap_samples(seg, G, radii, caps, cfg.samples_around)])
+            s = jnp.concatenate([s, cap_samples(seg, G, radii, caps, problem.samples_around)])
         v = sample_sdf((frame.sdf, frame.sdf_origin, frame.sdf_spacing), s)
-        w = jnp.sqrt(cfg.volume_weight / s.shape[0])
-        parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(v - slack, cfg.hinge_mm), 0.0))
+        w = jnp.sqrt(problem.volume_weight / s.shape[0])
+        parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(v - slack, problem.hinge_mm), 0.0))
     trunk = jnp.arange(y.shape[0]) < 6  # the root's shift and the torso's rotation
     parts.append(jnp.where(trunk, trunk_prior, prior) * y)
     return jnp.concatenate(parts)
 
 
 def sequence_residuals(
-    Y: Float[Array, "T P"], model: KinematicModel, frames: Frame, cfg: RefineConfig
+    Y: Float[Array, "T P"], model: KinematicModel, frames: Frame, problem: FitProblem
 ) -> Float[Array, " R"]:
     """Every frame's residuals and the smoothness of the increments over frames."""
-    r = jax.vmap(frame_residuals, in_axes=(0, None, 0, None))(Y, model, frames, cfg).ravel()
-    if cfg.smoothness_mm > 0 and Y.shape[0] >= 3:
+    r = jax.vmap(frame_residuals, in_axes=(0, None, 0, None))(Y, model, frames, problem).ravel()
+    if problem.smoothness_mm > 0 and Y.shape[0] >= 3:
         acc = Y[2:] - 2.0 * Y[1:-1] + Y[:-2]
-        r = jnp.concatenate([r, cfg.smoothness_mm * acc.ravel()])
+        r = jnp.concatenate([r, problem.smoothness_mm * acc.ravel()])
     return r
 
 
 def shape_residuals(
-    s: Float[Array, " 18"], model: KinematicModel, frames: Frame, Y: Float[Array, "T P"], cfg: RefineConfig
+    s: Float[Array, " 18"], model: KinematicModel, frames: Frame, Y: Float[Array, "T P"], problem: FitProblem
 ) -> Float[Array, " R"]:
     """Every frame's residuals (poses ``Y`` fixed) on the model moved by the shape ``s``, and its prior."""
     shaped = apply_shape(model, s)
-    r = jax.vmap(frame_residuals, in_axes=(0, None, 0, None))(Y, shaped, frames, cfg).ravel()
+    r = jax.vmap(frame_residuals, in_axes=(0, None, 0, None))(Y, shaped, frames, problem).ravel()
     T = Y.shape[0]
-    return jnp.concatenate([r, cfg.shape_prior_mm * jnp.sqrt(float(T)) * s])
+    return jnp.concatenate([r, problem.shape_prior_mm * jnp.sqrt(float(T)) * s])

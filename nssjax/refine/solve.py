@@ -18,7 +18,7 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from ..kinematics.model import KinematicModel
-from .config import RefineConfig
+from .config import LBFGSB, FitProblem, RefineConfig, Solver
 from .residuals import WEIGHTS, Frame, config_weights, frame_residuals, sequence_residuals, shape_residuals
 from .shape import N_SHAPE
 
@@ -55,59 +55,52 @@ def _jit_per_setting(fn):
 
 
 def _jit_traced_weights(fn):
-    """``_jit_per_setting`` with the ``residuals.WEIGHTS`` of ``cfg`` passed as a traced array: settings
-    that differ only in those weights share one compilation (the ``cfg`` in the jit key has them at
-    their defaults). ``.jitted(..., weights=None)`` is the program with the weights as constants."""
+    """``_jit_per_setting`` with the ``residuals.WEIGHTS`` of ``cfg.problem`` passed as a traced array:
+    settings that differ only in those weights share one compilation (the ``cfg`` in the jit key has
+    them at their defaults). ``.jitted(..., weights=None)`` is the program with the weights as constants."""
     jitted = jax.jit(fn, static_argnames=("cfg",))
-    canonical = dict(zip(WEIGHTS, config_weights(RefineConfig()), strict=True))
+    canonical = dict(zip(WEIGHTS, config_weights(FitProblem()), strict=True))
 
     @functools.wraps(fn)
     def call(model: KinematicModel, frames, cfg: RefineConfig, *args, **kwargs):
-        w = jnp.asarray(config_weights(cfg), dtype=frames.points.dtype)
-        return jitted(model, frames, dataclasses.replace(cfg, **canonical), *args, weights=w, **kwargs)
+        w = jnp.asarray(config_weights(cfg.problem), dtype=frames.points.dtype)
+        key = dataclasses.replace(cfg, problem=dataclasses.replace(cfg.problem, **canonical))
+        return jitted(model, frames, key, *args, weights=w, **kwargs)
 
     call.jitted = jitted
     return call
 
 
-def _optx_solver(cfg: RefineConfig):
-    if cfg.solver == "lm":
-        return optx.LevenbergMarquardt(rtol=cfg.rtol, atol=cfg.atol)
-    if cfg.solver == "gauss_newton":
-        return optx.GaussNewton(rtol=cfg.rtol, atol=cfg.atol)
-    return optx.Dogleg(rtol=cfg.rtol, atol=cfg.atol)
-
-
-def _bounds(y0: Array, cfg: RefineConfig) -> tuple[Array, Array]:
-    """The box of ``lbfgsb`` around the model-free pose, for increments ``(..., 3 + 3B)``."""
+def _bounds(y0: Array, problem: FitProblem) -> tuple[Array, Array]:
+    """The box of ``LBFGSB`` around the model-free pose, for increments ``(..., 3 + 3B)``."""
     B = (y0.shape[-1] - 3) // 3
     one = jnp.concatenate(
-        [jnp.full(3, cfg.max_shift_mm / 100.0), jnp.full(3 * B, np.deg2rad(cfg.max_rotation_deg))]
+        [jnp.full(3, problem.max_shift_mm / 100.0), jnp.full(3 * B, np.deg2rad(problem.max_rotation_deg))]
     ).astype(y0.dtype)
     hi = jnp.broadcast_to(one, y0.shape)
     return -hi, hi
 
 
-def _minimize(fn, y0, args, cfg: RefineConfig, bounds, max_steps: int | None = None):
-    """(solution, steps, converged) of ``min 0.5 |fn(y, args)|^2`` from ``y0`` (``bounds``: the
-    box of ``lbfgsb``, ignored by the least-squares solvers)."""
-    max_steps = cfg.max_steps if max_steps is None else max_steps
-    if cfg.solver == "lbfgsb":
+def _minimize(fn, y0, args, solver: Solver, max_steps: int, bounds):
+    """(solution, steps, converged) of ``min 0.5 |fn(y, args)|^2`` from ``y0`` with ``solver`` (an
+    optimistix least-squares solver, or ``LBFGSB`` boxed by ``bounds``, which the others ignore),
+    ``max_steps`` iterations at most."""
+    if isinstance(solver, LBFGSB):
         jaxopt = _jaxopt()
-        solver = jaxopt.LBFGSB(
-            fun=lambda y, a: 0.5 * jnp.sum(fn(y, a) ** 2), maxiter=max_steps, tol=cfg.atol, implicit_diff=True
+        lbfgsb = jaxopt.LBFGSB(
+            fun=lambda y, a: 0.5 * jnp.sum(fn(y, a) ** 2), maxiter=max_steps, tol=solver.tol, implicit_diff=True
         )
-        res = solver.run(y0, bounds, a=args)
-        return res.params, res.state.iter_num, res.state.error <= cfg.atol
+        res = lbfgsb.run(y0, bounds, a=args)
+        return res.params, res.state.iter_num, res.state.error <= solver.tol
     sol = optx.least_squares(
-        fn, _optx_solver(cfg), y0, args=args, max_steps=max_steps, throw=False, adjoint=optx.ImplicitAdjoint()
+        fn, solver, y0, args=args, max_steps=max_steps, throw=False, adjoint=optx.ImplicitAdjoint()
     )
     return sol.value, sol.stats["num_steps"], sol.result == optx.RESULTS.successful
 
 
 def _frame_fn(y, args, weights=None):
-    model, frame, cfg = args
-    return frame_residuals(y, model, frame, cfg, weights)
+    model, frame, problem = args
+    return frame_residuals(y, model, frame, problem, weights)
 
 
 def _cost(r):
@@ -118,15 +111,15 @@ def solve_frame(model: KinematicModel, frame: Frame, cfg: RefineConfig) -> Float
     """The refined increment of one frame: pure and differentiable in ``frame`` (no checks)."""
     dtype = frame.points.dtype
     y0 = jnp.zeros(n_params(len(model.parents)), dtype=dtype)
-    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg))  # noqa: E731
-    y, _, _ = _minimize(fn, y0, (model, frame), cfg, _bounds(y0, cfg))
+    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg.problem))  # noqa: E731
+    y, _, _ = _minimize(fn, y0, (model, frame), cfg.solver, cfg.max_steps, _bounds(y0, cfg.problem))
     return y
 
 
 def _fit_one(model, frame, cfg, y0, weights=None):
-    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg), a[2])  # noqa: E731
+    fn = lambda y, a: _frame_fn(y, (a[0], a[1], cfg.problem), a[2])  # noqa: E731
     args = (model, frame, weights)
-    y, steps, ok = _minimize(fn, y0, args, cfg, _bounds(y0, cfg))
+    y, steps, ok = _minimize(fn, y0, args, cfg.solver, cfg.max_steps, _bounds(y0, cfg.problem))
     return y, steps, ok, _cost(fn(y0, args)), _cost(fn(y, args))
 
 
@@ -160,9 +153,9 @@ def fit_sequence(model: KinematicModel, frames: Frame, cfg: RefineConfig, Y0: Fl
     """All frames in one least squares with the smoothness term: (increments (T, P), steps,
     converged, per-frame cost at ``Y0`` (T,), per-frame cost after (T,))."""
     Y0 = _zeros(model, frames, True) if Y0 is None else Y0
-    fn = lambda Y, a: sequence_residuals(Y, a[0], a[1], cfg)  # noqa: E731
-    Y, steps, ok = _minimize(fn, Y0, (model, frames), cfg, _bounds(Y0, cfg))
-    per = jax.vmap(lambda y, f: _cost(frame_residuals(y, model, f, cfg)), in_axes=(0, 0))
+    fn = lambda Y, a: sequence_residuals(Y, a[0], a[1], cfg.problem)  # noqa: E731
+    Y, steps, ok = _minimize(fn, Y0, (model, frames), cfg.solver, cfg.max_steps, _bounds(Y0, cfg.problem))
+    per = jax.vmap(lambda y, f: _cost(frame_residuals(y, model, f, cfg.problem)), in_axes=(0, 0))
     return Y, steps, ok, per(Y0, frames), per(Y, frames)
 
 
@@ -171,7 +164,8 @@ def fit_shape(
     model: KinematicModel, frames: Frame, Y: Float[Array, "T P"], cfg: RefineConfig, s0: Float[Array, " 18"]
 ) -> tuple[Float[Array, " 18"], Int[Array, ""], Bool[Array, ""]]:
     """The sequence's shape (``refine.shape``) for fixed poses ``Y``, from ``s0``: (shape, steps,
-    converged). ``lbfgsb`` boxes each component to ``max_shape``."""
-    fn = lambda s, a: shape_residuals(s, a[0], a[1], a[2], cfg)  # noqa: E731
-    hi = jnp.full(N_SHAPE, cfg.max_shape, dtype=s0.dtype)
-    return _minimize(fn, s0, (model, frames, Y), cfg, (-hi, hi), cfg.shape_steps)
+    converged), ``cfg.shape_steps`` iterations at most. ``LBFGSB`` boxes each component to
+    ``cfg.problem.max_shape``."""
+    fn = lambda s, a: shape_residuals(s, a[0], a[1], a[2], cfg.problem)  # noqa: E731
+    hi = jnp.full(N_SHAPE, cfg.problem.max_shape, dtype=s0.dtype)
+    return _minimize(fn, s0, (model, frames, Y), cfg.solver, cfg.shape_steps, (-hi, hi))

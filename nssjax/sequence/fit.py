@@ -257,7 +257,7 @@ class _Filler:
         self.G = np.array(poses.rotations, dtype=np.float64)
         self.fill = list(poses.fill)
         self.T = len(point_sets)
-        self.enough = np.array([len(p) >= cfg.min_points for p in point_sets])
+        self.enough = np.array([len(p) >= cfg.sampling.min_points for p in point_sets])
         self.todo = np.flatnonzero(~np.array([f is Fill.MEASURED for f in self.fill]) & self.enough)
         shapes = [grid_shape(point_sets[k], lattice_spacing(point_sets[k])) for k in self.todo]
         self.shape = tuple(int(max(d)) for d in zip(*shapes, strict=True)) if shapes else ()  # one field shape
@@ -280,10 +280,10 @@ class _Filler:
         c = self.cfg if c is None else c
         self.runs += 1
         L0 = locals_of(np.asarray(g0)[None], self.model.parents)
-        key = (k, c.n_points, c.min_points, c.seed)  # what make_frames reads of the settings
+        key = (k, c.sampling)  # what make_frames reads of the settings
         if key not in self.fields:
             self.fields[key] = make_frames(
-                np.asarray(r0)[None], L0, [self.point_sets[k]], c, "fit", grid_at_least=self.shape
+                np.asarray(r0)[None], L0, [self.point_sets[k]], c.sampling, "fit", grid_at_least=self.shape
             )
         pts = [self.point_sets[k]]
         r, g, _, ok = fit_poses(self.model, np.asarray(r0)[None], L0, pts, c, prepared=self.fields[key])
@@ -362,7 +362,8 @@ class _Filler:
             k = int(self.todo[0])
             # from a standing pose the limbs may be far from their voxels, beyond the reach of the
             # robust loss: first plain least squares without priors, then the configured fit
-            coarse = dataclasses.replace(self.cfg, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+            plain = dataclasses.replace(self.cfg.problem, robust_mm=0.0, prior_mm=0.0, trunk_prior_mm=0.0)
+            coarse = dataclasses.replace(self.cfg, problem=plain)
             f = self._once(k, self.root[k], self.G[k], coarse)
             f = self._reaim(k, self._once(k, f.root, f.G))
             self.root[k], self.G[k], self.fill[k] = f.root, f.G, Fill.FITTED  # the seed the others start from

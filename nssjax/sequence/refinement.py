@@ -2,7 +2,7 @@
 ``nssjax.refine``'s fits): ``refine_posture`` for ``nssjax.run``'s single-frame ``Posture`` (on a model
 built from that posture alone, ``normalize.normalized_model``); ``refine_motion`` for every frame of a
 ``Motion`` (each frame on its own, batched, or all jointly with the smoothness term when
-``smoothness_mm > 0``), alternating with the sequence-level shape stage (``RefineConfig.shape_rounds``,
+``smoothness_mm > 0``), alternating with the sequence-level shape stage (``FitProblem.shape_rounds``,
 ``refine.shape``): the motion it returns is posed on the refined model.
 
 Here, not in ``nssjax.refine``, because they build on the sequence stage's model and motion: the
@@ -25,7 +25,7 @@ from ..frozenmap import FrozenMap
 from ..kinematics.model import KinematicModel, locals_from_globals
 from ..kinematics.posture import Posture
 from ..refine.api import RefineReport, _poses, _ro, make_frames, refine_frame
-from ..refine.config import RefineConfig
+from ..refine.config import RefineConfig, solver_name
 from ..refine.shape import N_SHAPE, apply_shape
 from ..refine.solve import fit_frames, fit_sequence, fit_shape
 from .motion import Fill
@@ -72,13 +72,16 @@ def refine_motion_with_report(motion, config: RefineConfig | None = None, *, poi
     points = list(points)
     if len(points) != T:
         raise InvalidInputError(f"refine_motion: {len(points)} point sets for {T} frames")
-    has = np.array([p is not None and len(p) >= cfg.min_points for p in points])
+    sampling = cfg.sampling
+    has = np.array([p is not None and len(p) >= sampling.min_points for p in points])
     if not has.any():
-        raise EmptyVolumeError(f"refine_motion: no frame has {cfg.min_points} or more voxel points to fit")
-    frames = make_frames(motion.root_positions, motion.local_rotations, points, cfg, "refine_motion", allow_empty=True)
+        raise EmptyVolumeError(f"refine_motion: no frame has {sampling.min_points} or more voxel points to fit")
+    frames = make_frames(
+        motion.root_positions, motion.local_rotations, points, sampling, "refine_motion", allow_empty=True
+    )
     model = motion.model
     t = time.perf_counter()
-    joint = cfg.smoothness_mm > 0 and T >= 3
+    joint = cfg.problem.smoothness_mm > 0 and T >= 3
 
     def poses(m, Y0):
         Y, steps, ok, c0, c1 = jax.block_until_ready((fit_sequence if joint else fit_frames)(m, frames, cfg, Y0))
@@ -88,10 +91,10 @@ def refine_motion_with_report(motion, config: RefineConfig | None = None, *, poi
 
     Y, steps, ok, c0, c1 = poses(model, None)
     s, shape_steps = None, 0
-    if cfg.shape_rounds > 0:
+    if cfg.problem.shape_rounds > 0:
         s = jnp.zeros(N_SHAPE, dtype=frames.points.dtype)
         base = model
-        for _ in range(cfg.shape_rounds):
+        for _ in range(cfg.problem.shape_rounds):
             s, k, _ = fit_shape(base, frames, Y, cfg, s)
             shape_steps += int(k)
             model = _concrete(base, s)
@@ -108,7 +111,7 @@ def refine_motion_with_report(motion, config: RefineConfig | None = None, *, poi
     warnings = list(motion.warnings)
     if not has.all():
         warnings.append(
-            f"refinement: {int(np.count_nonzero(~has))} frame(s) had fewer than {cfg.min_points} voxel points "
+            f"refinement: {int(np.count_nonzero(~has))} frame(s) had fewer than {sampling.min_points} voxel points "
             "and kept their pose"
         )
     out = dataclasses.replace(
@@ -117,7 +120,7 @@ def refine_motion_with_report(motion, config: RefineConfig | None = None, *, poi
         segments=_ro(seg), fill=fill, warnings=tuple(warnings), timings=FrozenMap(timings), model=model,
     )  # fmt: skip
     rep = RefineReport(
-        cfg.solver, steps, np.asarray(c0, dtype=np.float64), np.asarray(c1, dtype=np.float64),
+        solver_name(cfg.solver), steps, np.asarray(c0, dtype=np.float64), np.asarray(c1, dtype=np.float64),
         np.asarray(ok, dtype=bool).reshape(T), seconds, has, None if s is None else np.asarray(s, dtype=np.float64),
         shape_steps,
     )  # fmt: skip

@@ -127,10 +127,11 @@ def _model_and_poses(postures, results, reasons, point_sets, centroids, voxel, f
         # proportional model, fitted into every frame (``prior``); a volume without three limbs
         # in any frame is not taken for a body (normalized_model raises)
         model = proportional_model(point_sets, voxel)
-        first = next((k for k, p in enumerate(point_sets) if len(p) >= fit_cfg.min_points), None)
+        first = next((k for k, p in enumerate(point_sets) if len(p) >= fit_cfg.sampling.min_points), None)
         if first is None:
             raise TopologyNotFoundError(
-                f"no frame has a posture or {fit_cfg.min_points} voxels to fit a body model into; check the volumes"
+                f"no frame has a posture or {fit_cfg.sampling.min_points} voxels to fit a body model into; "
+                "check the volumes"
             )
         r0, g0 = standing_pose(model, point_sets[first])
         poses = FramePoses(np.tile(r0, (T, 1)), np.tile(g0, (T, 1, 1, 1)), (Fill.HELD,) * T)

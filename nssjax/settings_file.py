@@ -49,7 +49,7 @@ from .config import Config
 from .constraints import Integer, Real, validate
 from .errors import DataNotFoundError, InvalidInputError
 from .refine import RefineConfig
-from .refine.config import SOLVERS, Solver, solver_named, solver_settings
+from .refine.config import SOLVERS, Solver, same_solver, solver_named, solver_settings
 from .sequence import SequenceConfig
 from .sim.mjcf import SimSettings
 from .skeleton.nss import NSSConfig
@@ -465,7 +465,7 @@ def _solver_table(solver, name: str, doc: str, out: list[str], c: str) -> None:
     """Append table ``[name]`` for a refinement solver (``solver_settings``)."""
     table = solver_settings(solver)
     tolerances = (table.get("rtol", 1e-6), table.get("atol", table.get("tol", 1e-6)))
-    if table["name"] not in SOLVERS or solver_named(table["name"], *tolerances) != solver:
+    if table["name"] not in SOLVERS or not same_solver(solver_named(table["name"], *tolerances), solver):
         raise InvalidInputError(
             f"[{name}]: a solver of type {type(solver).__name__} has no TOML form; a settings file takes one of "
             f"{', '.join(SOLVERS)} with its tolerances"

@@ -222,6 +222,11 @@ def test_solver_names_map_to_solver_objects():
     assert solver_name(optx.IndirectLevenbergMarquardt(rtol=1e-6, atol=1e-6)) == "IndirectLevenbergMarquardt"
     assert solver_settings(solver_named("dogleg", 1e-5, 1e-7)) == {"name": "dogleg", "rtol": 1e-5, "atol": 1e-7}
     assert solver_settings(LBFGSB(tol=1e-4)) == {"name": "lbfgsb", "tol": 1e-4}
+    # optx.GaussNewton holds a JAX array (unhashable itself): RefineConfig compares and hashes its
+    # solver by value, so equal settings are one jit key
+    a, b = (RefineConfig(solver=optx.GaussNewton(rtol=1e-6, atol=1e-6)) for _ in range(2))
+    assert a == b and hash(a) == hash(b) and a == RefineConfig(solver=solver_named("gauss_newton"))
+    assert a != RefineConfig(solver=solver_named("gauss_newton", 1e-5)) and a != RefineConfig()
 
 
 def test_equal_configs_share_a_compilation_and_a_given_solver_is_used():

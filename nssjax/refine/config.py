@@ -6,14 +6,17 @@ limits ``max_steps`` and ``shape_steps``) and on which voxels (``Sampling``).
 >>> import optimistix as optx
 >>> cfg = RefineConfig(FitProblem(smoothness_mm=1.0), optx.Dogleg(rtol=1e-5, atol=1e-5), Sampling(n_points=256))
 
-Every piece is frozen and hashable (optimistix's solvers hash and compare by value): a
-``RefineConfig`` is the static argument of one compilation per setting and shape.
+Every piece is frozen and hashable: a ``RefineConfig`` is the static argument of one compilation
+per setting and shape. It compares and hashes its solver by the solver's fields (arrays by value):
+optimistix's solvers mostly hash themselves, but ``optx.GaussNewton`` holds a JAX array.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import jax
+import numpy as np
 import optimistix as optx
 
 from ..constraints import InstanceOf, Integer, OneOf, Real, validate
@@ -29,6 +32,7 @@ __all__ = [
     "Solver",
     "solver_name",
     "solver_named",
+    "same_solver",
     "solver_settings",
     "solver_tolerances",
 ]
@@ -220,7 +224,27 @@ class Sampling:
         validate(self)
 
 
-@dataclass(frozen=True)
+def _solver_key(solver) -> tuple:
+    """What a solver is compared and hashed by: its pytree structure (static fields, the class)
+    and its leaves, arrays by value. Not every optimistix solver hashes itself (``optx.GaussNewton``
+    holds its learning rate as a JAX array); this key does, so that equal solvers are one jit key."""
+    leaves, treedef = jax.tree_util.tree_flatten(solver)
+    return treedef, tuple(_leaf_key(x) for x in leaves)
+
+
+def _leaf_key(x):
+    if isinstance(x, jax.Array | np.ndarray | np.generic):
+        a = np.asarray(x)
+        return ("array", a.dtype.str, a.shape, a.tobytes())
+    return x
+
+
+def same_solver(a: Solver, b: Solver) -> bool:
+    """Whether two solvers are equal (``RefineConfig``'s comparison of its solver)."""
+    return _solver_key(a) == _solver_key(b)
+
+
+@dataclass(frozen=True, eq=False)
 class RefineConfig:
     """Settings of the refinement (hashable: one compilation per setting and shape).
 
@@ -253,3 +277,18 @@ class RefineConfig:
 
     def __post_init__(self) -> None:
         validate(self)
+        try:
+            hash(self)
+        except TypeError as exc:
+            raise InvalidInputError(f"RefineConfig.solver must be hashable by its fields, got {self.solver!r}") from exc
+
+    def _key(self) -> tuple:
+        return self.problem, _solver_key(self.solver), self.sampling, self.max_steps, self.shape_steps
+
+    def __eq__(self, other) -> bool:
+        if type(other) is not type(self):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())

@@ -37,9 +37,11 @@ def _jacobian_ms(model, points, root, G, cfg, repeats: int = 50) -> dict[str, fl
     from nssjax.refine import make_frames
     from nssjax.refine.solve import n_params
 
-    frames = make_frames(root[None], locals_of(G[None], model.parents), [points], cfg, "fit")
+    # the settings a tree's make_frames and frame_residuals take (the split RefineConfig, or the flat one before)
+    sampling, problem = getattr(cfg, "sampling", cfg), getattr(cfg, "problem", cfg)
+    frames = make_frames(root[None], locals_of(G[None], model.parents), [points], sampling, "fit")
     frame = jax.tree.map(lambda a: a[0], frames)
-    w = jnp.asarray(rr.config_weights(cfg), dtype=frame.points.dtype)
+    w = jnp.asarray(rr.config_weights(problem), dtype=frame.points.dtype)
     y = jnp.zeros(n_params(len(model.parents)), dtype=frame.points.dtype)
     out = {}
     plain = getattr(rm, "model_distance_plain", None)
@@ -47,7 +49,7 @@ def _jacobian_ms(model, points, root, G, cfg, repeats: int = 50) -> dict[str, fl
     pairs = (("per_point", rm.model_distance), ("jax_own", plain)) if plain else (("jax_own", rm.model_distance),)
     for name, dist in pairs:
         rr.model_distance = dist  # frame_residuals reads the name at call time
-        J = jax.jit(lambda y, fr: jax.jacfwd(lambda yy: rr.frame_residuals(yy, model, fr, cfg, w))(y))
+        J = jax.jit(lambda y, fr: jax.jacfwd(lambda yy: rr.frame_residuals(yy, model, fr, problem, w))(y))
         jax.block_until_ready(J(y, frame))
         t = time.perf_counter()
         for _ in range(repeats):

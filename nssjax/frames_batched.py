@@ -44,6 +44,7 @@ import numpy as np
 from jax import lax
 
 from ._progress import progress as _progress
+from .buckets import power_of_two, round_up
 from .config import Config
 from .errors import InvalidInputError, NssjaxError
 from .frozenmap import FrozenMap
@@ -111,11 +112,11 @@ def _plan(volume, cfg: Config, dt) -> _Frame | None:
         key = ("exact", n_pad, k_pad, chunk, _width(tables[3]))
         return _Frame(graph, key, tables, pos, k_pad, None, None, None, time.perf_counter() - t0)
     lm_idx = maxmin_landmarks(graph.points, n_lm)  # as isomap's landmark mode and GaussSeidel.from_sources
-    chunk = _GS.chunk or min(128, -(-n_lm // group) * group)
+    chunk = _GS.chunk or min(128, round_up(n_lm, group))
     n_pad = bucket_size(n, 64 if n <= 1024 else 128)
     tables, pos, k_pad = _tables(graph, n_pad, group, dt)
     at = pos[lm_idx]
-    l_pad = -(-n_lm // chunk) * chunk
+    l_pad = round_up(n_lm, chunk)
     col_src = np.arange(l_pad, dtype=np.int32)
     col_src[:n_lm] = np.argsort(at, kind="stable")
     sources = np.full(l_pad, -1, dtype=np.int32)
@@ -126,7 +127,7 @@ def _plan(volume, cfg: Config, dt) -> _Frame | None:
 
 def _width(near) -> int:
     """The padded number of groups a group reads: a multiple of 8 (one compilation for most frames)."""
-    return -(-int(near.shape[1]) // 8) * 8
+    return round_up(near.shape[1], 8)
 
 
 def _pad_near(near: np.ndarray, width: int) -> np.ndarray:
@@ -164,11 +165,11 @@ def _sources_core(nbr, w, W, near, sources, *, group: int, chunk: int, mode: str
 def _calls(frames: list[_Frame], mode: str, batch_size: int) -> list[tuple[list[_Frame], int]]:
     """The frames of one bucket cut into calls: ``(frames, stacked count)``."""
     if mode == "map":
-        return [(frames, -(-len(frames) // batch_size) * batch_size)]
+        return [(frames, round_up(len(frames), batch_size))]
     out = []
     for i in range(0, len(frames), batch_size):
         part = frames[i : i + batch_size]
-        out.append((part, min(batch_size, 1 << (len(part) - 1).bit_length())))
+        out.append((part, min(batch_size, power_of_two(len(part)))))
     return out
 
 

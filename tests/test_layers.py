@@ -19,7 +19,10 @@ ROOT = Path(nssjax.__file__).parent
 # Each entry is a module or a package prefix; the longest matching prefix gives a module's layer.
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.errors", "nssjax._startup"),  # _startup: standard library only (the CLI's Ctrl-C handler)
-    ("nssjax.types", "nssjax.geometry", "nssjax._progress", "nssjax.frozenmap", "nssjax.cache", "nssjax.constraints"),
+    (
+        "nssjax.types", "nssjax.geometry", "nssjax._progress", "nssjax.frozenmap", "nssjax.cache", "nssjax.constraints",
+        "nssjax.buckets",
+    ),
     ("nssjax.compiled",),  # JAX's compiled programs against the kernel's limit on mappings (jax only)
     ("nssjax.io.atomic",),
     ("nssjax.capture",),

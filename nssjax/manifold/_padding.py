@@ -1,6 +1,7 @@
 """Size buckets and padded device copies of a graph, shared by the geodesic kernels.
 
-Every kernel works on ``n_pad >= N`` nodes, ``n_pad`` from a small set of bucket sizes, so
+Every kernel works on ``n_pad >= N`` nodes, ``n_pad`` from a small set of bucket sizes
+(``nssjax.buckets.octave_bucket``, here ``bucket_size``), so
 that one compilation serves every frame whose point count falls in the same bucket. Padded
 nodes are isolated (their slots point at themselves with weight +inf), so they never change a
 real node's distance.
@@ -8,33 +9,16 @@ real node's distance.
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..buckets import octave_bucket as bucket_size
+from ..buckets import width_bucket
 from ..errors import InvalidInputError
 from .neighbours import Graph
 
 __all__ = ["bucket_size", "width_bucket", "resolve_dtype", "padded_lists"]
-
-
-def bucket_size(n: int, multiple: int = 64) -> int:
-    """The smallest bucket size >= n: a multiple of ``multiple`` on a 1/8-octave grid.
-
-    Buckets grow by at most ~9% (2**(1/8)), so padding wastes at most that much work, and the
-    number of distinct shapes (compilations) grows only logarithmically with N.
-    """
-    if n <= multiple:
-        return multiple
-    step = 2.0 ** (1.0 / 8.0)
-    size = float(multiple)
-    while True:
-        b = int(math.ceil(size / multiple)) * multiple
-        if b >= n:
-            return b
-        size *= step
 
 
 def resolve_dtype(dtype) -> jnp.dtype:
@@ -51,14 +35,6 @@ def resolve_dtype(dtype) -> jnp.dtype:
             "jax.config.update('jax_enable_x64', True) at start-up, or use float32"
         )
     return dt
-
-
-def width_bucket(k: int) -> int:
-    """Neighbour-list width bucket: the grid widths 6, 18, 26, then multiples of 8."""
-    for b in (6, 18, 26):
-        if k <= b:
-            return b
-    return -(-k // 8) * 8
 
 
 def padded_lists(graph: Graph, n_pad: int, dtype) -> tuple[jax.Array, jax.Array]:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
+from ..buckets import round_up
 from ..constraints import Integer, validate
 from ..errors import InvalidInputError
 from ._gauss_seidel import gauss_seidel_all_pairs_padded, gauss_seidel_sources_padded, group_tables, sweep_order
@@ -86,7 +87,7 @@ class GaussSeidel(GeodesicSolver):
         dt = resolve_dtype(dtype)
         src = check_sources(graph, sources)
         group = self.group
-        chunk = self.chunk or min(128, -(-len(src) // group) * group)
+        chunk = self.chunk or min(128, round_up(len(src), group))
         n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
         tables, pos, k_pad = _tables(graph, n_pad, group, dt)
         # sources in sweep order, so a chunk's sources lie close together and more groups are

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from ..buckets import round_up
 from ..constraints import Integer, validate
 from ._coloured import coloured_layout, relax_coloured
 from ._padding import bucket_size, padded_lists, resolve_dtype
@@ -85,7 +86,7 @@ def _chunk_for(n_sources: int) -> int:
     """Sources per chunk: 128-256 measured fastest on 2 cores (the ``(n, chunk)`` block stays
     in cache, 3-4x faster than all at once); 32-64 lose to per-sweep overhead."""
     if n_sources <= 256:
-        return -(-n_sources // 8) * 8
+        return round_up(n_sources, 8)
     for c in (256, 192, 128, 64):
         if n_sources % c == 0:
             return c
@@ -130,7 +131,7 @@ class Relaxation(GeodesicSolver):
         dt = resolve_dtype(dtype)
         n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
         chunk = self.chunk or _chunk_for(n_pad)
-        n_src = -(-n_pad // chunk) * chunk
+        n_src = round_up(n_pad, chunk)
         sources = jnp.where(jnp.arange(n_src) < graph.n, jnp.arange(n_src), -1).astype(jnp.int32)
         D, sweeps, slots = _run_relax(graph, n_pad, dt, sources, chunk, self.check_every)
         sweeps = np.asarray(sweeps)
@@ -142,7 +143,7 @@ class Relaxation(GeodesicSolver):
         src = check_sources(graph, sources)
         n_pad = bucket_size(graph.n, 64 if graph.n <= 1024 else 128)
         chunk = self.chunk or _chunk_for(len(src))
-        padded = np.full(-(-len(src) // chunk) * chunk, -1, dtype=np.int32)
+        padded = np.full(round_up(len(src), chunk), -1, dtype=np.int32)
         padded[: len(src)] = src
         D, sweeps, slots = _run_relax(graph, n_pad, dt, jnp.asarray(padded), chunk, self.check_every)
         sweeps = np.asarray(sweeps)

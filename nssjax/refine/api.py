@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Float
 
+from ..buckets import power_of_two
 from ..errors import EmptyVolumeError, InvalidInputError
 from ..kinematics.model import KinematicModel, joint_positions, locals_from_globals
 from ..kinematics.posture import Posture
@@ -194,7 +195,7 @@ def fit_poses(
     if T == 0:
         B = len(model.parents)
         return np.zeros((0, 3)), np.zeros((0, B, 3, 3)), np.zeros(0, dtype=int), np.zeros(0, dtype=bool)
-    n = 1 << (T - 1).bit_length()
+    n = power_of_two(T)
     pad = [0] * (n - T)
     root0 = np.asarray(root0, dtype=np.float64)
     local0 = np.asarray(local0, dtype=np.float64)

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
+from ..kinematics.body import TORSO
 from ..kinematics.model import KinematicModel
 from .config import FitProblem
 from .model import HEAD, cap_samples, free_ends, model_distance, pose_from_increment, surface_samples
@@ -110,7 +111,7 @@ def frame_residuals(
         v = sample_sdf((frame.sdf, frame.sdf_origin, frame.sdf_spacing), s)
         w = jnp.sqrt(problem.volume_weight / s.shape[0])
         parts.append(jnp.where(jnp.sum(mask) > 0, w * _hinge(v - slack, problem.hinge_mm), 0.0))
-    trunk = jnp.arange(y.shape[0]) < 6  # the root's shift and the torso's rotation
+    trunk = jnp.arange(y.shape[0]) < 3 + 3 * (TORSO + 1)  # the root's shift and the torso's rotation vector
     parts.append(jnp.where(trunk, trunk_prior, prior) * y)
     return jnp.concatenate(parts)
 

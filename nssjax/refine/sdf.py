@@ -18,6 +18,8 @@ from jaxtyping import Array, Float
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from ..buckets import round_up
+
 __all__ = ["BUCKET", "PAD_VOXELS", "SDF", "lattice_spacing", "sample_sdf", "signed_distance_grid", "stack_sdfs"]
 
 PAD_VOXELS = 6
@@ -39,7 +41,7 @@ def lattice_spacing(points: Float[np.ndarray, "N 3"]) -> float:
 
 
 def _bucket(n: int) -> int:
-    return int(-(-n // BUCKET) * BUCKET)
+    return round_up(n, BUCKET)
 
 
 def signed_distance_grid(

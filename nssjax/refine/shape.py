@@ -18,14 +18,16 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ..kinematics.body import ARMS, HEAD, LEGS, LOWER, TORSO, UPPER
+from ..kinematics.body import ARMS, BODIES, HEAD, LEGS, LOWER, TORSO, UPPER
 from ..kinematics.model import KinematicModel
 from .model import ROOT_SCALE_MM
 
 __all__ = ["N_SHAPE", "SHAPE_GROUPS", "apply_shape"]
 
-SHAPE_GROUPS = np.array([0, 1, 2, 3, 2, 3, 4, 5, 4, 5])
-"""Group of each body of ``BODIES``: torso, head, upper arm, lower arm, thigh, shin."""
+_GROUP_NAMES = ("torso", "head", "arm_upper", "arm_lower", "leg_upper", "leg_lower")
+
+SHAPE_GROUPS = np.array([_GROUP_NAMES.index(b if "_" not in b else f"{b[:3]}_{b.split('_')[1]}") for b in BODIES])
+"""Group of each body of ``BODIES``: torso, head, upper arm, lower arm, thigh, shin (the sides share one)."""
 
 N_SHAPE = 18
 """Length of a shape vector: 6 length and 6 radius log-scales, 3 + 3 offset shifts."""

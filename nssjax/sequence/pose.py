@@ -27,16 +27,15 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..geometry import unit_or_none
-from ..kinematics.body import TORSO
+from ..kinematics.body import BODIES, LIMB_LABELS, TORSO
 from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture
 from ..kinematics.rotations import frame_from_z_axis
+from .settings import LIMB_POSES, SequenceConfig
 
 __all__ = ["LIMB_POSES", "pose_model", "two_link"]
 
-LIMB_POSES = ("aim", "ik")
-
-_LIMBS = (("arm1", 2), ("arm2", 4), ("leg1", 6), ("leg2", 8))
+_LIMBS = tuple((lab, BODIES.index(f"{lab}_upper")) for lab in LIMB_LABELS[1:])  # (label, upper body)
 
 
 def two_link(root, tip, l1: float, l2: float, hint) -> tuple[np.ndarray, np.ndarray]:
@@ -61,8 +60,6 @@ def pose_model(model: KinematicModel, P: Posture, limb_pose: str | None = None) 
     """Root position (3,) and global body frames (B, 3, 3) of ``model`` fitted to posture ``P``;
     ``limb_pose`` is ``"aim"`` or ``"ik"`` (module docstring; None: ``SequenceConfig``'s)."""
     if limb_pose is None:
-        from .settings import SequenceConfig
-
         limb_pose = SequenceConfig().limb_pose
     if limb_pose not in LIMB_POSES:
         raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {limb_pose!r}")

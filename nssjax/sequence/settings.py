@@ -8,12 +8,12 @@ from typing import TYPE_CHECKING, Literal
 from ..constraints import Boolean, Integer, OneOf, Real, validate
 from ..errors import InvalidInputError
 from .filtering import DEFAULT_ORDER
-from .pose import LIMB_POSES
 
 if TYPE_CHECKING:
     from ..refine import RefineConfig
 
-__all__ = ["FILL_FIT_STEPS", "MIN_BEND_DEG", "OUTLIER_TOLERANCE", "REACH_TOLERANCE", "SequenceConfig"]
+__all__ = ["FILL_FIT_STEPS", "LIMB_POSES", "MIN_BEND_DEG", "OUTLIER_TOLERANCE", "REACH_TOLERANCE", "SequenceConfig"]
+LIMB_POSES = ("aim", "ik")
 
 MIN_BEND_DEG = 20.0
 """Frames bent at least this much tell where a limb splits. Chosen leave-one-clip-out over 41

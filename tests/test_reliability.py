@@ -141,7 +141,7 @@ def test_a_degenerate_frame_on_the_curve_leaves_the_frame_to_the_sequence(monkey
 
 def test_a_volume_of_no_person_s_size_is_flagged():
     import nssjax.synth as S
-    from nssjax.sequence.run import _size_warnings
+    from nssjax.sequence.steps import size_warnings as _size_warnings
 
     v = S.demo_volume(50.0)
     assert _size_warnings([v, v]) == []

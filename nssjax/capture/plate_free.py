@@ -27,8 +27,11 @@ foreground. :func:`plate_free_masks` does without any background image:
 by ``cover_margin_px``) leave free, for inspection; ``inpainted`` the fraction of pixels they
 cover in fewer than ``min_free_frames`` frames.
 
-The full-size band's per-pixel test against a background (Horprasert et al., 1999; its settings
-``chroma_threshold`` to ``shadow_chroma``, ``noise_factor``) is :func:`_foreground`'s.
+The per-pixel segmentation against a background (:func:`_foreground`, used by the full-size
+band): the brightness distortion ``a = <I, B> / <B, B>`` and the colour distortion
+``cd = |I - a B|`` (Horprasert et al., 1999); foreground when ``cd`` exceeds ``chroma_threshold``
+or ``|a - 1| |B|`` exceeds ``value_threshold``, unless a shadow (``a`` within ``shadow_ratio``,
+``cd <= shadow_chroma``); both thresholds grow by ``noise_factor`` times the pixel's noise.
 Measured: experiments/results/design_notes.md, section "capture.plate_free".
 
 Shapes: ``frames`` per camera ``(T, H, W, 3)`` uint8 BGR at the camera's image size, the same

@@ -10,14 +10,16 @@ import jax.numpy as jnp
 from .constraints import Boolean, InstanceOf, Integer, OneOf, Real, validate
 from .errors import InvalidInputError
 from .kinematics.settings import PostureConfig
+from .refine.config import RefineConfig
+from .sequence.settings import SequenceConfig
 from .skeleton.nss import NSSConfig
 
-__all__ = ["Config", "NSSConfig", "PostureConfig"]
+__all__ = ["Config", "NSSConfig", "PostureConfig", "RefineConfig", "SequenceConfig"]
 
 
 @dataclass(frozen=True)
 class Config:
-    """Settings for :func:`nssjax.run`.
+    """Settings for :func:`nssjax.run` and :func:`nssjax.run_sequence`: one tree of every stage's settings.
 
     Args:
         connectivity: voxel neighbourhood, 6, 18 or 26 (the paper's epsilon ball of
@@ -40,6 +42,10 @@ class Config:
             ``"map"`` (``nssjax.frames_batched``); ``"auto"`` (default): ``"vmap"`` on a GPU or TPU,
             ``"loop"`` on the CPU, where it measured faster (experiments/results/batching_cpu.md).
         frame_batch_size: frames a batched call holds at most (``"vmap"``, ``"map"``).
+        sequence: settings of the sequence pass (``run_sequence``, ``sequence_pass``).
+        refine: the model-based refinement (``nssjax.refine.RefineConfig``): of each frame's
+            posture in ``nssjax.run``, of the whole motion in ``run_sequence`` (its frames are not
+            refined one by one); None: no refinement.
 
     The long entries in full: experiments/results/design_notes.md, section "Config".
     """
@@ -57,6 +63,8 @@ class Config:
     ghost_threshold: float = 0.3
     frame_batching: Literal["auto", "loop", "vmap", "map"] = "auto"
     frame_batch_size: int = 8
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
+    refine: RefineConfig | None = None
 
     _constraints = {
         "epsilon_mm": Real(0.0, lo_open=True, none=True),
@@ -69,6 +77,8 @@ class Config:
         "retry_topology": Boolean(),
         "frame_batching": OneOf("auto", "loop", "vmap", "map"),
         "frame_batch_size": Integer(1),
+        "sequence": InstanceOf(SequenceConfig, "an nssjax.SequenceConfig"),
+        "refine": InstanceOf(RefineConfig, "an nssjax.refine.RefineConfig", none=True),
     }
 
     def __post_init__(self):

@@ -29,6 +29,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("nssjax.io.bvh",),  # the BVH format (rotations from kinematics); Motion.save_bvh writes it
     ("nssjax.io.bvh_map",),  # humanoid joints of a BVH hierarchy by structure (synth and sim share it)
     ("nssjax.refine",),
+    ("nssjax.sequence.settings",),  # SequenceConfig, below Config (Config.sequence holds one)
     ("nssjax.config",),  # the pipeline's settings, composed of the stages' settings
     ("nssjax.sequence",),
     ("nssjax.pipeline",),
@@ -212,3 +213,28 @@ def test_facades_are_traced():
     assert "nssjax.synth.skeleton" in graph["nssjax.evaluation.curve"]  # a lazy import inside a function
     assert _resolve("nssjax.sequence", "Motion") == {"nssjax.sequence.motion"}
     assert _resolve("nssjax.kinematics", "quaternion_to_matrix") == {"nssjax.kinematics.rotations"}
+
+
+def test_config_imports_nothing_of_the_sequence_pass():
+    """``nssjax.config`` imports ``nssjax.sequence.settings`` (``Config.sequence``), which runs the
+    ``nssjax.sequence`` facade first: the facade must not import the pass (``run`` imports
+    ``nssjax.config``: a cycle at import time). Imported in a fresh interpreter past
+    ``nssjax/__init__.py``, which imports everything."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, types\n"
+        f"stub = types.ModuleType('nssjax'); stub.__path__ = [{str(ROOT)!r}]; sys.modules['nssjax'] = stub\n"
+        "import nssjax.config\n"
+        "print(' '.join(sorted(m for m in sys.modules if m.startswith('nssjax.'))))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    assert "nssjax.config" in out and "nssjax.sequence.settings" in out
+    pass_modules = [m for m in out if m.startswith("nssjax.sequence.") and m not in SEQUENCE_BELOW_CONFIG]
+    assert not pass_modules, f"importing nssjax.config imports the sequence pass: {pass_modules}"
+    assert "nssjax.pipeline" not in out
+
+
+# what the nssjax.sequence facade imports before run_sequence is asked for (none imports nssjax.config)
+SEQUENCE_BELOW_CONFIG = {"nssjax.sequence.settings", "nssjax.sequence.filtering", "nssjax.sequence.motion"}

@@ -37,11 +37,11 @@ from jaxtyping import Float
 
 from ..errors import InvalidInputError
 from ..kinematics.rotations import matrix_to_quaternion, quaternion_continuity, quaternion_to_matrix
+from .settings import DEFAULT_ORDER
 
 __all__ = ["DEFAULT_CUTOFF_HZ", "DEFAULT_ORDER", "lowpass", "lowpass_quaternions", "lowpass_rotations", "min_frames"]
 
 DEFAULT_CUTOFF_HZ = 6.0
-DEFAULT_ORDER = 4
 _PAD_PERIODS = 6  # padding in periods of the cutoff: the filter's start-up transient dies out inside it
 
 

@@ -31,10 +31,9 @@ from ..kinematics.body import TORSO
 from ..kinematics.model import KinematicModel
 from ..kinematics.posture import Posture
 from ..kinematics.rotations import frame_from_z_axis
+from .settings import LIMB_POSES, SequenceConfig
 
 __all__ = ["LIMB_POSES", "pose_model", "two_link"]
-
-LIMB_POSES = ("aim", "ik")
 
 _LIMBS = (("arm1", 2), ("arm2", 4), ("leg1", 6), ("leg2", 8))
 
@@ -61,8 +60,6 @@ def pose_model(model: KinematicModel, P: Posture, limb_pose: str | None = None) 
     """Root position (3,) and global body frames (B, 3, 3) of ``model`` fitted to posture ``P``;
     ``limb_pose`` is ``"aim"`` or ``"ik"`` (module docstring; None: ``SequenceConfig``'s)."""
     if limb_pose is None:
-        from .settings import SequenceConfig
-
         limb_pose = SequenceConfig().limb_pose
     if limb_pose not in LIMB_POSES:
         raise InvalidInputError(f"limb_pose must be one of {LIMB_POSES}, got {limb_pose!r}")

@@ -1,19 +1,27 @@
-"""``SequenceConfig``: the settings of the sequence pass (``nssjax.sequence.run``)."""
+"""``SequenceConfig``: the settings of the sequence pass (``nssjax.sequence.run``).
+
+Below ``nssjax.config`` (``Config.sequence`` holds one): this module imports only the constraints,
+the errors and the refinement's settings, never the rest of ``nssjax.sequence``."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 from ..constraints import Boolean, Integer, OneOf, Real, validate
 from ..errors import InvalidInputError
-from .filtering import DEFAULT_ORDER
-from .pose import LIMB_POSES
+from ..refine.config import RefineConfig
 
-if TYPE_CHECKING:
-    from ..refine import RefineConfig
+__all__ = [
+    "DEFAULT_ORDER", "FILL_FIT_STEPS", "LIMB_POSES", "MIN_BEND_DEG", "OUTLIER_TOLERANCE", "REACH_TOLERANCE",
+    "SequenceConfig",
+]  # fmt: skip
 
-__all__ = ["FILL_FIT_STEPS", "MIN_BEND_DEG", "OUTLIER_TOLERANCE", "REACH_TOLERANCE", "SequenceConfig"]
+DEFAULT_ORDER = 4
+"""The Butterworth order of the low-pass filter (``filtering``; ``SequenceConfig.order``)."""
+
+LIMB_POSES = ("aim", "ik")
+"""How ``pose.pose_model`` poses a limb's segments (``SequenceConfig.limb_pose``)."""
 
 MIN_BEND_DEG = 20.0
 """Frames bent at least this much tell where a limb splits. Chosen leave-one-clip-out over 41
@@ -102,8 +110,6 @@ class SequenceConfig:
     def fill_fit_config(self) -> RefineConfig | None:
         """The ``RefineConfig`` that fits filled frames (``fit_filled``), or None when they stay
         interpolated."""
-        from ..refine import RefineConfig
-
         f = self.fit_filled
         if f is None or f is False:
             return None

@@ -47,7 +47,9 @@ def worker(fits: int, core: str | None) -> dict:
 
     seq = S.synthesize(S.waving(n_frames=6), 25.0)
     vols = [f.volume for f in seq.frames]
-    m = nssjax.run_sequence(vols, fps=seq.fps, sequence=nssjax.SequenceConfig(fit_filled=False, cutoff_hz=0))
+    m = nssjax.run_sequence(
+        vols, fps=seq.fps, config=nssjax.Config(sequence=nssjax.SequenceConfig(fit_filled=False, cutoff_hz=0))
+    )
     cfg = RefineConfig(max_steps=100)
     P = vols[4].points()
     L0 = np.asarray(locals_from_globals(m.global_rotations[2][None], m.model.parents))  # two frames before: a real fit

@@ -224,13 +224,13 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
 
         def sequence(sc, posture=None):
             if posture is None:
-                return sequence_pass(vols, frame_results, cfg, fps=fps_seq, sequence=sc)
+                return sequence_pass(vols, frame_results, dataclasses.replace(cfg, sequence=sc), fps=fps_seq)
             reposed = [repose(r, posture) for r in frame_results]
-            return sequence_pass(vols, reposed, dataclasses.replace(cfg, posture=posture), fps=fps_seq, sequence=sc)
+            return sequence_pass(vols, reposed, dataclasses.replace(cfg, posture=posture, sequence=sc), fps=fps_seq)
     else:
 
         def sequence(sc):
-            return nssjax.run_sequence(vols, cfg, fps=fps_seq, sequence=sc)
+            return nssjax.run_sequence(vols, dataclasses.replace(cfg, sequence=sc), fps=fps_seq)
 
     if getattr(motion, "proportions", None) is not None and "~body" in name:
         row["stature_mm"] = S.stature_of(motion.proportions)

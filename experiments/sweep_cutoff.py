@@ -66,7 +66,9 @@ def main(argv=None) -> int:
             continue
         seq, sources = E.synthesize(motion, a.body, a.voxel_mm, None, mh)
         vols = seq.volumes if a.cameras == 0 else E.carved_volumes(seq, sources, a.cameras, a.voxel_mm, None)
-        out = nssjax.run_sequence(vols, fps=fps, sequence=nssjax.SequenceConfig(cutoff_hz=0, order=a.order))
+        out = nssjax.run_sequence(
+            vols, fps=fps, config=nssjax.Config(sequence=nssjax.SequenceConfig(cutoff_hz=0, order=a.order))
+        )
         row = {"bvh": name, "frames": len(vols), "cutoffs": {}}
         for c in a.cutoffs:
             s = score_motion(filtered_joints(out, fps, c, a.order), seq.joints)

@@ -209,24 +209,26 @@ def _run_options(args):
 
     from .runner import RunOptions
 
-    config = sequence = refine = None
+    config = refine = None
     path = getattr(args, "config", None)
     if path is not None:
         from .settings_file import load_settings
 
-        settings = load_settings(path)
-        config, sequence, refine = settings.pipeline, settings.sequence, settings.refine
+        config = load_settings(path).pipeline  # with the file's sequence and refine settings
     if args.refine is not None:
         from .refine.config import solver_named, solver_tolerances
 
-        if refine is None:
+        file_refine = None if config is None else config.refine
+        if file_refine is None:
             refine = args.refine
         else:  # the named solver replaces the file's, with its tolerances
-            refine = dataclasses.replace(refine, solver=solver_named(args.refine, *solver_tolerances(refine.solver)))
+            refine = dataclasses.replace(
+                file_refine, solver=solver_named(args.refine, *solver_tolerances(file_refine.solver))
+            )
     return RunOptions(
         fps=args.fps, voxel_mm=args.voxel_mm, cutoff_hz=args.cutoff_hz, refine=refine, units=args.units,
         up=args.up, channel_order=args.channel_order, ghosts=not args.no_ghosts, overlay=args.overlay,
-        figures=args.figures, report=args.report, config=config, sequence=sequence,
+        figures=args.figures, report=args.report, config=config,
         subjects=getattr(args, "subjects", 1),
     )  # fmt: skip
 

@@ -65,7 +65,7 @@ class Result:
     timings: FrozenMap
     error: str | None = None
     posture: Posture | None = None  # when the curve has a human's five limbs, else None
-    refinement: RefineReport | None = None  # when run(..., refine=) refined the posture
+    refinement: RefineReport | None = None  # when run() refined the posture (Config.refine)
     posture_error: str | None = None  # why a curve (status OK) got no posture
     ghosts: GhostReport | None = None  # run(..., cameras=): the ghost-limb test on the first curve
     refused_posture: Posture | None = None  # the posture the proportion rule refused (a start for the sequence's fits)
@@ -126,7 +126,7 @@ def repose(result: Result, posture: PostureConfig) -> Result:
 
     The curve is the one the frame ended with: where ``Config.retry_topology`` redid NSS, the retried
     curve; whether another setting would have asked for that retry is not re-decided. Warnings and
-    timings are the original run's; a refinement (``run(..., refine=)``) is dropped, not redone.
+    timings are the original run's; a refinement (``Config.refine``) is dropped, not redone.
     """
     if not isinstance(result, Result):
         raise InvalidInputError(f"repose needs an nssjax.Result, got {type(result).__name__}")
@@ -146,12 +146,12 @@ def _status(curve: SkeletonCurve) -> Status:
     return Status.NO_LIMBS
 
 
-def run(volume: Volume, config: Config | None = None, *, throw: bool = True, refine=None, cameras=None) -> Result:
+def run(volume: Volume, config: Config | None = None, *, throw: bool = True, cameras=None) -> Result:
     """Skeleton curve of one voxel volume by Isomap and nonlinear spherical shells.
 
     Assumes nothing about the body: a volume with k limbs gives a curve with k limbs. With
     ``throw=False`` a volume that cannot be processed gives a Result with status FAILED and
-    the error's message instead of raising (for batch use). ``refine`` (a
+    the error's message instead of raising (for batch use). ``config.refine`` (a
     ``nssjax.refine.RefineConfig``) polishes the posture, when there is one, against the
     voxels (``nssjax.refine.refine_posture``; ``Result.refinement`` its report).
 
@@ -171,12 +171,14 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, ref
     if config is not None and not isinstance(config, Config):
         raise InvalidInputError(f"config must be an nssjax.Config, got {type(config).__name__} {config!r}")
     cfg = config or Config()
-    return _run_frame(volume, cfg, throw=throw, refine=refine, cameras=cameras)
+    return _run_frame(volume, cfg, throw=throw, refine=cfg.refine, cameras=cameras)
 
 
 def _run_frame(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, prepared=None) -> Result:
-    """:func:`run` after its argument checks; ``prepared``: the ``(graph, embedding)`` of ``volume``
-    already computed (``nssjax.frames_batched``: frames batched on a GPU), else None."""
+    """:func:`run` after its argument checks; ``refine``: the posture's refinement (``run``:
+    ``cfg.refine``; ``run_sequence``'s frames: None, the motion is refined as a whole); ``prepared``:
+    the ``(graph, embedding)`` of ``volume`` already computed (``nssjax.frames_batched``: frames
+    batched on a GPU), else None."""
     dropped = ensure_map_headroom()  # a process near the kernel's limit on mappings dies compiling (compiled.py)
     result = _run_frame_on(volume, cfg, throw=throw, refine=refine, cameras=cameras, prepared=prepared)
     return dataclasses.replace(result, warnings=(dropped, *result.warnings)) if dropped else result

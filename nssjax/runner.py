@@ -33,7 +33,6 @@ from .errors import DataNotFoundError, InvalidInputError, NssjaxError
 
 if TYPE_CHECKING:
     from .config import Config
-    from .sequence import SequenceConfig
 
 __all__ = ["DEFAULT_FPS", "RunOptions", "check_run", "load_frames", "run_file", "subject_outputs"]
 
@@ -64,10 +63,12 @@ class RunOptions:
     Args:
         fps: capture rate in Hz; None: the file's, else :data:`DEFAULT_FPS`.
         voxel_mm: voxel edge in mm for volume files that store none (``.npy``).
-        cutoff_hz: the low-pass cutoff of the sequence pass (overrides ``sequence.cutoff_hz``);
-            None: ``sequence``'s (default ``min(6, 0.3 fps)``), 0: no filtering.
-        refine: polish every frame's pose against its voxels: a solver name
-            (``nssjax.refine.config.SOLVERS``) or a ``nssjax.refine.RefineConfig``; None: no refinement.
+        cutoff_hz: the low-pass cutoff of the sequence pass (``--cutoff-hz``; overrides
+            ``config.sequence.cutoff_hz``); None: ``config.sequence``'s (default ``min(6, 0.3 fps)``),
+            0: no filtering.
+        refine: polish every frame's pose against its voxels (``--refine``; overrides
+            ``config.refine``): a solver name (``nssjax.refine.config.SOLVERS``) or a
+            ``nssjax.refine.RefineConfig``; None: ``config.refine``'s (default: no refinement).
         units: length unit of the output files (``mm``, ``cm``, ``m``); None: each format's
             default (TRC m, every other format mm).
         up: up axis of the output files' world, ``"z"`` (the volumes') or ``"y"``.
@@ -76,8 +77,9 @@ class RunOptions:
         overlay: folder for the skeleton drawn over each camera's frames (needs a capture record).
         figures: folder for the paper's figures and an animation.
         report: where the run report goes; None: ``report.json`` in the first output's folder.
-        config: the per-frame pipeline's settings (``nssjax.Config``); None: defaults.
-        sequence: the sequence pass's settings (``nssjax.SequenceConfig``); None: defaults.
+        config: the settings (``nssjax.Config``, with the sequence pass's in ``config.sequence``
+            and the refinement in ``config.refine``); None: defaults. ``pipeline_config()`` is
+            ``config`` with ``cutoff_hz`` and ``refine`` applied: what ``run_sequence`` gets.
         subjects: 1 (the largest body of each frame), ``"all"`` or N: every body tracked
             (``nssjax.sequence.subjects``), each subject's outputs named ``<stem>_s<i><ext>``.
     """
@@ -94,7 +96,6 @@ class RunOptions:
     figures: Path | None = None
     report: Path | None = None
     config: Config | None = None
-    sequence: SequenceConfig | None = None
     subjects: int | str = 1
 
     _constraints = {
@@ -106,7 +107,6 @@ class RunOptions:
         "channel_order": InstanceOf(str, "a string like 'ZXY'"),
         "ghosts": Boolean(),
         "config": InstanceOf("nssjax.config:Config", "an nssjax.Config", none=True),
-        "sequence": InstanceOf("nssjax.sequence:SequenceConfig", "an nssjax.SequenceConfig", none=True),
         "subjects": AnyOf(OneOf("all"), Integer(1)),
     }
     _cli_flags = {
@@ -138,20 +138,29 @@ class RunOptions:
             set_(self, name, _path_or_none(getattr(self, name), name))
         set_(self, "subjects", self.subjects if isinstance(self.subjects, str) else int(self.subjects))
 
-    def refine_config(self):
-        """The ``RefineConfig`` of the refinement, or None."""
+    def pipeline_config(self) -> Config:
+        """The ``Config`` the run uses: ``config`` (or the defaults) with ``cutoff_hz`` applied to
+        its ``sequence`` and ``refine`` (a solver's name: that solver, ``RefineConfig``'s other
+        defaults) replacing its ``refine``."""
+        from .config import Config
         from .refine import RefineConfig, solver_named
 
-        if self.refine is None or isinstance(self.refine, RefineConfig):
-            return self.refine
-        return RefineConfig(solver=solver_named(self.refine))
+        cfg = self.config or Config()
+        changes = {}
+        if self.cutoff_hz is not None:
+            changes["sequence"] = dataclasses.replace(cfg.sequence, cutoff_hz=self.cutoff_hz)
+        if self.refine is not None:
+            r = self.refine
+            changes["refine"] = r if isinstance(r, RefineConfig) else RefineConfig(solver=solver_named(r))
+        return dataclasses.replace(cfg, **changes) if changes else cfg
+
+    def refine_config(self):
+        """The ``RefineConfig`` of the refinement, or None (``pipeline_config().refine``)."""
+        return self.pipeline_config().refine
 
     def sequence_config(self):
-        """The ``SequenceConfig`` the run uses: ``sequence`` (or the defaults) with ``cutoff_hz`` applied."""
-        from .sequence import SequenceConfig
-
-        seq = self.sequence or SequenceConfig()
-        return seq if self.cutoff_hz is None else dataclasses.replace(seq, cutoff_hz=self.cutoff_hz)
+        """The ``SequenceConfig`` the run uses (``pipeline_config().sequence``)."""
+        return self.pipeline_config().sequence
 
     def report_path(self, outputs: Sequence[Path]) -> Path:
         if self.report is not None:
@@ -298,9 +307,8 @@ def run_file(
             options.overlay.mkdir(parents=True, exist_ok=True)
         t = time.perf_counter()
         motion = run_sequence(
-            vols, options.config, fps=fps, sequence=options.sequence_config(), progress=progress,
-            refine=options.refine_config(), cameras=cameras, subjects=options.subjects,
-        )  # fmt: skip
+            vols, options.pipeline_config(), fps=fps, progress=progress, cameras=cameras, subjects=options.subjects
+        )
         timings["sequence"] = time.perf_counter() - t
         if options.subjects != 1:  # a Subjects: every subject's outputs, then the report lists them
             return _write_subjects(motion, input, outs, report_path, vols, options, fps, timings, messages, tell,

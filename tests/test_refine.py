@@ -287,7 +287,7 @@ def test_refinement_lowers_joint_error_on_synthetic_frames(walking_25mm):
 
 def test_run_refines_the_single_frame_posture():
     cfg = RefineConfig(sampling=Sampling(n_points=256), max_steps=10)
-    res = nssjax.run(S.demo_volume(50.0), refine=cfg)
+    res = nssjax.run(S.demo_volume(50.0), nssjax.Config(refine=cfg))
     assert res.posture is not None  # the demo body's five limbs at a chest and a pelvis
     assert res.refinement is not None and res.refinement.cost_after[0] <= res.refinement.cost_before[0]
     assert np.all(np.isfinite(res.posture.segments)) and res.timings["refine"] > 0

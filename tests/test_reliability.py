@@ -77,8 +77,8 @@ def test_settings_of_the_wrong_type_are_refused():
         nssjax.run(v, config="fast", throw=False)
     with pytest.raises(InvalidInputError, match="config must be an nssjax.Config"):
         nssjax.run_sequence([v], config="fast", fps=10.0)
-    with pytest.raises(InvalidInputError, match="sequence must be a SequenceConfig"):
-        nssjax.run_sequence([v], sequence={"cutoff_hz": 3}, fps=10.0)
+    with pytest.raises(InvalidInputError, match="Config.sequence must be an nssjax.SequenceConfig"):
+        nssjax.Config(sequence={"cutoff_hz": 3})
 
 
 def test_frame_folders_run_in_natural_order(tmp_path):

@@ -51,10 +51,10 @@ def run(waving, tmp_path_factory):
     vols = list(waving)
     vols[3] = _ball(vols[3])
     src = save_sequence(d / "wave.npz", vols, fps=FPS)
-    options = RunOptions(sequence=NO_FIT, cutoff_hz=2.0)
+    options = RunOptions(config=nssjax.Config(sequence=NO_FIT), cutoff_hz=2.0)
     (d / "out").mkdir()
     report = run_file(src, [d / "out" / "w.bvh", d / "out" / "w.npz"], options)
-    motion = nssjax.run_sequence(vols, fps=FPS, sequence=dataclasses.replace(NO_FIT, cutoff_hz=2.0))
+    motion = nssjax.run_sequence(vols, nssjax.Config(sequence=dataclasses.replace(NO_FIT, cutoff_hz=2.0)), fps=FPS)
     return d, src, report, motion, vols
 
 
@@ -178,7 +178,7 @@ def test_failed_run_writes_a_failed_report(waving, tmp_path):
     report = tmp_path / "r" / "ball.json"
     report.parent.mkdir()
     with pytest.raises(TopologyNotFoundError):
-        run_file(src, [tmp_path / "ball.bvh"], RunOptions(report=report, sequence=NO_FIT))
+        run_file(src, [tmp_path / "ball.bvh"], RunOptions(report=report, config=nssjax.Config(sequence=NO_FIT)))
     data = read_report(report)
     assert data["status"] == "failed" and "no frame of the sequence has a posture" in data["error"]
     assert data["outputs"] == [] and data["n_frames"] == 2 and not report_complete(report)
@@ -219,13 +219,13 @@ def test_run_options_refuse_bad_values(kwargs, message):
 
 
 def test_run_options_paths_and_settings():
-    o = RunOptions(figures="figs", refine="gauss_newton", cutoff_hz=0, sequence=NO_FIT)
+    o = RunOptions(figures="figs", refine="gauss_newton", cutoff_hz=0, config=nssjax.Config(sequence=NO_FIT))
     from nssjax.refine import FitProblem, RefineConfig, solver_named
 
     assert o.figures == Path("figs") and o.refine_config().solver == solver_named("gauss_newton")
     # the report names the solver and its tolerances (not the optimistix object's internals)
     fill = RefineConfig(FitProblem(smoothness_mm=1.0), solver_named("lbfgsb", atol=1e-4), max_steps=70)
-    o2 = dataclasses.replace(o, sequence=dataclasses.replace(NO_FIT, fit_filled=fill))
+    o2 = dataclasses.replace(o, config=nssjax.Config(sequence=dataclasses.replace(NO_FIT, fit_filled=fill)))
     s = build_report(None, input=Path("missing.npz"), options=o2, error="x")["settings"]
     json.dumps(s, allow_nan=False)
     assert s["run"]["refine_solver"] == "gauss_newton"

@@ -175,7 +175,7 @@ def test_fused_frames_are_filled_and_flagged():
     # the bridge gives frame 9 six limbs; pruned to five, their lengths fail the retry's test of
     # a human's proportions (Config.retry_topology; the head the shortest limb, the legs at least
     # 1.5 times it): the frame is filled
-    motion = nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(fit_filled=False))
+    motion = nssjax.run_sequence(vols, fps=seq.fps, config=nssjax.Config(sequence=SequenceConfig(fit_filled=False)))
     assert motion.fill[0] is Fill.HELD and motion.fill[9] is Fill.INTERPOLATED
     assert motion.reasons[9] is not None and "not five" in motion.reasons[9]
     assert not any("redone" in w for w in motion.results[9].warnings)
@@ -201,8 +201,9 @@ def test_filled_frames_are_fitted_into_their_voxels():
     # the fused frames are held without fits (with "auto" a fused frame whose torso collapsed is posed
     # from its own posture: frame 19 then 124 mm off, not held)
     unfiltered = SequenceConfig(cutoff_hz=0, collapsed_torso=False)
-    plain = nssjax.run_sequence(vols, fps=seq.fps, sequence=dataclasses.replace(unfiltered, fit_filled=False))
-    fitted = nssjax.run_sequence(vols, fps=seq.fps, sequence=unfiltered)
+    plain_cfg = nssjax.Config(sequence=dataclasses.replace(unfiltered, fit_filled=False))
+    plain = nssjax.run_sequence(vols, plain_cfg, fps=seq.fps)
+    fitted = nssjax.run_sequence(vols, fps=seq.fps, config=nssjax.Config(sequence=unfiltered))
     assert [k for k, f in enumerate(fitted.fill) if f is Fill.FITTED] == filled
     assert all(fitted.fill[k] is Fill.MEASURED for k in range(20) if k not in filled)
     assert "fit_filled" in fitted.timings and any("by fitting" in w for w in fitted.warnings)
@@ -239,7 +240,9 @@ def test_no_frame_with_five_limbs_fits_a_proportional_model():
     # chest and the pelvis come out swapped (a 900-1,000 mm "head"), which the retry refuses;
     # merged into one node (frames 0 and 3) it gives a collapsed-torso posture, which the default
     # (collapsed_torso "auto") poses from; without those, no frame has a posture
-    motion = nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(collapsed_torso=False))
+    motion = nssjax.run_sequence(
+        vols, fps=seq.fps, config=nssjax.Config(sequence=SequenceConfig(collapsed_torso=False))
+    )
     assert all(f is Fill.FITTED for f in motion.fill)
     assert all(r.posture is None or not r.posture.torso_seen for r in motion.results)
     assert all(not any("redone" in w for w in r.warnings) for r in motion.results if r.posture is None)
@@ -248,7 +251,9 @@ def test_no_frame_with_five_limbs_fits_a_proportional_model():
     err = score_motion(motion.joints, np.stack([f.joints for f in seq.frames])).target_error_mm()
     assert err < 40.0, err  # measured 18.5 mm on 20 frames
     with pytest.raises(TopologyNotFoundError, match="no frame"):  # without the fit there is no model
-        nssjax.run_sequence(vols, fps=seq.fps, sequence=SequenceConfig(fit_filled=False, collapsed_torso=False))
+        nssjax.run_sequence(
+            vols, fps=seq.fps, config=nssjax.Config(sequence=SequenceConfig(fit_filled=False, collapsed_torso=False))
+        )
 
 
 @pytest.mark.xfail(
@@ -615,10 +620,14 @@ def test_collapsed_torso_postures_are_filled_unless_asked_for():
     J = [S.standing(arm_abduction_deg=a).joints[0] for a in (30.0, 3.0, 3.0, 30.0)]
     vols = [S.synthesize_frame(j, 25.0).volume for j in J]
     plain = dict(fit_filled=False)  # no model fit: the test is about which postures are used
-    default = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(collapsed_torso=False, **plain))
+    default = nssjax.run_sequence(
+        vols, fps=10.0, config=nssjax.Config(sequence=SequenceConfig(collapsed_torso=False, **plain))
+    )
     assert [P is None for P in default.postures] == [False, True, True, False]
     assert all("collapsed into one branching node" in default.reasons[k] for k in (1, 2))
-    used = nssjax.run_sequence(vols, fps=10.0, sequence=SequenceConfig(collapsed_torso=True, **plain))
+    used = nssjax.run_sequence(
+        vols, fps=10.0, config=nssjax.Config(sequence=SequenceConfig(collapsed_torso=True, **plain))
+    )
     assert all(used.postures[k] is not None and not used.postures[k].torso_seen for k in (1, 2))
     torso = float(np.linalg.norm(J[0][ji("neck")] - J[0][ji("pelvis")]))
     for m in (default, used):
@@ -641,7 +650,9 @@ def test_frames_with_the_arms_against_the_torso_are_fitted_from_their_own_postur
     m = bvh_motion(shared_data / "bvh" / "10_01.bvh", fps=10.0, max_frames=30)
     frames = [0, *range(20, 28)]
     seq = S.synthesize(m, 25.0, frames=frames)
-    motion = nssjax.run_sequence([f.volume for f in seq.frames], fps=10.0, sequence=SequenceConfig(cutoff_hz=0))
+    motion = nssjax.run_sequence(
+        [f.volume for f in seq.frames], fps=10.0, config=nssjax.Config(sequence=SequenceConfig(cutoff_hz=0))
+    )
     seen = [P is not None and P.arms_seen for P in motion.postures]
     assert seen[0] and sum(seen) <= 2, seen
     partial = [k for k, P in enumerate(motion.postures) if P is not None and not P.arms_seen]

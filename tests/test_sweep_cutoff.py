@@ -26,8 +26,12 @@ def test_filtering_afterwards_is_the_sequence_pass_at_that_cutoff(tmp_path):
     mod = _script()
     seq = S.synthesize(S.waving(n_frames=16), 50.0)
     vols = [f.volume for f in seq.frames]
-    raw = nssjax.run_sequence(vols, fps=seq.fps, sequence=nssjax.SequenceConfig(cutoff_hz=0, fit_filled=False))
-    at3 = nssjax.run_sequence(vols, fps=seq.fps, sequence=nssjax.SequenceConfig(cutoff_hz=3.0, fit_filled=False))
+    raw = nssjax.run_sequence(
+        vols, fps=seq.fps, config=nssjax.Config(sequence=nssjax.SequenceConfig(cutoff_hz=0, fit_filled=False))
+    )
+    at3 = nssjax.run_sequence(
+        vols, fps=seq.fps, config=nssjax.Config(sequence=nssjax.SequenceConfig(cutoff_hz=3.0, fit_filled=False))
+    )
     assert raw.cutoff_hz is None and at3.cutoff_hz == 3.0
     got = mod.filtered_joints(raw, seq.fps, 3.0, nssjax.SequenceConfig().order)
     np.testing.assert_allclose(got, at3.joints, atol=1e-6)

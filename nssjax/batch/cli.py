@@ -96,22 +96,24 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _options(args) -> RunOptions:
-    config = sequence = refine = None
+    config = refine = None
     if args.config is not None:
         from ..settings_file import load_settings
 
-        settings = load_settings(args.config)
-        config, sequence, refine = settings.pipeline, settings.sequence, settings.refine
+        config = load_settings(args.config).pipeline  # with the file's sequence and refine settings
     if args.refine is not None:
         from ..refine.config import solver_named, solver_tolerances
 
-        if refine is None:
+        file_refine = None if config is None else config.refine
+        if file_refine is None:
             refine = args.refine
         else:  # the named solver replaces the file's, with its tolerances
-            refine = dataclasses.replace(refine, solver=solver_named(args.refine, *solver_tolerances(refine.solver)))
+            refine = dataclasses.replace(
+                file_refine, solver=solver_named(args.refine, *solver_tolerances(file_refine.solver))
+            )
     return RunOptions(
         fps=args.fps, voxel_mm=args.voxel_mm, cutoff_hz=args.cutoff_hz, refine=refine, units=args.units, up=args.up,
-        channel_order=args.channel_order, ghosts=not args.no_ghosts, config=config, sequence=sequence,
+        channel_order=args.channel_order, ghosts=not args.no_ghosts, config=config,
     )  # fmt: skip
 
 

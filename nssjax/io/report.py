@@ -188,26 +188,26 @@ def _subjects(subjects, outputs) -> list[dict]:
 
 
 def _settings(options, fps) -> dict:
-    from ..config import Config
     from ..refine.config import solver_name
 
     if options is None:
         return {}
-    seq = options.sequence_config()
-    run = {
-        f.name: jsonable(getattr(options, f.name))
-        for f in dataclasses.fields(options)
-        if f.name not in ("config", "sequence", "refine")
-    }
+    cfg = options.pipeline_config()
+    seq, refine = cfg.sequence, cfg.refine
+    run = {f.name: jsonable(getattr(options, f.name)) for f in dataclasses.fields(options) if f.name != "config"}
+    del run["refine"]
     run["fps_used"] = jsonable(fps)
-    refine = options.refine_config()
     run["refine_solver"] = None if refine is None else solver_name(refine.solver)
     seq_json = jsonable(seq)
     if dataclasses.is_dataclass(seq.fit_filled):
         seq_json["fit_filled"] = _refine_json(seq.fit_filled)
     return {
         "run": run,
-        "config": jsonable(options.config or Config()),
+        "config": {  # the per-frame settings; the sequence pass's and the refinement's below
+            f.name: jsonable(getattr(cfg, f.name))
+            for f in dataclasses.fields(cfg)
+            if f.name not in ("sequence", "refine")
+        },
         "sequence": seq_json,
         "refine": _refine_json(refine),
         "fill_fit": _refine_json(seq.fill_fit_config()),

@@ -77,10 +77,8 @@ def run_sequence(
     config: Config | None = None,
     *,
     fps: float,
-    sequence: SequenceConfig | None = None,
     keep_results: bool = True,
     progress: bool = False,
-    refine=None,
     cameras=None,
     throw: bool = True,
     subjects: int | str = 1,
@@ -96,7 +94,8 @@ def run_sequence(
     ``Motion.reasons`` say which and why. When no frame has a posture, the model is a
     proportional one fitted into every frame (``sequence.prior``, with a warning) if some
     frame shows at least three limbs; otherwise (or without ``fit_filled``) it raises
-    TopologyNotFoundError. ``refine`` (a ``nssjax.refine.RefineConfig``) polishes every frame's
+    TopologyNotFoundError. The sequence pass's settings are ``config.sequence`` (a
+    ``SequenceConfig``); ``config.refine`` (a ``nssjax.refine.RefineConfig``) polishes every frame's
     pose against its voxels afterwards (``nssjax.refine.refine_motion``; filled frames that
     get fitted become ``Fill.FITTED``, ``timings["refine"]`` the seconds). ``cameras`` (the
     ``nssjax.capture.Rig`` the volumes were carved with) removes ghost limbs of the visual hull
@@ -121,15 +120,13 @@ def run_sequence(
     if not (type(subjects) is int and subjects == 1):  # several subjects: nssjax.sequence.subjects
         from .subjects import run_subjects
 
-        return run_subjects(run_sequence, volumes, subjects, config, fps=fps, throw=throw, sequence=sequence,
-                            keep_results=keep_results, progress=progress, refine=refine, cameras=cameras)  # fmt: skip
+        return run_subjects(run_sequence, volumes, subjects, config, fps=fps, throw=throw,
+                            keep_results=keep_results, progress=progress, cameras=cameras)  # fmt: skip
     fps = _check_fps(fps)
     if config is not None and not isinstance(config, Config):
         raise InvalidInputError(f"config must be an nssjax.Config, got {type(config).__name__} {config!r}")
-    if sequence is not None and not isinstance(sequence, SequenceConfig):
-        raise InvalidInputError(f"sequence must be a SequenceConfig, got {type(sequence).__name__} {sequence!r}")
     cfg = config or Config()
-    seq_cfg = sequence or SequenceConfig()
+    seq_cfg = cfg.sequence
     if isinstance(volumes, Volume):
         raise InvalidInputError("run_sequence needs a sequence of volumes; for one volume use nssjax.run")
     vols = list(volumes)
@@ -148,7 +145,7 @@ def run_sequence(
     results = _frames(vols, cfg, progress, cameras)
     timings["frames"] = time.perf_counter() - t0
     try:
-        return _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timings, t0)
+        return _sequence_pass(vols, results, cfg, fps, keep_results, cfg.refine, timings, t0)
     except NssjaxError as exc:
         if throw:
             raise
@@ -169,25 +166,24 @@ def sequence_pass(
     config: Config | None = None,
     *,
     fps: float,
-    sequence: SequenceConfig | None = None,
     keep_results: bool = True,
 ) -> Motion:
     """Steps 2-6 of ``run_sequence`` on frames already through ``nssjax.run`` (``results[t]``
-    the ``Result`` of ``volumes[t]``, with the same ``config``): the sequence pass again with other
-    ``SequenceConfig`` settings, without redoing NSS (``experiments/eval_accuracy.py --cv``).
+    the ``Result`` of ``volumes[t]``, with the same per-frame settings): the sequence pass again with
+    another ``config.sequence``, without redoing NSS (``experiments/eval_accuracy.py --cv``:
+    ``dataclasses.replace(config, sequence=...)``); ``config.refine`` is not applied.
     Raises like ``run_sequence(throw=True)``."""
     fps = _check_fps(fps)
+    if config is not None and not isinstance(config, Config):
+        raise InvalidInputError(f"config must be an nssjax.Config, got {type(config).__name__} {config!r}")
     cfg = config or Config()
-    seq_cfg = sequence or SequenceConfig()
-    if not isinstance(seq_cfg, SequenceConfig):
-        raise InvalidInputError(f"sequence must be a SequenceConfig, got {type(seq_cfg).__name__} {seq_cfg!r}")
     vols, res = list(volumes), list(results)
     if not vols or len(vols) != len(res):
         raise InvalidInputError(
             f"sequence_pass needs one result per volume, got {len(vols)} volumes, {len(res)} results"
         )
     t0 = time.perf_counter()
-    return _sequence_pass(vols, res, cfg, seq_cfg, fps, keep_results, None, {}, t0)
+    return _sequence_pass(vols, res, cfg, fps, keep_results, None, {}, t0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,8 +217,10 @@ class SequenceFailure:
         return f"no motion from {self.n_frames} frames ({self.n_failed} failed outright): {self.error}"
 
 
-def _sequence_pass(vols, results, cfg, seq_cfg, fps, keep_results, refine, timings, t0) -> Motion:
-    """Steps 2-6 of the module docstring on the frames' ``results``."""
+def _sequence_pass(vols, results, cfg, fps, keep_results, refine, timings, t0) -> Motion:
+    """Steps 2-6 of the module docstring on the frames' ``results`` (settings ``cfg.sequence``);
+    ``refine``: the motion's refinement afterwards, or None."""
+    seq_cfg = cfg.sequence
     warnings: list[str] = size_warnings(vols)
     point_sets = [voxel_points(r) for r in results]
     centroids = np.array([p.mean(axis=0) if len(p) else np.full(3, np.nan) for p in point_sets])

@@ -66,6 +66,14 @@ _NOTES = {
     (SilhouetteSettings, "keep_largest"): "keep only the largest connected component of each mask.",
     (PlateFreeSettings, "voxel_mm"): "voxel edge in mm of the carving that checks the masks across cameras.",
     (PlateFreeSettings, "tolerance"): "the GrabCut rounds stop when the masks change by less than this fraction.",
+    (PlateFreeSettings, "value_threshold"): (
+        "a pixel is foreground when its brightness differs from the background's by more than this, "
+        "unless it is a shadow (capture.pixel_foreground._foreground)."
+    ),
+    (PlateFreeSettings, "shadow_ratio"): (
+        "a pixel whose brightness is this fraction of the background's (low, high), its colour distortion at most "
+        "shadow_chroma, is a shadow, not foreground."
+    ),
     (PlateFreeSettings, "blur_px"): "blur (pixels at the working resolution) of the frames before comparing colours.",
     (PlateFreeSettings, "shadow_chroma"): "a shadow's colour distortion is at most this.",
     (PlateFreeSettings, "kernel_px"): "kernel of the masks' morphological cleaning (0: none).",

@@ -175,8 +175,8 @@ def _run_parser(sub) -> None:
     )  # fmt: skip
     p.add_argument(
         "--config", type=Path, default=None, metavar="FILE.toml",
-        help="settings file ([pipeline], [sequence], [refine] tables; `nssjax config` prints the defaults); "
-        "command-line options override it",
+        help="settings file ([pipeline] with [pipeline.sequence], [pipeline.refine]; `nssjax config` prints the "
+        "defaults); command-line options override it",
     )  # fmt: skip
     p.add_argument(
         "--subjects", type=_subjects_arg, default=1, metavar="N",

@@ -1,20 +1,20 @@
 """Settings files: every settings object of nssjax as one TOML file.
 
-A file holds up to five tables, each mapped field by field onto one settings object (nested
+A file holds up to three tables, each mapped field by field onto one settings object (nested
 settings objects are sub-tables)::
 
-    [pipeline]        nssjax.config.Config           (per-frame neighbourhood, Isomap, ...)
-    [pipeline.nss]    nssjax.skeleton.nss.NSSConfig  (the nonlinear spherical shells)
-    [pipeline.posture] nssjax.config.PostureConfig   (the posture stage)
-    [sequence]        nssjax.sequence.SequenceConfig (the sequence pass)
-    [refine]          nssjax.refine.RefineConfig     (absent: no refinement; sub-tables problem,
-                                                       solver, sampling)
-    [capture]         CaptureSettings                (nssjax capture; sub-tables carve,
-                                                       silhouettes, plate_free)
-    [simulate]        nssjax.sim.mjcf.SimSettings    (nssjax simulate)
+    [pipeline]          nssjax.config.Config           (the whole run: per-frame neighbourhood, Isomap, ...)
+    [pipeline.nss]      nssjax.skeleton.nss.NSSConfig  (the nonlinear spherical shells)
+    [pipeline.posture]  nssjax.config.PostureConfig    (the posture stage)
+    [pipeline.sequence] nssjax.sequence.SequenceConfig (the sequence pass)
+    [pipeline.refine]   nssjax.refine.RefineConfig     (absent: no refinement; sub-tables problem,
+                                                         solver, sampling)
+    [capture]           CaptureSettings                (nssjax capture; sub-tables carve,
+                                                         silhouettes, plate_free)
+    [simulate]          nssjax.sim.mjcf.SimSettings    (nssjax simulate)
 
 The refinement's solver, an object in Python, is in a file a table of its name (one of
-``nssjax.refine.SOLVERS``) and tolerances (``[refine.solver]`` ``name = "dogleg"``, ``rtol``,
+``nssjax.refine.SOLVERS``) and tolerances (``[pipeline.refine.solver]`` ``name = "dogleg"``, ``rtol``,
 ``atol``; ``lbfgsb``: ``tol``), or just the name (``solver = "dogleg"``, default tolerances).
 
 Keys left out keep their defaults. A setting that may be unset (Python ``None``) takes the
@@ -50,7 +50,6 @@ from .constraints import Integer, Real, validate
 from .errors import DataNotFoundError, InvalidInputError
 from .refine import RefineConfig
 from .refine.config import SOLVERS, Solver, same_solver, solver_named, solver_settings
-from .sequence import SequenceConfig
 from .sim.mjcf import SimSettings
 from .skeleton.nss import NSSConfig
 
@@ -136,22 +135,19 @@ class Settings:
     """Every settings object one file can hold.
 
     Args:
-        pipeline: the per-frame pipeline (``nssjax.run``), with the NSS stage's settings in
-            ``pipeline.nss``.
-        sequence: the sequence pass (``nssjax.run_sequence``).
-        refine: the model-based refinement of every frame; None (the table absent): none.
+        pipeline: the run (``nssjax.run``, ``nssjax.run_sequence``): ``pipeline.nss`` and
+            ``pipeline.posture`` per frame, ``pipeline.sequence`` the sequence pass,
+            ``pipeline.refine`` the refinement (None, the table absent: none).
         capture: ``nssjax capture``.
         simulate: ``nssjax simulate``.
     """
 
     pipeline: Config = field(default_factory=Config)
-    sequence: SequenceConfig = field(default_factory=SequenceConfig)
-    refine: RefineConfig | None = None
     capture: CaptureSettings = field(default_factory=CaptureSettings)
     simulate: SimSettings = field(default_factory=SimSettings)
 
 
-# names the annotations use under TYPE_CHECKING only (``SequenceConfig.fit_filled``)
+# names the annotations use under TYPE_CHECKING only
 _LOCALNS = {"RefineConfig": RefineConfig, "NSSConfig": NSSConfig}
 
 
@@ -285,6 +281,9 @@ def _accepts_none_string(tp) -> bool:
     return tp is str or (typing.get_origin(tp) is Literal and NONE in typing.get_args(tp))
 
 
+_MOVED = ("sequence", "refine")  # top-level tables of older files, now in [pipeline]
+
+
 def _build(cls, table: dict, where: str):
     """An instance of dataclass ``cls`` from a TOML table (keys left out keep their defaults)."""
     hints = _hints(cls)
@@ -292,7 +291,10 @@ def _build(cls, table: dict, where: str):
     unknown = [k for k in table if k not in names]
     if unknown:
         place = f"table [{where}] ({cls.__name__})" if where else "the file's top level (tables)"
-        raise InvalidInputError(f"unknown key {unknown[0]!r} in {place}; the valid keys are: {', '.join(names)}")
+        moved = f" ([{unknown[0]}] is now [pipeline.{unknown[0]}])" if not where and unknown[0] in _MOVED else ""
+        raise InvalidInputError(
+            f"unknown key {unknown[0]!r} in {place}; the valid keys are: {', '.join(names)}{moved}"
+        )
     kwargs = {}
     for key, value in table.items():
         try:
@@ -451,7 +453,7 @@ def _table(obj, name: str, out: list[str], *, commented: bool = False) -> None:
         if not f.init:
             continue
         v = getattr(obj, f.name)
-        if dataclasses.is_dataclass(v):  # a solver object too: a table of its name and tolerances
+        if dataclasses.is_dataclass(v) or _absent(f, v, hints[f.name]):  # a solver too: its name and tolerances
             nested.append(f)
             continue
         note = docs.get(f.name, "")
@@ -463,10 +465,22 @@ def _table(obj, name: str, out: list[str], *, commented: bool = False) -> None:
         out += _comment(" ".join([f"{f.name} ({_describe(tp)}):", note, *extra]).strip())
         out.append(f"{c}{f.name} = {_value(v)}")
     for f in nested:
+        v = getattr(obj, f.name)
         if hints[f.name] == Solver:
-            _solver_table(getattr(obj, f.name), f"{name}.{f.name}", docs.get(f.name, ""), out, c)
+            _solver_table(v, f"{name}.{f.name}", docs.get(f.name, ""), out, c)
+        elif v is None:  # the table left out: its defaults, commented
+            inner = next(o for o in _options(hints[f.name]) if dataclasses.is_dataclass(o))
+            out.append("")
+            out += _comment(f"[{name}.{f.name}] is absent: {docs.get(f.name, '')} Uncomment the table to set it.")
+            _table(inner(), f"{name}.{f.name}", out, commented=True)
         else:
-            _table(getattr(obj, f.name), f"{name}.{f.name}", out, commented=commented)
+            _table(v, f"{name}.{f.name}", out, commented=commented)
+
+
+def _absent(f: dataclasses.Field, value, tp) -> bool:
+    """A settings object unset (None) where that is the default: the file leaves its table out
+    (``Config.refine``); ``"none"`` where the default is another (``SequenceConfig.fit_filled``)."""
+    return value is None and f.default is None and any(dataclasses.is_dataclass(o) for o in _options(tp))
 
 
 def _solver_table(solver, name: str, doc: str, out: list[str], c: str) -> None:
@@ -493,16 +507,8 @@ def to_toml(settings: Settings) -> str:
         "nssjax settings. Keys left out keep their defaults; a setting that may be unset takes the string "
         f'"{NONE}". Command-line options override this file. Read with `--config FILE.toml`.'
     )
-    docs, hints = _docs(Settings), _hints(Settings)
     for f in dataclasses.fields(Settings):
-        v = getattr(settings, f.name)
-        if v is None:
-            cls = next(o for o in _options(hints[f.name]) if dataclasses.is_dataclass(o))
-            out.append("")
-            out += _comment(f"[{f.name}] is absent: {docs.get(f.name, '')} Uncomment the table to set it.")
-            _table(cls(), f.name, out, commented=True)
-        else:
-            _table(v, f.name, out)
+        _table(getattr(settings, f.name), f.name, out)
     return "\n".join(out).lstrip("\n") + "\n"
 
 

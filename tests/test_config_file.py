@@ -62,9 +62,10 @@ CHANGED = {
                       gravity=9.8, gravity_compensation=True),
 }  # fmt: skip
 UNCHANGEABLE = {(Config, "n_components")}  # must be 3 (NSS shells live in a 3-D intrinsic space)
-NESTED = {(Config, "nss"), (Config, "posture"), (SequenceConfig, "fit_filled"), (CaptureSettings, "silhouettes"),
+NESTED = {(Config, "nss"), (Config, "posture"), (Config, "sequence"), (Config, "refine"),
+          (SequenceConfig, "fit_filled"), (CaptureSettings, "silhouettes"),
           (CaptureSettings, "plate_free"), (RefineConfig, "problem"), (RefineConfig, "sampling")}  # fmt: skip
-SOLVER_TOML = '[refine.solver]\nname = "dogleg"\nrtol = 1e-5\natol = 1e-7'  # CHANGED[RefineConfig]["solver"]
+SOLVER_TOML = '[pipeline.refine.solver]\nname = "dogleg"\nrtol = 1e-5\natol = 1e-7'  # CHANGED[RefineConfig]["solver"]
 
 
 def _toml(table: dict) -> str:
@@ -84,10 +85,9 @@ def _expected() -> Settings:
     fill = _refine(solver=solver_named("gauss_newton"), max_steps=70)
     return Settings(
         pipeline=Config(
-            **CHANGED[Config], nss=NSSConfig(**CHANGED[NSSConfig]), posture=PostureConfig(**CHANGED[PostureConfig])
+            **CHANGED[Config], nss=NSSConfig(**CHANGED[NSSConfig]), posture=PostureConfig(**CHANGED[PostureConfig]),
+            sequence=SequenceConfig(**CHANGED[SequenceConfig], fit_filled=fill), refine=_refine(),
         ),
-        sequence=SequenceConfig(**CHANGED[SequenceConfig], fit_filled=fill),
-        refine=_refine(),
         capture=CaptureSettings(
             **CHANGED[CaptureSettings],
             silhouettes=SilhouetteSettings(**CHANGED[SilhouetteSettings]),
@@ -113,14 +113,14 @@ def test_a_file_with_every_setting_changed_gives_the_python_settings(tmp_path):
         "[pipeline]\n" + _toml(CHANGED[Config]),
         "[pipeline.nss]\n" + _toml(CHANGED[NSSConfig]),
         "[pipeline.posture]\n" + _toml(CHANGED[PostureConfig]),
-        "[sequence]\n" + _toml(CHANGED[SequenceConfig]),
-        "[sequence.fit_filled]\n" + _toml({**refine, "max_steps": 70, "solver": "gauss_newton"}),
-        "[sequence.fit_filled.problem]\n" + _toml(CHANGED[FitProblem]),
-        "[sequence.fit_filled.sampling]\n" + _toml(CHANGED[Sampling]),
-        "[refine]\n" + _toml(refine),
-        "[refine.problem]\n" + _toml(CHANGED[FitProblem]),
+        "[pipeline.sequence]\n" + _toml(CHANGED[SequenceConfig]),
+        "[pipeline.sequence.fit_filled]\n" + _toml({**refine, "max_steps": 70, "solver": "gauss_newton"}),
+        "[pipeline.sequence.fit_filled.problem]\n" + _toml(CHANGED[FitProblem]),
+        "[pipeline.sequence.fit_filled.sampling]\n" + _toml(CHANGED[Sampling]),
+        "[pipeline.refine]\n" + _toml(refine),
+        "[pipeline.refine.problem]\n" + _toml(CHANGED[FitProblem]),
         SOLVER_TOML,
-        "[refine.sampling]\n" + _toml(CHANGED[Sampling]),
+        "[pipeline.refine.sampling]\n" + _toml(CHANGED[Sampling]),
         "[capture]\n" + _toml(CHANGED[CaptureSettings]),
         "[capture.silhouettes]\n" + _toml(CHANGED[SilhouetteSettings]),
         "[capture.plate_free]\n" + _toml(CHANGED[PlateFreeSettings]),
@@ -132,10 +132,12 @@ def test_a_file_with_every_setting_changed_gives_the_python_settings(tmp_path):
     assert got == _expected()
     assert isinstance(got.pipeline.epsilon_mm, float) and isinstance(got.capture.plate_free.shadow_ratio, tuple)
     # keys left out keep their defaults; "none" unsets an optional setting
-    path.write_text('[pipeline]\nlandmarks = "none"\n[sequence]\ncutoff_hz = 0\nfit_filled = false\n')
+    path.write_text('[pipeline]\nlandmarks = "none"\n[pipeline.sequence]\ncutoff_hz = 0\nfit_filled = false\n')
     got = load_settings(path)
-    assert got.pipeline == Config(landmarks=None) and got.sequence == SequenceConfig(cutoff_hz=0.0, fit_filled=False)
-    assert got.refine is None and got.capture == CaptureSettings() and got.simulate == SimSettings()
+    assert got.pipeline == Config(landmarks=None, sequence=SequenceConfig(cutoff_hz=0.0, fit_filled=False))
+    assert got.pipeline.refine is None and got.capture == CaptureSettings() and got.simulate == SimSettings()
+    path.write_text('[pipeline]\nrefine = "none"\n[pipeline.sequence]\nfit_filled = "none"\n')  # "none" as a key
+    assert load_settings(path).pipeline == Config(sequence=SequenceConfig(fit_filled=None))
 
 
 def test_to_toml_round_trips_every_changed_setting(tmp_path):
@@ -149,7 +151,8 @@ def test_to_toml_round_trips_every_changed_setting(tmp_path):
 def test_nssjax_config_prints_the_defaults_and_they_load_back(tmp_path, capsys):
     text = dump_defaults()
     data = tomllib.loads(text)  # valid TOML for the standard reader
-    assert set(data) == {"pipeline", "sequence", "capture", "simulate"}  # [refine] commented out: no refinement
+    assert set(data) == {"pipeline", "capture", "simulate"}
+    assert "refine" not in data["pipeline"]  # [pipeline.refine] commented out: no refinement
     assert data["pipeline"]["nss"]["n_shells"] == NSSConfig().n_shells
     path = tmp_path / "defaults.toml"
     path.write_text(text)
@@ -171,16 +174,16 @@ def test_nssjax_config_prints_the_defaults_and_they_load_back(tmp_path, capsys):
     assert (tmp_path / "c.toml").read_text() == text and capsys.readouterr().out == ""
     assert main(["config", "-o", str(tmp_path / "c.toml")]) == 1  # never overwritten
     assert "exists" in capsys.readouterr().err
-    # (the [refine] table and its sub-tables: every commented key after "# [refine")
+    # (the [pipeline.refine] table and its sub-tables: every commented key after "# [pipeline.refine")
     uncommented, inside = [], False
     for ln in lines:
         if ln.startswith("["):
             inside = False
-        if re.match(r"^# \[refine(\.\w+)?\]$", ln):
+        if re.match(r"^# \[pipeline\.refine(\.\w+)?\]$", ln):
             inside = True
-        uncommented.append(ln[2:] if inside and re.match(r"^# (\[refine|\w+ = )", ln) else ln)
+        uncommented.append(ln[2:] if inside and re.match(r"^# (\[pipeline\.refine|\w+ = )", ln) else ln)
     path.write_text("\n".join(uncommented))
-    assert load_settings(path).refine == RefineConfig()
+    assert load_settings(path).pipeline == Config(refine=RefineConfig())
 
 
 @pytest.mark.parametrize(
@@ -188,7 +191,8 @@ def test_nssjax_config_prints_the_defaults_and_they_load_back(tmp_path, capsys):
     [
         ("[pipeline]\nconectivity = 18\n", ["'conectivity'", "[pipeline]", "connectivity", "epsilon_mm"]),
         ("[pipeline.nss]\nshells = 3\n", ["'shells'", "[pipeline.nss]", "n_shells"]),
-        ("[piepline]\n", ["'piepline'", "top level", "pipeline, sequence, refine, capture, simulate"]),
+        ("[piepline]\n", ["'piepline'", "top level", "pipeline, capture, simulate"]),
+        ("[sequence]\ncutoff_hz = 3\n", ["'sequence'", "top level", "is now [pipeline.sequence]"]),
         ("[pipeline]\nconnectivity = \"26\"\n", ["connectivity", "an integer", "'26'"]),
         ("[pipeline.nss]\nextend_tips = 1\n", ["extend_tips", "true or false", "1"]),
         ("[capture]\nk = 2.5\n", ["k", 'an integer or "none"', "2.5"]),
@@ -197,12 +201,14 @@ def test_nssjax_config_prints_the_defaults_and_they_load_back(tmp_path, capsys):
         ("[pipeline]\nnss = 3\n", ["nss", "table of NSSConfig", "3"]),
         ("[pipeline]\nconnectivity = 7\n", ["[pipeline]", "connectivity must be 6, 18 or 26"]),  # range: the class's
         ("[pipeline\n", ["not a valid TOML file"]),
-        ("[refine]\nsolver = \"newton\"\n", ["solver", "one of lm, gauss_newton, dogleg, lbfgsb", "'newton'"]),
-        ("[refine.solver]\nname = \"lm\"\nrtl = 1e-5\n", ["'rtl'", "[refine.solver]", "name, rtol, atol, tol"]),
-        ("[refine.solver]\nname = \"lbfgsb\"\nrtol = 1e-5\n", ["[refine.solver] rtol", "lbfgsb"]),
-        ("[refine.solver]\nname = \"lm\"\natol = 0\n", ["[refine.solver]", "atol must be a positive number"]),
-        ("[refine]\nn_points = 3\n", ["'n_points'", "[refine]", "problem, solver, sampling"]),
-        ("[refine.sampling]\nn_points = 0\n", ["[refine.sampling]", "Sampling.n_points"]),
+        ("[pipeline.refine]\nsolver = \"newton\"\n", ["solver", "one of lm, gauss_newton, dogleg, lbfgsb", "'newton'"]),
+        ("[pipeline.refine.solver]\nname = \"lm\"\nrtl = 1e-5\n",
+         ["'rtl'", "[pipeline.refine.solver]", "name, rtol, atol, tol"]),
+        ("[pipeline.refine.solver]\nname = \"lbfgsb\"\nrtol = 1e-5\n", ["[pipeline.refine.solver] rtol", "lbfgsb"]),
+        ("[pipeline.refine.solver]\nname = \"lm\"\natol = 0\n",
+         ["[pipeline.refine.solver]", "atol must be a positive number"]),
+        ("[pipeline.refine]\nn_points = 3\n", ["'n_points'", "[pipeline.refine]", "problem, solver, sampling"]),
+        ("[pipeline.refine.sampling]\nn_points = 0\n", ["[pipeline.refine.sampling]", "Sampling.n_points"]),
     ],
 )
 def test_unknown_and_mistyped_keys_are_nssjax_errors(tmp_path, text, words):
@@ -220,22 +226,24 @@ def test_a_solver_by_name_alone_and_one_with_no_file_form(tmp_path):
     from nssjax.settings_file import to_toml
 
     path = tmp_path / "s.toml"
-    path.write_text('[refine]\nsolver = "lbfgsb"\n[sequence.fit_filled.solver]\nname = "lbfgsb"\ntol = 1e-4\n')
+    path.write_text(
+        '[pipeline.refine]\nsolver = "lbfgsb"\n[pipeline.sequence.fit_filled.solver]\nname = "lbfgsb"\ntol = 1e-4\n'
+    )
     got = load_settings(path)
-    assert got.refine == RefineConfig(solver=solver_named("lbfgsb"))
-    assert got.sequence.fit_filled == RefineConfig(solver=solver_named("lbfgsb", atol=1e-4))
+    assert got.pipeline.refine == RefineConfig(solver=solver_named("lbfgsb"))
+    assert got.pipeline.sequence.fit_filled == RefineConfig(solver=solver_named("lbfgsb", atol=1e-4))
     path.write_text(to_toml(got))
     assert load_settings(path) == got
     own = RefineConfig(solver=optx.IndirectLevenbergMarquardt(rtol=1e-6, atol=1e-6))  # a solver of the user's
     with pytest.raises(InvalidInputError, match="IndirectLevenbergMarquardt has no TOML form"):
-        to_toml(Settings(refine=own))
+        to_toml(Settings(pipeline=Config(refine=own)))
 
 
 def test_refine_on_the_command_line_replaces_the_files_solver_keeping_its_tolerances(tmp_path):
     from nssjax.cli import _run_options, build_parser
 
     path = tmp_path / "s.toml"
-    path.write_text(SOLVER_TOML + "\n[refine.sampling]\nseed = 3\n")
+    path.write_text(SOLVER_TOML + "\n[pipeline.refine.sampling]\nseed = 3\n")
     argv = ["run", "x.npz", "-o", "x.bvh", "--config", str(path), "--refine", "gauss_newton"]
     args = build_parser().parse_args(argv)
     refine = _run_options(args).refine_config()

@@ -40,7 +40,7 @@ __all__ = [
 CAPS = ("none", "free", "all")
 
 SOLVERS = ("lm", "gauss_newton", "dogleg", "lbfgsb")
-"""The solvers by the names users type (``--refine``, a settings file's ``[refine.solver] name``;
+"""The solvers by the names users type (``--refine``, a settings file's ``[pipeline.refine.solver] name``;
 ``solver_named``): ``lm``, ``gauss_newton``, ``dogleg``: ``optimistix.least_squares`` with
 ``optx.LevenbergMarquardt``, ``optx.GaussNewton``, ``optx.Dogleg`` (unbounded); ``lbfgsb``:
 jaxopt's bounded L-BFGS-B (``LBFGSB``) on the sum of squares, with the box of
@@ -97,7 +97,7 @@ def solver_name(solver: Solver) -> str:
 
 def solver_settings(solver: Solver) -> dict:
     """A solver as plain data: its ``name`` (``solver_name``) and tolerances (``rtol``, ``atol``;
-    ``LBFGSB``: ``tol``), what the run report and a settings file's ``[refine.solver]`` table hold;
+    ``LBFGSB``: ``tol``), what the run report and a settings file's ``[pipeline.refine.solver]`` table hold;
     ``solver_named(**it)`` (``tol`` as ``atol``) gives back a solver ``solver_named`` made."""
     if isinstance(solver, LBFGSB):
         return {"name": "lbfgsb", "tol": solver.tol}

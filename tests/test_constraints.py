@@ -24,7 +24,7 @@ from nssjax.skeleton.nss import NSSConfig
 BAD = {  # class: [(field, value)]: a bool for an int, a negative for a positive, an unknown choice, a wrong type
     Config: [("frame_batch_size", True), ("frame_batch_size", 0), ("components", "all"), ("dtype", "float16"),
              ("epsilon_mm", -1.0), ("ghost_threshold", 1.5), ("retry_topology", 1), ("nss", {}), ("min_voxels", 3),
-             ("frame_batching", "pmap")],
+             ("frame_batching", "pmap"), ("sequence", {}), ("sequence", None), ("refine", "lm")],
     NSSConfig: [("n_shells", True), ("n_shells", 1), ("shell_rule", "equal"), ("clustering", "knn"),
                 ("box_scale", -1.0), ("max_limbs", True), ("max_branching", 0), ("max_gap", -1),
                 ("shepard_k", 2.5), ("merge_branch_fraction", 1.0)],
@@ -36,7 +36,7 @@ BAD = {  # class: [(field, value)]: a bool for an int, a negative for a positive
     LBFGSB: [("tol", 0.0), ("tol", float("nan"))],
     RunOptions: [("fps", True), ("fps", -10.0), ("voxel_mm", 0), ("cutoff_hz", -1.0), ("units", "inch"),
                  ("up", "x"), ("ghosts", "yes"), ("subjects", True), ("subjects", 0), ("subjects", "some"),
-                 ("config", {}), ("sequence", 3), ("channel_order", 3)],
+                 ("config", {}), ("channel_order", 3)],
     CaptureSettings: [("bounds_frames", True), ("bounds_frames", 0), ("voxel_mm", -50.0), ("k", 0),
                       ("min_views", 2.5), ("plate_free_frames", -1)],
     SimSettings: [("timestep", True), ("timestep", -0.001), ("density", 0), ("armature", -1.0),

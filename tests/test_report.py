@@ -88,7 +88,8 @@ def test_report_settings_versions_device_timings(run):
     _, _, report, _, _ = run
     s = report["settings"]
     # every field of every settings object, with the run's values
-    assert set(s["config"]) == {f.name for f in dataclasses.fields(nssjax.Config)}
+    # (Config.sequence and Config.refine are the report's own "sequence" and "refine" entries)
+    assert set(s["config"]) == {f.name for f in dataclasses.fields(nssjax.Config)} - {"sequence", "refine"}
     assert set(s["config"]["nss"]) == {f.name for f in dataclasses.fields(nssjax.NSSConfig)}
     assert set(s["sequence"]) == {f.name for f in dataclasses.fields(nssjax.SequenceConfig)}
     assert s["sequence"]["cutoff_hz"] == 2.0 and s["sequence"]["fit_filled"] is False and s["fill_fit"] is None

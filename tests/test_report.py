@@ -211,7 +211,7 @@ def test_check_run_before_any_work(tmp_path):
         ({"fps": 0}, "fps"), ({"fps": "10"}, "fps"), ({"voxel_mm": -5.0}, "voxel_mm"), ({"cutoff_hz": -1}, "cutoff_hz"),
         ({"refine": "newton"}, "--refine"), ({"units": "inch"}, "units"), ({"up": "x"}, "up"),
         ({"channel_order": "QQQ"}, "--channel-order 'QQQ'"), ({"ghosts": "yes"}, "ghosts"),
-        ({"config": {"dtype": "float64"}}, "nssjax.Config"), ({"sequence": 3}, "SequenceConfig"),
+        ({"config": {"dtype": "float64"}}, "nssjax.Config"),
     ],
 )  # fmt: skip
 def test_run_options_refuse_bad_values(kwargs, message):

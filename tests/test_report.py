@@ -51,10 +51,10 @@ def run(waving, tmp_path_factory):
     vols = list(waving)
     vols[3] = _ball(vols[3])
     src = save_sequence(d / "wave.npz", vols, fps=FPS)
-    options = RunOptions(sequence=NO_FIT, cutoff_hz=2.0)
+    options = RunOptions(config=nssjax.Config(sequence=NO_FIT), cutoff_hz=2.0)
     (d / "out").mkdir()
     report = run_file(src, [d / "out" / "w.bvh", d / "out" / "w.npz"], options)
-    motion = nssjax.run_sequence(vols, fps=FPS, sequence=dataclasses.replace(NO_FIT, cutoff_hz=2.0))
+    motion = nssjax.run_sequence(vols, nssjax.Config(sequence=dataclasses.replace(NO_FIT, cutoff_hz=2.0)), fps=FPS)
     return d, src, report, motion, vols
 
 
@@ -88,7 +88,8 @@ def test_report_settings_versions_device_timings(run):
     _, _, report, _, _ = run
     s = report["settings"]
     # every field of every settings object, with the run's values
-    assert set(s["config"]) == {f.name for f in dataclasses.fields(nssjax.Config)}
+    # (Config.sequence and Config.refine are the report's own "sequence" and "refine" entries)
+    assert set(s["config"]) == {f.name for f in dataclasses.fields(nssjax.Config)} - {"sequence", "refine"}
     assert set(s["config"]["nss"]) == {f.name for f in dataclasses.fields(nssjax.NSSConfig)}
     assert set(s["sequence"]) == {f.name for f in dataclasses.fields(nssjax.SequenceConfig)}
     assert s["sequence"]["cutoff_hz"] == 2.0 and s["sequence"]["fit_filled"] is False and s["fill_fit"] is None
@@ -178,7 +179,7 @@ def test_failed_run_writes_a_failed_report(waving, tmp_path):
     report = tmp_path / "r" / "ball.json"
     report.parent.mkdir()
     with pytest.raises(TopologyNotFoundError):
-        run_file(src, [tmp_path / "ball.bvh"], RunOptions(report=report, sequence=NO_FIT))
+        run_file(src, [tmp_path / "ball.bvh"], RunOptions(report=report, config=nssjax.Config(sequence=NO_FIT)))
     data = read_report(report)
     assert data["status"] == "failed" and "no frame of the sequence has a posture" in data["error"]
     assert data["outputs"] == [] and data["n_frames"] == 2 and not report_complete(report)
@@ -210,7 +211,7 @@ def test_check_run_before_any_work(tmp_path):
         ({"fps": 0}, "fps"), ({"fps": "10"}, "fps"), ({"voxel_mm": -5.0}, "voxel_mm"), ({"cutoff_hz": -1}, "cutoff_hz"),
         ({"refine": "newton"}, "--refine"), ({"units": "inch"}, "units"), ({"up": "x"}, "up"),
         ({"channel_order": "QQQ"}, "--channel-order 'QQQ'"), ({"ghosts": "yes"}, "ghosts"),
-        ({"config": {"dtype": "float64"}}, "nssjax.Config"), ({"sequence": 3}, "SequenceConfig"),
+        ({"config": {"dtype": "float64"}}, "nssjax.Config"),
     ],
 )  # fmt: skip
 def test_run_options_refuse_bad_values(kwargs, message):
@@ -219,13 +220,13 @@ def test_run_options_refuse_bad_values(kwargs, message):
 
 
 def test_run_options_paths_and_settings():
-    o = RunOptions(figures="figs", refine="gauss_newton", cutoff_hz=0, sequence=NO_FIT)
+    o = RunOptions(figures="figs", refine="gauss_newton", cutoff_hz=0, config=nssjax.Config(sequence=NO_FIT))
     from nssjax.refine import FitProblem, RefineConfig, solver_named
 
     assert o.figures == Path("figs") and o.refine_config().solver == solver_named("gauss_newton")
     # the report names the solver and its tolerances (not the optimistix object's internals)
     fill = RefineConfig(FitProblem(smoothness_mm=1.0), solver_named("lbfgsb", atol=1e-4), max_steps=70)
-    o2 = dataclasses.replace(o, sequence=dataclasses.replace(NO_FIT, fit_filled=fill))
+    o2 = dataclasses.replace(o, config=nssjax.Config(sequence=dataclasses.replace(NO_FIT, fit_filled=fill)))
     s = build_report(None, input=Path("missing.npz"), options=o2, error="x")["settings"]
     json.dumps(s, allow_nan=False)
     assert s["run"]["refine_solver"] == "gauss_newton"

@@ -16,6 +16,9 @@ REQUIRED = (
     "mpjpe_mm", "bone_dir_err_deg_median", "bone_length_cv", "jitter_ratio", "sec_per_frame",
 )  # fmt: skip
 
+COMMITTED_MPJPE_MM = {0: 47.54, 4: 49.10}
+"""``--motions waving --voxel-mm 50 --max-frames 8`` directly voxelized and through 4 cameras."""
+
 UNMAPPABLE = """HIERARCHY
 ROOT Foo
 {
@@ -69,6 +72,10 @@ def test_harness_on_waving(harness, tmp_path, cameras):
     assert clip["separable_fraction"] == 1.0 and clip["posture_coverage"] == 1.0
     assert clip["topology_success_separable"] >= 0.75
     assert 0.0 < clip["mpjpe_mm"] < (100.0 if cameras == 0 else 150.0)  # a few voxels at 50 mm
+    # the committed numbers of this run (the same before and after issue 21's redesign, a2dd86a and
+    # its merge, experiments/results/refactor_equivalence.md); 0.5 mm leaves room for float32 rounding
+    # on another machine, not for a change of behaviour (a changed pose moves a joint by a voxel)
+    assert abs(clip["mpjpe_mm"] - COMMITTED_MPJPE_MM[cameras]) < 0.5, clip["mpjpe_mm"]
     assert 0.0 <= clip["bone_dir_err_deg_median"] < 20.0
     assert 0.0 <= clip["bone_length_cv"] < 0.05  # one rigid model
     assert clip["jitter_ratio"] > 0 and clip["sec_per_frame"] > 0

@@ -205,26 +205,9 @@ def _subjects_arg(text: str):
 def _run_options(args):
     """``nssjax run``'s arguments (and a ``--config`` settings file, command-line options over it)
     as ``RunOptions``."""
-    import dataclasses
+    from .runner import RunOptions, config_and_refine
 
-    from .runner import RunOptions
-
-    config = refine = None
-    path = getattr(args, "config", None)
-    if path is not None:
-        from .settings_file import load_settings
-
-        config = load_settings(path).pipeline  # with the file's sequence and refine settings
-    if args.refine is not None:
-        from .refine.config import solver_named, solver_tolerances
-
-        file_refine = None if config is None else config.refine
-        if file_refine is None:
-            refine = args.refine
-        else:  # the named solver replaces the file's, with its tolerances
-            refine = dataclasses.replace(
-                file_refine, solver=solver_named(args.refine, *solver_tolerances(file_refine.solver))
-            )
+    config, refine = config_and_refine(getattr(args, "config", None), args.refine)
     return RunOptions(
         fps=args.fps, voxel_mm=args.voxel_mm, cutoff_hz=args.cutoff_hz, refine=refine, units=args.units,
         up=args.up, channel_order=args.channel_order, ghosts=not args.no_ghosts, overlay=args.overlay,

@@ -34,7 +34,7 @@ from .errors import DataNotFoundError, InvalidInputError, NssjaxError
 if TYPE_CHECKING:
     from .config import Config
 
-__all__ = ["DEFAULT_FPS", "RunOptions", "check_run", "load_frames", "run_file", "subject_outputs"]
+__all__ = ["DEFAULT_FPS", "RunOptions", "check_run", "config_and_refine", "load_frames", "run_file", "subject_outputs"]
 
 DEFAULT_FPS = 10.0
 """The frame rate of an input that stores none and is given none (the paper's 10 Hz)."""
@@ -166,6 +166,28 @@ class RunOptions:
         if self.report is not None:
             return self.report
         return Path(outputs[0]).parent / "report.json"
+
+
+def config_and_refine(settings_path, refine_name: str | None):
+    """A command's ``--config`` settings file and ``--refine SOLVER`` (over it): ``(the file's Config or
+    None, the refinement for RunOptions.refine or None)``. The named solver replaces the file's
+    refinement's solver and keeps its tolerances; without a file's refinement it is the name."""
+    config = refine = None
+    if settings_path is not None:
+        from .settings_file import load_settings
+
+        config = load_settings(settings_path).pipeline  # with the file's sequence and refine settings
+    if refine_name is not None:
+        from .refine.config import solver_named, solver_tolerances
+
+        file_refine = None if config is None else config.refine
+        if file_refine is None:
+            refine = refine_name
+        else:
+            refine = dataclasses.replace(
+                file_refine, solver=solver_named(refine_name, *solver_tolerances(file_refine.solver))
+            )
+    return config, refine
 
 
 def load_frames(path: Path, voxel_mm: float | None):

@@ -6,11 +6,10 @@ the summary table.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
-from ..runner import RunOptions
+from ..runner import RunOptions, config_and_refine
 from .cluster import run_many
 from .items import DEFAULT_FORMATS, REPORT_NAME, CaptureOptions
 
@@ -96,21 +95,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _options(args) -> RunOptions:
-    config = refine = None
-    if args.config is not None:
-        from ..settings_file import load_settings
-
-        config = load_settings(args.config).pipeline  # with the file's sequence and refine settings
-    if args.refine is not None:
-        from ..refine.config import solver_named, solver_tolerances
-
-        file_refine = None if config is None else config.refine
-        if file_refine is None:
-            refine = args.refine
-        else:  # the named solver replaces the file's, with its tolerances
-            refine = dataclasses.replace(
-                file_refine, solver=solver_named(args.refine, *solver_tolerances(file_refine.solver))
-            )
+    config, refine = config_and_refine(args.config, args.refine)
     return RunOptions(
         fps=args.fps, voxel_mm=args.voxel_mm, cutoff_hz=args.cutoff_hz, refine=refine, units=args.units, up=args.up,
         channel_order=args.channel_order, ghosts=not args.no_ghosts, config=config,

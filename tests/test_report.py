@@ -65,6 +65,10 @@ def test_report_frames_against_the_motion(run):
     frames = report["frames"]
     assert [f["index"] for f in frames] == list(range(6))
     assert [f["fill"] for f in frames] == [f.name.lower() for f in motion.fill]
+    # a measured frame has its own posture; the ball (frame 3) has none
+    assert [f["own_posture"] for f in frames] == [P is not None for P in motion.postures]
+    assert all(f["own_posture"] for f in frames if f["fill"] == "measured") and not frames[3]["own_posture"]
+    assert report["own_posture"] == sum(f["own_posture"] for f in frames)
     assert [f["reason"] for f in frames] == list(motion.reasons)
     assert frames[3]["fill"] == "interpolated" and frames[3]["reason"]  # the ball
     assert [f["status"] for f in frames] == [r.status.name for r in motion.results]
@@ -244,3 +248,18 @@ def test_build_report_without_a_motion():
     r = build_report(None, input=Path("missing.npz"), error=ValueError("boom"), timings={"total": 0.5})
     assert r["status"] == "failed" and r["error"] == "boom" and r["frames"] == [] and r["input"]["kind"] == "missing"
     json.dumps(r, allow_nan=False)
+
+
+def test_the_summary_counts_frames_posed_from_their_own_posture(run):
+    import dataclasses
+
+    from nssjax.sequence import Fill
+
+    _, _, _, motion, _ = run
+    assert "with a posture of their own" not in motion.summary()  # every posed frame measured
+    k = next(t for t, f in enumerate(motion.fill) if f is Fill.MEASURED)
+    fill = tuple(Fill.FITTED if t == k else f for t, f in enumerate(motion.fill))
+    arms = dataclasses.replace(motion, fill=fill)  # frame k: its posture kept, its arms fitted
+    own = int(arms.own_posture.sum())
+    assert own == sum(P is not None for P in motion.postures)
+    assert f"({own} with a posture of their own, 1 of them with only the arms fitted)" in arms.summary()

@@ -7,9 +7,10 @@ A JSON object (strict JSON: no NaN; a missing number is ``null``) with the keys:
 - ``input``: the path, its kind (file / folder), size, SHA-256 (a folder: of its frame files' names and
   contents, in the order they are read);
 - ``outputs``: per file written its path, format (the extension), bytes and SHA-256;
-- ``summary`` (:meth:`nssjax.Motion.summary`), ``n_frames``, ``fps``, ``counts`` (frames per fill kind);
+- ``summary`` (:meth:`nssjax.Motion.summary`), ``n_frames``, ``fps``, ``counts`` (frames per fill kind),
+  ``own_posture`` (frames posed from a posture of their own: ``Motion.own_posture``);
 - ``frames``: per frame ``index``, ``status`` (NSS's ``nssjax.Status`` name), ``fill`` (``measured``,
-  ``interpolated``, ``held``, ``fitted``), ``reason`` (why it was filled; null when measured),
+  ``interpolated``, ``held``, ``fitted``), ``own_posture``, ``reason`` (why it was filled; null when measured),
   ``n_limbs`` (of its skeleton curve), ``voxels`` (occupied), ``warnings`` (NSS's, for that frame);
 - ``warnings`` (the sequence's) and ``messages`` (every diagnostic line the run printed);
 - ``settings``: the run's options and every field of the settings objects it ran with
@@ -158,6 +159,7 @@ def _frames(motion, volumes) -> list[dict]:
             "index": t,
             "status": None if r is None else r.status.name,
             "fill": motion.fill[t].name.lower(),
+            "own_posture": bool(motion.own_posture[t]),
             "reason": motion.reasons[t],
             "n_limbs": None if r is None else int(r.n_limbs),
             "voxels": None if volumes is None else int(volumes[t].n_occupied),
@@ -263,6 +265,7 @@ def build_report(
             counts[f.name.lower()] = counts.get(f.name.lower(), 0) + 1
         report.update({
             "summary": motion.summary(), "n_frames": motion.n_frames, "fps": float(motion.fps), "counts": counts,
+            "own_posture": int(motion.own_posture.sum()),
             "arm1_side": motion.arm1_side, "frames": _frames(motion, volumes), "warnings": list(motion.warnings),
         })  # fmt: skip
     else:

@@ -114,9 +114,20 @@ class Motion:
     def measured(self) -> np.ndarray:
         return np.array([f is Fill.MEASURED for f in self.fill])
 
+    @property
+    def own_posture(self) -> np.ndarray:
+        """(T,) bool: the frame's pose comes from a posture of its own (``postures[t]``): the measured
+        frames, and those whose torso, head and legs were measured while only their arms, against the
+        torso, were fitted into the voxels (``Fill.FITTED`` with a posture)."""
+        return np.array([P is not None for P in self.postures])
+
     def summary(self) -> str:
         counts = {f: sum(1 for g in self.fill if g is f) for f in Fill}
         parts = ", ".join(f"{n} {f.name.lower()}" for f, n in counts.items() if n)
+        own = int(self.own_posture.sum())
+        arms = own - counts[Fill.MEASURED]
+        if arms > 0:
+            parts += f" ({own} with a posture of their own, {arms} of them with only the arms fitted)"
         side = f", arm1 = {self.arm1_side} arm" if self.arm1_side else ", sides unknown"
         return f"{self.n_frames} frames at {self.fps:g} Hz: {parts}{side}"
 

@@ -11,7 +11,9 @@ seconds of ``fit_filled`` (``Motion.timings``), the frames it fitted, the fits i
 median seconds. Then the cost of one Jacobian of a filled frame's residuals
 (``refine.residuals.frame_residuals``, ``jax.jacfwd`` as the least-squares solvers build it), with
 ``model_distance`` linearized per point (the library's) and as JAX differentiates it by itself
-(``model_distance_plain``), side by side in the same process. Run it on two trees at once with
+(``model_distance_plain``), side by side in the same process, for all the residuals and for the
+voxel-to-model distance alone; and one fit of 1, 2, 4 and 8 starts of that frame batched in one
+call (``vmap``), seconds per call. Run it on two trees at once with
 ``PYTHONPATH=TREE`` and one process pinned to each core (``taskset -c N``) to compare them.
 """
 
@@ -47,15 +49,54 @@ def _jacobian_ms(model, points, root, G, cfg, repeats: int = 50) -> dict[str, fl
     plain = getattr(rm, "model_distance_plain", None)
     # a tree before the per-point linearization has no model_distance_plain: its own is JAX's
     pairs = (("per_point", rm.model_distance), ("jax_own", plain)) if plain else (("jax_own", rm.model_distance),)
-    for name, dist in pairs:
-        rr.model_distance = dist  # frame_residuals reads the name at call time
-        J = jax.jit(lambda y, fr: jax.jacfwd(lambda yy: rr.frame_residuals(yy, model, fr, problem, w))(y))
+    radii = jnp.asarray(model.radii, dtype=frame.points.dtype)
+
+    def distances(dist):  # the voxel-to-model distance alone, as a function of the increment
+        def f(yy, fr):
+            seg = rm.pose_from_increment(model, fr.root0, fr.local0, yy)[2]
+            return dist(seg, radii, fr.points, problem.tau_mm)
+
+        return f
+
+    def timed(f) -> float:
+        J = jax.jit(lambda y, fr: jax.jacfwd(lambda yy: f(yy, fr))(y))
         jax.block_until_ready(J(y, frame))
         t = time.perf_counter()
         for _ in range(repeats):
             jax.block_until_ready(J(y, frame))
-        out[name] = (time.perf_counter() - t) / repeats * 1e3
+        return (time.perf_counter() - t) / repeats * 1e3
+
+    for name, dist in pairs:
+        rr.model_distance = dist  # frame_residuals reads the name at call time
+        out[name] = timed(lambda yy, fr: rr.frame_residuals(yy, model, fr, problem, w))
+        out[f"{name}_distance_only"] = timed(distances(dist))
     rr.model_distance = rm.model_distance
+    return out
+
+
+def _batched_starts_s(model, points, root, G, cfg, sizes=(1, 2, 4, 8), repeats: int = 5) -> dict[int, dict]:
+    """One ``fit_poses`` call fitting T starts of one frame at once (``vmap``): seconds per call and
+    the starts' iterations, after a first call that compiles. The starts: the frame's fitted pose
+    and its neighbours' (``root``/``G`` of frames k-1, k, k+1), roots jittered by 10 mm."""
+    from nssjax.kinematics.model import locals_of
+    from nssjax.refine import fit_poses, make_frames
+
+    sampling = getattr(cfg, "sampling", cfg)
+    rng = np.random.default_rng(0)
+    out = {}
+    for T in sizes:
+        pick = [i % len(root) for i in range(T)]
+        r0 = root[pick] + rng.normal(scale=10.0, size=(T, 3))
+        L0 = locals_of(G[pick], model.parents)
+        prep = make_frames(r0, L0, [points] * T, sampling, "fit")
+        fit_poses(model, r0, L0, [points] * T, cfg, prepared=prep)  # compiles
+        ts = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            _, _, steps, _ = fit_poses(model, r0, L0, [points] * T, cfg, prepared=prep)
+            ts.append(time.perf_counter() - t)
+        out[T] = {"call_s": statistics.median(ts), "per_start_s": statistics.median(ts) / T,
+                  "steps": [int(x) for x in steps]}  # fmt: skip
     return out
 
 
@@ -111,10 +152,14 @@ def main(argv=None) -> int:
     jac = _jacobian_ms(m.model, _points(results[k]), np.asarray(m.root_positions[k]),
                        np.asarray(m.global_rotations[k]), SequenceConfig().fill_fit_config())  # fmt: skip
     print("jacobian ms:", {k: round(v, 3) for k, v in jac.items()})
+    near = [j for j in (k - 1, k, k + 1) if 0 <= j < m.n_frames]
+    batched = _batched_starts_s(m.model, _points(results[k]), np.asarray(m.root_positions)[near],
+                                np.asarray(m.global_rotations)[near], SequenceConfig().fill_fit_config())  # fmt: skip
+    print("batched starts:", {T: (round(v["call_s"], 3), v["steps"]) for T, v in batched.items()})
     out = {
         "command": " ".join(["python", "experiments/bench_fill.py", *sys.argv[1:]]),
         "nssjax": nssjax.__file__, "machine": platform.machine(), "jax": jax.__version__,
-        "frames": len(vols), "nss_s": nss_s, "passes": passes, "jacobian_ms": jac,
+        "frames": len(vols), "nss_s": nss_s, "passes": passes, "jacobian_ms": jac, "batched_starts": batched,
         "warm_per_filled_frame_s": (
             statistics.median(p["per_filled_frame_s"] for p in passes[1:]) if len(passes) > 1 else None
         ),

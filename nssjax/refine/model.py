@@ -131,7 +131,8 @@ def model_distance(
     Its derivative is linearized through each point's gradient (one reverse pass per point, once
     per linearization), not pushed forward per parameter: a solver's Jacobian over the pose's
     3 + 3B parameters then costs a contraction per parameter instead of a pass through the
-    N x B distances (experiments/results/fill_cpu.md: 4.5 -> 0.6 ms on 384 voxels, a filled frame 1.24 -> 0.50 s)."""
+    N x B distances (experiments/results/fill_cpu.md: 4.3-4.5 -> 0.6 ms on 384 voxels; a filled frame
+    1.24 -> 0.50 s)."""
     return model_distance_plain(segments, radii, points, tau)
 
 

@@ -230,9 +230,8 @@ def _sequence_pass(vols, results, cfg, fps, keep_results, refine, timings, t0) -
 
     t = time.perf_counter()
     voxel = vols[0].voxel_mm
-    fit_cfg = seq_cfg.fill_fit_config()
     model, poses, measured_joints, partial = model_and_poses(
-        postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings
+        postures, results, reasons, point_sets, centroids, voxel, seq_cfg, side, warnings
     )  # step 3
     timings["model"] = time.perf_counter() - t
     poses = fit_filled_frames(

@@ -117,12 +117,13 @@ def _agreeing_orders(postures, centroids) -> dict[int, tuple]:
     return out
 
 
-def model_and_poses(postures, results, reasons, point_sets, centroids, voxel, fit_cfg, seq_cfg, side, warnings):
+def model_and_poses(postures, results, reasons, point_sets, centroids, voxel, seq_cfg, side, warnings):
     """Steps 3 and the first half of 4: the sequence's model, posed in each measured frame, the
     other frames filled from their neighbours (``fill_gaps``). ``(model, poses, measured joints,
     partial)``: ``partial`` marks measured frames whose arms are not seen, given to the fit as
     ``INTERPOLATED`` from their own pose. ``reasons`` and ``warnings`` are added to in place."""
     T = len(postures)
+    fit_cfg = seq_cfg.fill_fit_config()
     measured = np.array([P is not None for P in postures])
     partial = np.zeros(T, dtype=bool)
     measured_joints = np.full((T, len(JOINT_NAMES), 3), np.nan)

@@ -4,9 +4,9 @@ Frames are fitted independently, so per-frame postures jitter; the field's defau
 a Butterworth low-pass run forwards and backwards (zero phase lag), 4th order, cut off at 6 Hz.
 
 Vocabulary: ``fs`` is the frame rate (Hz), ``cutoff`` the filter's cutoff (Hz, below the
-Nyquist frequency ``fs / 2``), ``order`` the order of the Butterworth filter that SciPy
-designs (``scipy.signal.butter(order, cutoff, fs=fs)``), run once each way by
-``scipy.signal.sosfiltfilt``. The result's gain is the square of that filter's, so it has
+Nyquist frequency ``fs / 2``), ``order`` the order of the Butterworth filter
+(``scipy.signal.butter(order, cutoff, fs=fs)``), run once each way as ``scipy.signal.sosfiltfilt``
+does (both computed by ``sequence.butterworth``, which imports in no time; SciPy is the tests' reference). The result's gain is the square of that filter's, so it has
 twice the order and no phase:
 
     gain(f) = 1 / (1 + (tan(pi f / fs) / tan(pi cutoff / fs)) ** (2 * order))
@@ -37,6 +37,7 @@ from jaxtyping import Float
 
 from ..errors import InvalidInputError
 from ..kinematics.rotations import matrix_to_quaternion, quaternion_continuity, quaternion_to_matrix
+from .butterworth import butter_lowpass_sos, sos_padlen, sosfiltfilt
 from .settings import DEFAULT_ORDER
 
 __all__ = ["DEFAULT_CUTOFF_HZ", "DEFAULT_ORDER", "lowpass", "lowpass_quaternions", "lowpass_rotations", "min_frames"]
@@ -51,22 +52,14 @@ def _check_order(order) -> int:
     return int(order)
 
 
-def _padlen(sos: np.ndarray) -> int:
-    """SciPy's default padding of ``sosfiltfilt``: 3 x (2 sections + 1 - first-order sections)."""
-    first_order = min(int(np.sum(sos[:, 2] == 0)), int(np.sum(sos[:, 5] == 0)))
-    return 3 * (2 * sos.shape[0] + 1 - first_order)
-
-
 def _padding(sos: np.ndarray, T: int, fs: float, cutoff: float) -> int:
     """Six periods of the cutoff or SciPy's default, whichever is longer, within the sequence."""
-    return min(T - 1, max(_padlen(sos), math.ceil(_PAD_PERIODS * fs / cutoff)))
+    return min(T - 1, max(sos_padlen(sos), math.ceil(_PAD_PERIODS * fs / cutoff)))
 
 
 def min_frames(order: int = DEFAULT_ORDER) -> int:
     """The fewest frames the filters accept at this order: the padding plus one (16 for order 4)."""
-    from scipy import signal  # here, not at import: scipy.signal takes 0.5 s to import
-
-    return _padlen(signal.butter(_check_order(order), 0.25, output="sos")) + 1
+    return sos_padlen(butter_lowpass_sos(_check_order(order), 0.25, 2.0)) + 1
 
 
 def _design(fs, cutoff, order) -> np.ndarray:
@@ -80,9 +73,7 @@ def _design(fs, cutoff, order) -> np.ndarray:
             f"cutoff {cutoff:g} Hz must be below the Nyquist frequency {nyquist:g} Hz (half the frame rate "
             f"fs = {fs:g} Hz); lower the cutoff or give the sequence's real frame rate"
         )
-    from scipy import signal
-
-    return signal.butter(order, cutoff, btype="low", fs=fs, output="sos")
+    return butter_lowpass_sos(order, cutoff, fs)
 
 
 def _frames_check(x: np.ndarray, name: str, order: int) -> None:
@@ -135,9 +126,7 @@ def lowpass(
     ax = axis % arr.ndim
     moved = np.moveaxis(arr, ax, 0)
     _frames_check(moved, "x", order)
-    from scipy import signal
-
-    y = signal.sosfiltfilt(sos, moved, axis=0, padlen=_padding(sos, moved.shape[0], fs, cutoff))
+    y = sosfiltfilt(sos, moved, _padding(sos, moved.shape[0], fs, cutoff))
     return np.moveaxis(y, 0, ax).astype(out)
 
 
@@ -162,9 +151,7 @@ def lowpass_quaternions(
     if np.any(n < 1e-12):
         raise InvalidInputError(f"q has {int(np.count_nonzero(n < 1e-12))} zero-length quaternions")
     cont = quaternion_continuity(arr / n)
-    from scipy import signal
-
-    y = signal.sosfiltfilt(sos, cont, axis=0, padlen=_padding(sos, cont.shape[0], fs, cutoff))
+    y = sosfiltfilt(sos, cont, _padding(sos, cont.shape[0], fs, cutoff))
     norm = np.linalg.norm(y, axis=-1, keepdims=True)
     if np.any(norm < 0.5):
         frames = np.unique(np.nonzero(norm[..., 0] < 0.5)[0])

@@ -212,15 +212,16 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
     )
     t_synth = time.perf_counter() - t
     T = len(vols)
-    cfg = nssjax.Config()
+    cfg = nssjax.Config(retry_ghosts=not getattr(args, "no_retry_ghosts", False))
+    rig = rig_for(seq, args.cameras) if args.cameras and getattr(args, "ghosts", False) else None
     t = time.perf_counter()
-    warm = nssjax.run(vols[0], cfg, throw=False)  # compiles this size bucket
+    warm = nssjax.run(vols[0], cfg, throw=False, cameras=rig)  # compiles this size bucket
     t_warm = time.perf_counter() - t
     row: dict = {"bvh": name, "frames": T, "fps": fps_seq, "synth_s": t_synth}
     sep = seq.separable
     row["separable_fraction"] = float(sep.mean())
     if getattr(args, "cv", False):
-        frame_results = [nssjax.run(v, cfg, throw=False) for v in vols]  # NSS once, every setting after
+        frame_results = [nssjax.run(v, cfg, throw=False, cameras=rig) for v in vols]  # NSS once, every setting after
 
         def sequence(sc, posture=None):
             if posture is None:
@@ -230,7 +231,7 @@ def evaluate(name, motion, args, mh_body=None, log=print) -> dict:
     else:
 
         def sequence(sc):
-            return nssjax.run_sequence(vols, dataclasses.replace(cfg, sequence=sc), fps=fps_seq)
+            return nssjax.run_sequence(vols, dataclasses.replace(cfg, sequence=sc), fps=fps_seq, cameras=rig)
 
     if getattr(motion, "proportions", None) is not None and "~body" in name:
         row["stature_mm"] = S.stature_of(motion.proportions)
@@ -739,6 +740,10 @@ def parser() -> argparse.ArgumentParser:
                     help="2: also pair consecutive clips into two-body scenes, each body scored (issue 26)")
     ap.add_argument("--subjects-apart-mm", type=float, default=2000.0, help="B beside A's pelvis, apart")
     ap.add_argument("--subjects-near-mm", type=float, default=650.0, help="B beside A's pelvis, side by side")
+    ap.add_argument("--ghosts", action="store_true",
+                    help="with --cameras N: the ghost-limb test against the virtual rig (run(..., cameras=rig)), as "
+                         "nssjax run does with a capture record")
+    ap.add_argument("--no-retry-ghosts", action="store_true", help="Config(retry_ghosts=False)")
     ap.add_argument("--quiet", action="store_true")
     return ap
 
@@ -800,7 +805,8 @@ def main(argv: list[str] | None = None) -> dict:
     cfg = {
         k: getattr(args, k)
         for k in ("voxel_mm", "body", "cameras", "fps", "max_frames", "every", "artifacts", "refine",
-                  "silhouette_coverage", "random_bodies", "body_seed", "cv", "cv_grid", "subjects")
+                  "silhouette_coverage", "random_bodies", "body_seed", "cv", "cv_grid", "subjects", "ghosts",
+                  "no_retry_ghosts")
     }
     argv_s = " ".join(argv if argv is not None else sys.argv[1:])
     meta = {

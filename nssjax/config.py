@@ -38,6 +38,9 @@ class Config:
             ``nss.max_branching = 2`` and the posture retried; kept, with a warning, if one comes of it.
         ghost_threshold: with ``cameras=`` limbs whose exclusivity (``skeleton.ghosts``) is below
             this are removed as ghosts of the visual hull, least exclusive first (leave-one-clip-out).
+        retry_ghosts: with ``cameras=``, a curve that still has more than five limbs and no posture
+            after the ghost test keeps its five most exclusive limbs (the others' voxels removed,
+            whatever their exclusivity) and NSS is redone; kept, with a warning, if a posture comes of it.
         frame_batching: how ``run_sequence`` runs its frames' geodesics: ``"loop"``, ``"vmap"`` or
             ``"map"`` (``nssjax.frames_batched``); ``"auto"`` (default): ``"vmap"`` on a GPU or TPU,
             ``"loop"`` on the CPU, where it measured faster (experiments/results/batching_cpu.md).
@@ -61,6 +64,7 @@ class Config:
     posture: PostureConfig = field(default_factory=PostureConfig)
     retry_topology: bool = True
     ghost_threshold: float = 0.3
+    retry_ghosts: bool = True
     frame_batching: Literal["auto", "loop", "vmap", "map"] = "auto"
     frame_batch_size: int = 8
     sequence: SequenceConfig = field(default_factory=SequenceConfig)
@@ -74,6 +78,7 @@ class Config:
         "nss": InstanceOf(NSSConfig),
         "posture": InstanceOf(PostureConfig),
         "ghost_threshold": Real(0.0, 1.0),
+        "retry_ghosts": Boolean(),
         "retry_topology": Boolean(),
         "frame_batching": OneOf("auto", "loop", "vmap", "map"),
         "frame_batch_size": Integer(1),

@@ -191,28 +191,17 @@ def _run_frame_on(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, 
     first = _run(volume, dataclasses.replace(cfg, retry_topology=False), throw=throw, refine=None, prepared=prepared)
     if first.skeleton is None or not first.skeleton.limbs:
         return first
-    curve, emb = first.skeleton, first.embedding
-    points = volume.points()[emb.point_indices]
+    curve = first.skeleton
+    beside = cameras.points if isinstance(cameras, HullBeside) else None  # the rest of the hull: like the trunk
+    cameras = cameras.cameras if isinstance(cameras, HullBeside) else cameras
     t = time.perf_counter()
-    labels = np.asarray(curve.branch)[np.asarray(curve.point_node)]
-    seen, seen_labels = points, labels
-    if isinstance(cameras, HullBeside):  # the rest of the hull covers the views like the trunk (-1)
-        seen = np.concatenate([points, cameras.points])
-        seen_labels = np.concatenate([labels, np.full(len(cameras.points), -1, dtype=labels.dtype)])
-        cameras = cameras.cameras
-    uv, radius = footprints(cameras, seen, volume.voxel_mm)
-    report = find_ghost_limbs(uv, radius, seen_labels, curve.n_limbs, cfg.ghost_threshold)
+    report, cleaned, n_drop = _ghost_round(volume, first, cameras, beside, cfg.ghost_threshold)
     t_ghosts = time.perf_counter() - t
     if report.removed:
-        drop = np.isin(labels, report.removed)
-        occ = volume.occupancy.copy()
-        idx = volume.indices()[emb.point_indices[drop]]
-        occ[idx[:, 0], idx[:, 1], idx[:, 2]] = False
-        cleaned = dataclasses.replace(volume, occupancy=occ)
         final = _run(cleaned, cfg, throw=throw, refine=refine)
         shares = ", ".join(f"{x:.2f}" for x in report.removed_exclusivity)
         note = (
-            f"the ghost test removed {len(report.removed)} of {curve.n_limbs} limbs ({int(drop.sum())} voxels) that no "
+            f"the ghost test removed {len(report.removed)} of {curve.n_limbs} limbs ({n_drop} voxels) that no "
             f"camera sees apart from the rest of the hull (exclusivity {shares} < {cfg.ghost_threshold:g}): ghosts of "
             "the visual hull"
         )
@@ -222,10 +211,57 @@ def _run_frame_on(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, 
         warnings = final.warnings
     else:
         final, warnings = first, first.warnings
+    if cfg.retry_ghosts and final.posture is None and final.status is Status.OK and final.skeleton.n_limbs > HUMAN_LIMBS:
+        t = time.perf_counter()
+        picked = _five_most_exclusive(volume if not report.removed else cleaned, final, cameras, beside, cfg, throw, refine)
+        t_ghosts += time.perf_counter() - t
+        if picked is not None:
+            final, note = picked
+            warnings = (*warnings, note, *(w for w in final.warnings if w not in warnings))
     timings = dict(final.timings)
     timings["ghosts"] = t_ghosts
     timings["total"] = time.perf_counter() - t0
     return dataclasses.replace(final, ghosts=report, warnings=tuple(warnings), timings=FrozenMap(timings))
+
+
+def _ghost_round(volume: Volume, result: Result, cameras, beside, threshold: float, min_limbs: int = 0):
+    """The ghost test on ``result``'s curve (of ``volume``): its report, the volume without the
+    removed limbs' voxels (``volume`` itself when none) and how many voxels left. ``beside``: the
+    rest of the frame's hull (``HullBeside.points``), covering the views like the trunk."""
+    curve, emb = result.skeleton, result.embedding
+    points = volume.points()[emb.point_indices]
+    labels = np.asarray(curve.branch)[np.asarray(curve.point_node)]
+    seen, seen_labels = points, labels
+    if beside is not None:
+        seen = np.concatenate([points, beside])
+        seen_labels = np.concatenate([labels, np.full(len(beside), -1, dtype=labels.dtype)])
+    uv, radius = footprints(cameras, seen, volume.voxel_mm)
+    report = find_ghost_limbs(uv, radius, seen_labels, curve.n_limbs, threshold, min_limbs=min_limbs)
+    if not report.removed:
+        return report, volume, 0
+    drop = np.isin(labels, report.removed)
+    occ = volume.occupancy.copy()
+    idx = volume.indices()[emb.point_indices[drop]]
+    occ[idx[:, 0], idx[:, 1], idx[:, 2]] = False
+    return report, dataclasses.replace(volume, occupancy=occ), int(drop.sum())
+
+
+def _five_most_exclusive(volume: Volume, result: Result, cameras, beside, cfg: Config, throw: bool, refine):
+    """``Config.retry_ghosts``: a curve that still has more limbs than a body's five after the ghost
+    test keeps its five most exclusive (the least exclusive removed one at a time, whatever their
+    exclusivity) and NSS runs again; ``(result, note)`` when that gives a posture (the proportion
+    rule included), else None."""
+    report, cleaned, n_drop = _ghost_round(volume, result, cameras, beside, 1.0, min_limbs=HUMAN_LIMBS)
+    if not report.removed:
+        return None
+    again = _run(cleaned, cfg, throw=throw, refine=refine)
+    if again.posture is None:
+        return None
+    shares = ", ".join(f"{x:.2f}" for x in report.removed_exclusivity)
+    return again, (
+        f"the curve still had {result.skeleton.n_limbs} limbs after the ghost test: its {len(report.removed)} least "
+        f"exclusive ({shares}; {n_drop} voxels) were removed and NSS redone, which gave a posture (Config.retry_ghosts)"
+    )
 
 
 def _run(volume: Volume, cfg: Config, *, throw: bool, refine, prepared=None) -> Result:

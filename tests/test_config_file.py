@@ -27,7 +27,7 @@ from nssjax.sim.mjcf import SimSettings
 # what each key means); the nested settings objects are their own entries
 CHANGED = {
     Config: dict(connectivity=18, epsilon_mm=80.0, components="raise", landmarks=200, min_voxels=60,
-                 dtype="float64", retry_topology=False, ghost_threshold=0.45,
+                 dtype="float64", retry_topology=False, ghost_threshold=0.45, retry_ghosts=False,
                  frame_batching="vmap", frame_batch_size=4),
     NSSConfig: dict(n_shells=20, shell_rule="equal_count", clustering="both", box_scale=1.5,
                     min_shell_width_scale=0.75, max_gap=3, max_loop_shells=4, min_branch_shells=3,

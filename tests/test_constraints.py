@@ -23,7 +23,8 @@ from nssjax.skeleton.nss import NSSConfig
 
 BAD = {  # class: [(field, value)]: a bool for an int, a negative for a positive, an unknown choice, a wrong type
     Config: [("frame_batch_size", True), ("frame_batch_size", 0), ("components", "all"), ("dtype", "float16"),
-             ("epsilon_mm", -1.0), ("ghost_threshold", 1.5), ("retry_topology", 1), ("nss", {}), ("min_voxels", 3),
+             ("epsilon_mm", -1.0), ("ghost_threshold", 1.5), ("retry_topology", 1), ("retry_ghosts", "no"), ("nss", {}),
+             ("min_voxels", 3),
              ("frame_batching", "pmap"), ("sequence", {}), ("sequence", None), ("refine", "lm")],
     NSSConfig: [("n_shells", True), ("n_shells", 1), ("shell_rule", "equal"), ("clustering", "knn"),
                 ("box_scale", -1.0), ("max_limbs", True), ("max_branching", 0), ("max_gap", -1),

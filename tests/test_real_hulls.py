@@ -5,9 +5,12 @@ masks, 25 mm, at least 3 of 4 views): frames the proportion rule used to refuse.
   ~200 mm, so the legs (550-560 mm) come out shorter than the torso (790): the pelvis is raised
   (``Posture.hips_seen`` False);
 - frame 0: arms hanging against the body, the arms' curves (160-250 mm) shorter than the head:
-  forearms only (``Posture.arms_seen`` False).
+  forearms only (``Posture.arms_seen`` False);
+- frames 23 and 60: the curve of the hull cleaned by the ghost test still has 6 and 7 limbs (the
+  new curve's limbs include ghost pieces the first curve's trunk held); keeping the five most
+  exclusive (``Config.retry_ghosts``) gives the posture, without it there is none.
 
-Both must get a posture, upright, whose joints project inside every camera's person mask.
+All must get a posture, upright, whose joints project inside every camera's person mask.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ import pytest
 
 import nssjax
 
-FRAMES = (0, 90)
+FRAMES = (0, 23, 60, 90)
+PICKED = (23, 60)  # postures only from the five most exclusive limbs
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +42,10 @@ def hulls(shared_data):
     ]
     grid = VoxelGrid.from_bounds([-2200, -1200, -100], [200, 1200, 2400], 25.0)
     vols = Carver(rig, grid, CarveSettings(min_views=3)).carve(masks)
-    return rig, masks, {f: nssjax.run(v, cameras=rig) for f, v in zip(FRAMES, vols, strict=True)}
+    res = {f: nssjax.run(v, cameras=rig) for f, v in zip(FRAMES, vols, strict=True)}
+    plain = {f: nssjax.run(v, nssjax.Config(retry_ghosts=False), cameras=rig)
+             for f, v in zip(FRAMES, vols, strict=True) if f in PICKED}  # fmt: skip
+    return rig, masks, res, plain
 
 
 def _upright(P) -> bool:
@@ -47,7 +54,7 @@ def _upright(P) -> bool:
 
 
 def test_merged_thighs_and_short_arms_get_postures(hulls):
-    rig, masks, res = hulls
+    rig, masks, res, _ = hulls
     P90, P0 = res[90].posture, res[0].posture
     assert P90 is not None, res[90].posture_error
     assert P0 is not None, res[0].posture_error
@@ -55,6 +62,7 @@ def test_merged_thighs_and_short_arms_get_postures(hulls):
     assert P0.hips_seen and not P0.arms_seen
     for f in FRAMES:
         P = res[f].posture
+        assert P is not None, (f, res[f].posture_error)
         assert _upright(P), f
         # the raised pelvis: legs (hip to ankle) at least as long as the torso now
         torso = np.linalg.norm(P.chest - P.pelvis)
@@ -68,3 +76,12 @@ def test_merged_thighs_and_short_arms_get_postures(hulls):
             h, w = grown.shape
             inside = grown[uv[:, 1].clip(0, h - 1), uv[:, 0].clip(0, w - 1)]
             assert inside.mean() >= 0.9, (f, cam.name, inside.mean())
+
+
+def test_a_curve_with_limbs_too_many_after_the_ghost_test_keeps_its_five_most_exclusive(hulls):
+    _, _, res, plain = hulls
+    for f in PICKED:
+        assert plain[f].posture is None and plain[f].skeleton.n_limbs > 5, (f, plain[f].skeleton.n_limbs)
+        assert res[f].skeleton.n_limbs == 5 and len(res[f].skeleton.branching) == 2
+        assert any("Config.retry_ghosts" in w for w in res[f].warnings), res[f].warnings
+        assert res[f].volume.n_occupied < plain[f].volume.n_occupied  # the removed limbs' voxels left the volume

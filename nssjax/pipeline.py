@@ -211,9 +211,10 @@ def _run_frame_on(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, 
         warnings = final.warnings
     else:
         final, warnings = first, first.warnings
-    if cfg.retry_ghosts and final.posture is None and final.status is Status.OK and final.skeleton.n_limbs > HUMAN_LIMBS:
-        t = time.perf_counter()
-        picked = _five_most_exclusive(volume if not report.removed else cleaned, final, cameras, beside, cfg, throw, refine)
+    too_many = final.status is Status.OK and final.skeleton.n_limbs > HUMAN_LIMBS
+    if cfg.retry_ghosts and final.posture is None and too_many:
+        t = time.perf_counter()  # ``cleaned``: the volume the ghost test left (``volume`` when it removed nothing)
+        picked = _five_most_exclusive(cleaned, final, cameras, beside, cfg, throw, refine)
         t_ghosts += time.perf_counter() - t
         if picked is not None:
             final, note = picked

@@ -6,7 +6,8 @@ a Butterworth low-pass run forwards and backwards (zero phase lag), 4th order, c
 Vocabulary: ``fs`` is the frame rate (Hz), ``cutoff`` the filter's cutoff (Hz, below the
 Nyquist frequency ``fs / 2``), ``order`` the order of the Butterworth filter
 (``scipy.signal.butter(order, cutoff, fs=fs)``), run once each way as ``scipy.signal.sosfiltfilt``
-does (both computed by ``sequence.butterworth``, which imports in no time; SciPy is the tests' reference). The result's gain is the square of that filter's, so it has
+does (both computed by ``sequence.butterworth``, which imports in no time; SciPy is the tests'
+reference). The result's gain is the square of that filter's, so it has
 twice the order and no phase:
 
     gain(f) = 1 / (1 + (tan(pi f / fs) / tan(pi cutoff / fs)) ** (2 * order))

@@ -159,8 +159,10 @@ def run(volume: Volume, config: Config | None = None, *, throw: bool = True, cam
     (``skeleton.ghosts``): limbs of the first curve that no camera sees apart from the rest of
     the hull (exclusivity below ``Config.ghost_threshold``) are ghosts of the visual hull; their
     voxels leave the volume and NSS runs again on the rest (``Result.volume`` is then the
-    cleaned volume, ``Result.ghosts`` the test's report). A :class:`HullBeside` gives the rig with
-    the rest of the frame's hull, for a volume that is one subject of several.
+    cleaned volume, ``Result.ghosts`` the test's report). Where the cleaned volume's curve still has
+    more than five limbs and no posture, it keeps its five most exclusive (``Config.retry_ghosts``).
+    A :class:`HullBeside` gives the rig with the rest of the frame's hull, for a volume that is one
+    subject of several.
 
     Example:
         >>> import nssjax, nssjax.synth

@@ -240,4 +240,6 @@ def test_config_imports_nothing_of_the_sequence_pass():
 
 
 # what the nssjax.sequence facade imports before run_sequence is asked for (none imports nssjax.config)
-SEQUENCE_BELOW_CONFIG = {"nssjax.sequence.settings", "nssjax.sequence.filtering", "nssjax.sequence.motion"}
+SEQUENCE_BELOW_CONFIG = {
+    "nssjax.sequence.settings", "nssjax.sequence.filtering", "nssjax.sequence.butterworth", "nssjax.sequence.motion",
+}

@@ -218,9 +218,9 @@ def _run_frame_on(volume: Volume, cfg: Config, *, throw: bool, refine, cameras, 
         t = time.perf_counter()  # ``cleaned``: the volume the ghost test left (``volume`` when it removed nothing)
         picked = _five_most_exclusive(cleaned, final, cameras, beside, cfg, throw, refine)
         t_ghosts += time.perf_counter() - t
-        if picked is not None:
-            final, note = picked
-            warnings = (*warnings, note, *(w for w in final.warnings if w not in warnings))
+        if picked is not None:  # the earlier curve's own warnings go with it
+            final, retry_note = picked
+            warnings = (*([note] if report.removed else []), retry_note, *final.warnings)
     timings = dict(final.timings)
     timings["ghosts"] = t_ghosts
     timings["total"] = time.perf_counter() - t0

@@ -74,7 +74,7 @@ def _steady_state(sos: np.ndarray) -> np.ndarray:
 
 def _sosfilt(sos: np.ndarray, x: np.ndarray, zi: np.ndarray) -> np.ndarray:
     """The cascade along axis 0 of ``x`` (T, M), from state ``zi`` (S, 2, M)."""
-    y = x.copy()
+    y = x
     for s, (b0, b1, b2, _, a1, a2) in enumerate(sos):
         z1, z2 = zi[s, 0].copy(), zi[s, 1].copy()
         out = np.empty_like(y)
